@@ -39,7 +39,9 @@ def as_float_array(
         raise ValueError(f"{name} must be numeric, got dtype {arr.dtype}")
     dt = float_dtype(dtype, arr) if dtype is not None or arr.dtype.kind == "f" else np.dtype(np.float64)
     arr = arr.astype(dt, copy=False)
-    if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
+    if arr.ndim != len(shape) or any(
+        s is not None and s != a for s, a in zip(shape, arr.shape, strict=False)
+    ):
         raise ValueError(f"{name} must have shape {_fmt(shape)}, got {arr.shape}")
     if not allow_nan and not np.all(np.isfinite(arr)):
         bad = int(np.count_nonzero(~np.isfinite(arr)))
@@ -53,7 +55,9 @@ def as_index_array(value: ArrayLike, name: str, shape: tuple[int | None, ...], u
     if arr.dtype.kind not in "iu":
         raise ValueError(f"{name} must be an integer array, got dtype {arr.dtype}")
     arr = arr.astype(np.int64, copy=False)
-    if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
+    if arr.ndim != len(shape) or any(
+        s is not None and s != a for s, a in zip(shape, arr.shape, strict=False)
+    ):
         raise ValueError(f"{name} must have shape {_fmt(shape)}, got {arr.shape}")
     if arr.size and (arr.min() < 0 or arr.max() >= upper):
         raise ValueError(f"{name} has indices outside [0, {upper})")
