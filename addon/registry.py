@@ -1,0 +1,90 @@
+"""Registration of everything the add-on adds to Blender, and its exact undoing.
+
+Classes come from one ``CLASSES`` list per module. What is registered is recorded here, so that
+``unregister`` removes exactly that, also after a registration that failed half-way.
+"""
+
+from __future__ import annotations
+
+import bpy
+from bpy.app.handlers import persistent
+
+from . import properties
+
+_registered_classes: list[type] = []
+_cli_handle: object | None = None
+_draw_handles: list[tuple[type, object]] = []
+
+
+def _all_classes() -> list[type]:
+    from .. import operators
+
+    return [*properties.CLASSES, *operators.CLASSES]
+
+
+def add_draw_handler(space: type, callback: object, args: tuple, region: str, kind: str) -> object:
+    """Add a draw handler that ``unregister`` and file loading will remove again."""
+    handle = space.draw_handler_add(callback, args, region, kind)
+    _draw_handles.append((space, handle))
+    return handle
+
+
+def remove_draw_handlers() -> None:
+    while _draw_handles:
+        space, handle = _draw_handles.pop()
+        space.draw_handler_remove(handle, "WINDOW")
+
+
+@persistent
+def _on_load_pre(*_args: object) -> None:
+    # Draw handlers outlive the file they were made for; drop them before another file loads.
+    remove_draw_handlers()
+
+
+APP_HANDLERS = [(bpy.app.handlers.load_pre, _on_load_pre)]
+
+
+def register() -> None:
+    global _cli_handle
+    try:
+        for cls in _all_classes():
+            bpy.utils.register_class(cls)
+            _registered_classes.append(cls)
+        properties.attach()
+        for handlers, fn in APP_HANDLERS:
+            if fn not in handlers:
+                handlers.append(fn)
+        if hasattr(bpy.utils, "register_cli_command") and _cli_handle is None:
+            from .cli import CLI_ID, blender_command
+
+            _cli_handle = bpy.utils.register_cli_command(CLI_ID, blender_command)
+    except Exception:
+        unregister()
+        raise
+
+
+def unregister() -> None:
+    global _cli_handle
+    from .. import gpu_shaders
+
+    remove_draw_handlers()
+    gpu_shaders.clear_cache()
+    if _cli_handle is not None:
+        bpy.utils.unregister_cli_command(_cli_handle)
+        _cli_handle = None
+    for handlers, fn in APP_HANDLERS:
+        while fn in handlers:
+            handlers.remove(fn)
+    properties.detach()
+    while _registered_classes:
+        bpy.utils.unregister_class(_registered_classes.pop())
+
+
+def registered_state() -> dict[str, int]:
+    """Counts of what is registered now (tests use it to prove unregister leaves nothing)."""
+    return {
+        "classes": len(_registered_classes),
+        "draw_handlers": len(_draw_handles),
+        "cli": int(_cli_handle is not None),
+        "app_handlers": sum(fn in handlers for handlers, fn in APP_HANDLERS),
+    }
