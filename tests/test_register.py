@@ -1,0 +1,117 @@
+"""Registering and unregistering leaves Blender exactly as it was; operators say what is wrong."""
+
+import bpy
+import pytest
+
+import c3rc_reflections
+from c3rc_reflections.addon import registry
+
+OUR_TYPES = ("C3RC_OT_set_role", "C3RC_OT_doctor", "C3RC_PG_scene", "C3RC_PG_object")
+
+
+def registered_types() -> list[str]:
+    # PropertyGroups are not exposed in bpy.types, so ask each class; operators are looked up too.
+    classes = registry._all_classes()
+    assert sorted(c.__name__ for c in classes) == sorted(OUR_TYPES)
+    names = {c.__name__ for c in classes if c.is_registered}
+    names |= {n for n in OUR_TYPES if hasattr(bpy.types, n)}
+    return [n for n in OUR_TYPES if n in names]
+
+
+def leftovers() -> dict:
+    handlers = bpy.app.handlers
+    ours = [
+        f"{name}:{fn.__name__}"
+        for name in dir(handlers)
+        if isinstance(getattr(handlers, name), list)
+        for fn in getattr(handlers, name)
+        if "c3rc_reflections" in getattr(fn, "__module__", "")
+    ]
+    return {
+        "types": registered_types(),
+        "scene_prop": hasattr(bpy.types.Scene, "c3rc"),
+        "object_prop": hasattr(bpy.types.Object, "c3rc"),
+        "app_handlers": ours,
+        "state": {k: v for k, v in registry.registered_state().items() if v},
+    }
+
+
+CLEAN = {"types": [], "scene_prop": False, "object_prop": False, "app_handlers": [], "state": {}}
+
+
+def test_twenty_register_cycles_leave_nothing_behind(blank_file):
+    assert leftovers() == CLEAN
+    for _ in range(20):
+        c3rc_reflections.register()
+        now = leftovers()
+        assert now["types"] == list(OUR_TYPES)
+        assert now["scene_prop"] and now["object_prop"]
+        assert now["app_handlers"] == ["load_pre:_on_load_pre"]
+        assert now["state"]["cli"] == 1
+        c3rc_reflections.unregister()
+        assert leftovers() == CLEAN
+
+
+def test_draw_handlers_are_removed_on_unregister_and_on_load(addon):
+    def draw() -> None:
+        pass
+
+    registry.add_draw_handler(bpy.types.SpaceView3D, draw, (), "WINDOW", "POST_VIEW")
+    assert registry.registered_state()["draw_handlers"] == 1
+    bpy.ops.wm.read_homefile(app_template="")  # load_pre fires and drops the handler
+    assert registry.registered_state()["draw_handlers"] == 0
+    registry.add_draw_handler(bpy.types.SpaceView3D, draw, (), "WINDOW", "POST_VIEW")
+    c3rc_reflections.unregister()
+    assert registry.registered_state()["draw_handlers"] == 0
+    c3rc_reflections.register()  # the fixture unregisters again
+
+
+def test_failed_registration_rolls_back(blank_file, monkeypatch):
+    def broken() -> None:
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(registry.properties, "attach", broken)
+    with pytest.raises(RuntimeError, match="boom"):
+        c3rc_reflections.register()
+    assert leftovers() == CLEAN
+
+
+def test_set_role_sets_meshes_and_refuses_bad_selection(addon):
+    ctx = bpy.context
+    bpy.ops.object.select_all(action="DESELECT")
+    cube = bpy.data.objects["Cube"]
+    camera = bpy.data.objects["Camera"]
+    cube.select_set(True)
+    assert bpy.ops.c3rc.set_role(role="REFLECTOR") == {"FINISHED"}
+    assert cube.c3rc.role == "REFLECTOR"
+
+    camera.select_set(True)
+    with pytest.raises(RuntimeError, match="'Camera' is a camera, not a mesh"):
+        bpy.ops.c3rc.set_role(role="DIFFUSE")
+    assert cube.c3rc.role == "REFLECTOR", "a refused operator must change nothing"
+
+    empty_mesh = bpy.data.objects.new("Empty Mesh", bpy.data.meshes.new("Empty Mesh"))
+    ctx.collection.objects.link(empty_mesh)
+    bpy.ops.object.select_all(action="DESELECT")
+    empty_mesh.select_set(True)
+    with pytest.raises(RuntimeError, match="has no faces"):
+        bpy.ops.c3rc.set_role(role="DIFFUSE")
+    assert empty_mesh.c3rc.role == "AUTO"
+
+    bpy.ops.object.select_all(action="DESELECT")
+    assert not bpy.ops.c3rc.set_role.poll()
+
+
+def test_settings_survive_save_and_reload(addon, tmp_path):
+    scene = bpy.context.scene
+    scene.c3rc.leaf_size = 17
+    scene.c3rc.enabled = True
+    bpy.data.objects["Cube"].c3rc.role = "DIFFUSE"
+    path = tmp_path / "settings.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    bpy.ops.wm.read_homefile(app_template="")
+    assert bpy.context.scene.c3rc.leaf_size == 64
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    assert bpy.context.scene.c3rc.leaf_size == 17
+    assert bpy.context.scene.c3rc.enabled
+    assert bpy.data.objects["Cube"].c3rc.role == "DIFFUSE"
