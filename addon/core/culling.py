@@ -1,0 +1,381 @@
+"""Backward phase (paper section 5.2): the kd-tree leaves each reflector camera can see, all cameras at once.
+
+A camera (C3RC) has base vertices ``v_i`` and construction-ray directions ``d_i``; truncated at ``t_max``
+its view volume is ``{sum_i w_i (v_i + t d_i) : w in the simplex, 0 <= t <= t_max}``. Every such point
+is the convex combination ``(1 - t/T) sum w_i v_i + (t/T) sum w_i (v_i + T d_i)``, so the volume lies
+inside the convex hull of the six points ``{v_i, v_i + T d_i}``. The culling test is conservative in
+the only direction that matters: a box is dropped only when it misses the camera's axis-aligned bounds
+or lies entirely outside one supporting plane of that hull, so no valid projection is ever culled. The
+paper's exact box / side-wall test (a quadratic per box edge) can be applied afterwards to the
+surviving leaves through ``exact_test``.
+
+All arrays are in the kd-tree's object space: for a moving diffuse object, pass the cameras through
+:func:`to_object_space` with the object's matrix (positions by the inverse matrix, directions by the
+inverse linear part, not renormalised, so the ray parameter ``t`` and ``t_max`` keep their meaning).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._arrays import as_float_array
+from .kdtree import KDTree
+
+__all__ = ["CullResult", "hull_planes", "t_max_for_box", "cull", "expand_pairs", "to_object_space"]
+
+ExactTest = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+
+# The 20 triples of the hull's 6 points (0..2 base vertices, 3..5 far vertices).
+_TRIPLES = np.array(
+    [(i, j, k) for i in range(6) for j in range(i + 1, 6) for k in range(j + 1, 6)], dtype=np.int64
+)
+#: Pairs tested per vectorised chunk; bounds the (pairs, planes, 4) temporaries to tens of MB.
+CHUNK_PAIRS = 1 << 16
+#: Default plane / box margin: this fraction of the camera's longest base edge, plus REL_EXTENT of the
+#: hull's diagonal. It covers the projection's tolerances (t >= -1e-4 L; float32 barycentric slack ~8e-6).
+REL_EDGE = 1e-3
+REL_EXTENT = 1e-5
+
+
+@dataclass(frozen=True)
+class CullResult:
+    """Surviving (camera, leaf) pairs, sorted by camera then leaf.
+
+    Attributes:
+        cam: (K,) int64 camera indices.
+        leaf: (K,) int64 kd-tree node ids (leaves).
+        stats: counts: ``levels`` (list of ``{"depth", "tested", "passed"}``; depth -1 is the cheap
+            camera-bounds-vs-root-box test that spares hull planes for cameras that see nothing),
+            ``prefilter_pairs`` (leaf pairs after the box and plane tests), ``exact_pairs`` (after
+            ``exact_test``; equal to prefilter_pairs without one), ``candidate_points`` (sum of the
+            leaves' point counts) and ``unbounded_cameras`` (see :func:`cull`).
+    """
+
+    cam: np.ndarray
+    leaf: np.ndarray
+    stats: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.cam.shape[0])
+
+
+def _cameras(v: ArrayLike, d: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    va = as_float_array(v, "v", (None, 3, 3), dtype=np.float64)
+    da = as_float_array(d, "d", (len(va), 3, 3), dtype=np.float64)
+    return va, da
+
+
+def _t_array(t_max: ArrayLike, n: int) -> np.ndarray:
+    t = np.asarray(t_max, dtype=np.float64)
+    if t.ndim == 0:
+        t = np.full(n, float(t))
+    if t.shape != (n,):
+        raise ValueError(f"t_max must be a number or have shape ({n},), got {t.shape}")
+    if np.any(~np.isfinite(t)) or np.any(t < 0):
+        raise ValueError("t_max must be finite and >= 0")
+    return t
+
+
+def t_max_for_box(v: ArrayLike, d: ArrayLike, lo: ArrayLike, hi: ArrayLike) -> np.ndarray:
+    """Per camera, a ray length past which no point of the box ``[lo, hi]`` can lie in the view volume.
+
+    A view-volume point is ``P = B + t D`` with ``B`` on the base and ``D = sum w_i d_i``. Two bounds,
+    the smaller is returned:
+
+    * with ``u`` the unit mean of the ``d_i`` and ``delta = min_i u . d_i > 0``: ``u . D >= delta``, so
+      ``t <= (max_box u . x - min_i u . v_i) / delta`` (tight for narrow cameras);
+    * with ``m = min |D|`` over the simplex (the distance from the origin to the triangle of the
+      ``d_i``): ``t <= max |x - v_i| / m`` over box corners ``x`` and base vertices (``|P - B|`` is convex,
+      so its maximum is at those extreme points).
+
+    Only cameras whose direction triangle contains the origin (``m = 0``) get ``inf``.
+
+    Args:
+        v, d: (N, 3, 3) base vertices and directions (object units).
+        lo, hi: (3,) box corners.
+
+    Returns:
+        (N,) float64, >= 0 or inf.
+    """
+    va, da = _cameras(v, d)
+    lo_a = as_float_array(lo, "lo", (3,), dtype=np.float64)
+    hi_a = as_float_array(hi, "hi", (3,), dtype=np.float64)
+    s = da.sum(axis=1)
+    norm = np.linalg.norm(s, axis=1, keepdims=True)
+    u = s / np.where(norm > 0, norm, 1.0)
+    delta = np.einsum("nj,nij->ni", u, da).min(axis=1)
+    reach = np.where(u > 0, hi_a, lo_a)  # the box corner farthest along u
+    top = np.einsum("nj,nj->n", u, reach) - np.einsum("nj,nij->ni", u, va).min(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_dir = np.where((delta > 0) & (norm[:, 0] > 0), np.maximum(top, 0.0) / delta, np.inf)
+        corners = np.array([np.where(np.array(c) == 1, hi_a, lo_a) for c in np.ndindex(2, 2, 2)])  # (8, 3)
+        reach_r = np.linalg.norm(corners[None, :, None, :] - va[:, None, :, :], axis=3).max(axis=(1, 2))
+        m = _min_norm_in_triangle(da)
+        t_len = np.where(m > 0, reach_r / m, np.inf)
+    return np.minimum(t_dir, t_len)
+
+
+def _min_norm_in_triangle(tri: np.ndarray) -> np.ndarray:
+    """(N,) distance from the origin to each triangle ``tri`` (N, 3, 3): min over interior and edges."""
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    best = np.full(len(tri), np.inf)
+    for p, q in ((a, b), (b, c), (c, a)):  # the three edges, clamped projections of the origin
+        e = q - p
+        ee = np.einsum("nj,nj->n", e, e)
+        s = np.clip(-np.einsum("nj,nj->n", p, e) / np.where(ee > 0, ee, 1.0), 0.0, 1.0)
+        best = np.minimum(best, np.linalg.norm(p + s[:, None] * e, axis=1))
+    nrm = np.cross(b - a, c - a)
+    nn = np.einsum("nj,nj->n", nrm, nrm)
+    ok = nn > 0
+    x = nrm * (np.einsum("nj,nj->n", nrm, a) / np.where(ok, nn, 1.0))[:, None]  # origin's foot on the plane
+    # Inside when the three sub-triangle normals point along the face normal.
+    inside = ok.copy()
+    for p, q in ((a, b), (b, c), (c, a)):
+        inside &= np.einsum("nj,nj->n", np.cross(q - p, x - p), nrm) >= 0
+    return np.where(inside, np.minimum(best, np.linalg.norm(x, axis=1)), best)
+
+
+def _margin(pts6: np.ndarray, v: np.ndarray, margin: ArrayLike | None) -> np.ndarray:
+    if margin is not None:
+        m = np.broadcast_to(np.asarray(margin, dtype=np.float64), (len(v),)).copy()
+        if np.any(~np.isfinite(m)) or np.any(m < 0):
+            raise ValueError("margin must be finite and >= 0")
+        return m
+    edge = np.linalg.norm(v - np.roll(v, 1, axis=1), axis=2).max(axis=1)
+    diag = np.linalg.norm(pts6.max(axis=1) - pts6.min(axis=1), axis=1)
+    return REL_EDGE * edge + REL_EXTENT * diag + 1e-300
+
+
+def hull_planes(
+    v: ArrayLike, d: ArrayLike, t_max: ArrayLike, *, margin: ArrayLike | None = None
+) -> np.ndarray:
+    """Supporting planes of the convex hull of ``{v_i, v_i + t_max d_i}`` per camera.
+
+    Each of the 20 triples of the six points spans a candidate plane; a candidate (with either normal
+    orientation) is kept when all six points lie on its inner side, i.e. when it is a hull face. The
+    offset is then recomputed from all six points and pushed out by ``margin``, so every returned plane
+    bounds the whole hull whatever the rounding in the face test. Cameras with fewer faces (coplanar
+    points give duplicates, flat hulls both orientations) are padded with the always-true plane
+    ``(0, 0, 0, -1)``.
+
+    Args:
+        v, d: (N, 3, 3) base vertices and directions (camera, vertex, xyz), object units.
+        t_max: number or (N,) ray truncation length (units of ``t``).
+        margin: number or (N,) outward offset, object units; default ``REL_EDGE * longest base edge +
+            REL_EXTENT * hull diagonal``.
+
+    Returns:
+        (N, P, 4) float64 planes ``(n, w)`` with unit outward ``n``: every view-volume point ``x`` has
+        ``n . x + w <= 0``.
+    """
+    va, da = _cameras(v, d)
+    t = _t_array(t_max, len(va))
+    pts6 = np.concatenate([va, va + t[:, None, None] * da], axis=1)  # (N, 6, 3)
+    return _hull_planes(pts6, _margin(pts6, va, margin))
+
+
+def _hull_planes(pts6: np.ndarray, margin: np.ndarray) -> np.ndarray:
+    # Components as separate (N, 6) arrays: explicit products beat einsum / short-axis reductions here.
+    x, y, z = pts6[..., 0], pts6[..., 1], pts6[..., 2]
+    i0, i1, i2 = _TRIPLES[:, 0], _TRIPLES[:, 1], _TRIPLES[:, 2]
+    ax, ay, az = x[:, i0], y[:, i0], z[:, i0]  # (N, 20)
+    ux, uy, uz = x[:, i1] - ax, y[:, i1] - ay, z[:, i1] - az
+    vx, vy, vz = x[:, i2] - ax, y[:, i2] - ay, z[:, i2] - az
+    nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    length = np.sqrt(nx * nx + ny * ny + nz * nz)
+    scale = np.sqrt(sum((c.max(axis=1) - c.min(axis=1)) ** 2 for c in (x, y, z)))  # hull diagonal
+    ok = length > 1e-12 * scale[:, None] ** 2
+    inv = 1.0 / np.where(ok, length, 1.0)
+    nx, ny, nz = nx * inv, ny * inv, nz * inv
+    proj = nx[..., None] * x[:, None, :] + ny[..., None] * y[:, None, :] + nz[..., None] * z[:, None, :]
+    pmax = proj[..., 0].copy()
+    pmin = proj[..., 0].copy()
+    for k in range(1, 6):  # the six hull points
+        np.maximum(pmax, proj[..., k], out=pmax)
+        np.minimum(pmin, proj[..., k], out=pmin)
+    pa = nx * ax + ny * ay + nz * az
+    tol = 1e-9 * scale[:, None]
+    keep = np.concatenate([ok & (pmax - pa <= tol), ok & (pmin - pa >= -tol)], axis=1)  # (N, 40)
+    # Offsets from all six points, so each plane bounds the hull exactly, then widened by the margin.
+    m = margin[:, None]
+    planes = np.stack(
+        [
+            np.concatenate([nx, -nx], axis=1),
+            np.concatenate([ny, -ny], axis=1),
+            np.concatenate([nz, -nz], axis=1),
+            np.concatenate([-pmax - m, pmin - m], axis=1),
+        ],
+        axis=2,
+    )
+    planes[~keep] = (0.0, 0.0, 0.0, -1.0)
+    width = max(int(keep.sum(axis=1).max()) if len(pts6) else 0, 1)
+    first = np.argsort(~keep, axis=1, kind="stable")[:, :width]  # kept planes first
+    return np.take_along_axis(planes, first[..., None], axis=1)
+
+
+def cull(
+    tree: KDTree,
+    v: ArrayLike,
+    d: ArrayLike,
+    t_max: ArrayLike | None = None,
+    *,
+    exact_test: ExactTest | None = None,
+    max_pairs: int | None = None,
+    margin: ArrayLike | None = None,
+) -> CullResult:
+    """Hierarchical, breadth-first culling of the kd-tree against every camera's view volume.
+
+    Starting from all (camera, root) pairs, each level keeps the pairs whose node box (a) overlaps the
+    camera's axis-aligned bounds and (b) is not entirely outside any supporting plane of the camera's
+    hull (tested at the box corner farthest inside the plane); surviving internal nodes are replaced by
+    their children, surviving leaves are collected. The loop runs over tree levels only.
+
+    Args:
+        tree: the kd-tree of the diffuse points (object space).
+        v, d: (N, 3, 3) camera base vertices and construction-ray directions, in the tree's object space.
+        t_max: number or (N,) ray truncation length. ``None``: derived per camera from the tree's root
+            box with :func:`t_max_for_box` (tight and exact for the tree's points; a camera it cannot
+            bound keeps every leaf, counted in ``stats["unbounded_cameras"]``); a given value is also
+            clipped by that bound.
+        exact_test: optional ``f(cam (K,) int64, lo (K, 3), hi (K, 3)) -> (K,) bool`` applied to the
+            surviving leaf pairs; False drops the pair. It must itself be conservative.
+        max_pairs: raise ValueError if a level would test more pairs than this (a memory guard).
+        margin: outward margin of the hull planes and camera bounds (see :func:`hull_planes`).
+
+    Returns:
+        A :class:`CullResult`.
+    """
+    va, da = _cameras(v, d)
+    n_cam = len(va)
+    t_box = t_max_for_box(va, da, tree.node_lo[0], tree.node_hi[0])
+    if t_max is None:
+        # Cameras whose rays cannot be bounded (direction triangle around the origin; not produced by a
+        # reflector seen from the front) are not culled at all: every leaf is kept for them.
+        unbounded = np.isinf(t_box)
+        t = np.where(unbounded, 0.0, t_box)
+    else:
+        unbounded = np.zeros(n_cam, dtype=bool)
+        t = np.minimum(_t_array(t_max, n_cam), t_box)
+
+    pts6 = np.concatenate([va, va + t[:, None, None] * da], axis=1)
+    mrg = _margin(pts6, va, margin)
+    cam_lo = pts6.min(axis=1) - mrg[:, None]
+    cam_hi = pts6.max(axis=1) + mrg[:, None]
+    cam_lo[unbounded] = -np.inf
+    cam_hi[unbounded] = np.inf
+    # Cameras whose bounds miss the root box see nothing: skip their hull planes altogether.
+    live = np.flatnonzero(np.all((tree.node_lo[0] <= cam_hi) & (tree.node_hi[0] >= cam_lo), axis=1))
+    planes = np.zeros((n_cam, 1, 4))
+    planes[..., 3] = -1.0
+    if len(live):
+        pl_live = _hull_planes(pts6[live], mrg[live])
+        planes = np.zeros((n_cam, pl_live.shape[1], 4))
+        planes[..., 3] = -1.0
+        planes[live] = pl_live
+    planes[unbounded] = (0.0, 0.0, 0.0, -1.0)
+    # Plane components as (N, P) arrays, gathered per pair below.
+    pnx, pny, pnz, pw = (np.ascontiguousarray(planes[..., k]) for k in range(4))
+    pax, pay, paz = np.abs(pnx), np.abs(pny), np.abs(pnz)
+
+    cam = live.astype(np.int64)
+    node = np.zeros(len(cam), dtype=np.int64)
+    levels: list[dict] = [{"depth": -1, "tested": int(n_cam), "passed": int(len(cam))}]
+    out_cam: list[np.ndarray] = []
+    out_leaf: list[np.ndarray] = []
+    depth = 0
+    while len(cam):
+        if max_pairs is not None and len(cam) > max_pairs:
+            raise ValueError(f"culling level {depth} would test {len(cam)} pairs > max_pairs={max_pairs}")
+        keep = np.empty(len(cam), dtype=bool)
+        for s in range(0, len(cam), CHUNK_PAIRS):  # chunks of pairs, bounding temporaries
+            c = cam[s : s + CHUNK_PAIRS]
+            lo = tree.node_lo[node[s : s + CHUNK_PAIRS]]
+            hi = tree.node_hi[node[s : s + CHUNK_PAIRS]]
+            k = np.all((lo <= cam_hi[c]) & (hi >= cam_lo[c]), axis=1)
+            cx, cy, cz = (0.5 * (lo + hi)).T
+            hx, hy, hz = (0.5 * (hi - lo)).T
+            # Smallest n . x + w over the box, reached at the corner farthest along -n.
+            low = (
+                pnx[c] * cx[:, None]
+                + pny[c] * cy[:, None]
+                + pnz[c] * cz[:, None]
+                - pax[c] * hx[:, None]
+                - pay[c] * hy[:, None]
+                - paz[c] * hz[:, None]
+                + pw[c]
+            )
+            keep[s : s + CHUNK_PAIRS] = k & ~np.any(low > 0.0, axis=1)
+        levels.append({"depth": depth, "tested": int(len(cam)), "passed": int(np.count_nonzero(keep))})
+        cam, node = cam[keep], node[keep]
+        nchild = tree.node_child_count[node]
+        is_leaf = nchild == 0
+        out_cam.append(cam[is_leaf])
+        out_leaf.append(node[is_leaf])
+        cam, node, nchild = cam[~is_leaf], node[~is_leaf], nchild[~is_leaf]
+        # Replace each internal node by its contiguous children.
+        total = int(nchild.sum())
+        offs = np.arange(total, dtype=np.int64) - np.repeat(np.cumsum(nchild) - nchild, nchild)
+        node = np.repeat(tree.node_child_start[node], nchild) + offs
+        cam = np.repeat(cam, nchild)
+        depth += 1
+
+    rc = np.concatenate(out_cam) if out_cam else np.zeros(0, dtype=np.int64)
+    rl = np.concatenate(out_leaf) if out_leaf else np.zeros(0, dtype=np.int64)
+    n_pre = len(rc)
+    if exact_test is not None and n_pre:
+        ok = np.asarray(exact_test(rc, tree.node_lo[rl], tree.node_hi[rl]), dtype=bool)
+        if ok.shape != (n_pre,):
+            raise ValueError(f"exact_test must return shape ({n_pre},), got {ok.shape}")
+        rc, rl = rc[ok], rl[ok]
+    srt = np.lexsort((rl, rc))
+    rc, rl = rc[srt], rl[srt]
+    stats = {
+        "levels": levels,
+        "prefilter_pairs": int(n_pre),
+        "exact_pairs": int(len(rc)),
+        "candidate_points": int(tree.node_count[rl].sum()),
+        "unbounded_cameras": int(np.count_nonzero(unbounded)),
+    }
+    return CullResult(cam=rc, leaf=rl, stats=stats)
+
+
+def expand_pairs(result: CullResult, tree: KDTree) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate (camera, point) pairs of a culling result, for the forward phase.
+
+    Returns:
+        ``(cam_idx (Q,), point_idx (Q,))`` int64; ``point_idx`` indexes the reordered points
+        ``points[tree.order]`` (``tree.order[point_idx]`` is the input index). Sorted by camera.
+    """
+    cnt = tree.node_count[result.leaf]
+    total = int(cnt.sum())
+    cam_idx = np.repeat(result.cam, cnt)
+    point_idx = np.repeat(tree.node_start[result.leaf] - (np.cumsum(cnt) - cnt), cnt) + np.arange(
+        total, dtype=np.int64
+    )
+    return cam_idx, point_idx
+
+
+def to_object_space(v: ArrayLike, d: ArrayLike, object_matrix: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    """Bring world-space cameras into the object space of a diffuse object with ``object_matrix``.
+
+    Positions go through the inverse matrix, directions through the inverse of its linear part. The
+    directions are not renormalised, so a world point ``v + t d`` maps to ``v' + t d'``: ``t`` and
+    ``t_max`` are unchanged even under scaling.
+
+    Args:
+        v, d: (N, 3, 3) world-space base vertices and directions.
+        object_matrix: (4, 4) affine object-to-world matrix (column vectors, Blender's matrix_world).
+
+    Returns:
+        ``(v', d')``, each (N, 3, 3) float64.
+    """
+    va, da = _cameras(v, d)
+    m = as_float_array(object_matrix, "object_matrix", (4, 4), dtype=np.float64)
+    if not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0], atol=1e-12):
+        raise ValueError("object_matrix must be affine (last row 0, 0, 0, 1)")
+    inv = np.linalg.inv(m[:3, :3])
+    return (va - m[:3, 3]) @ inv.T, da @ inv.T
