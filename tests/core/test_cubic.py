@@ -1,0 +1,124 @@
+"""Tests of the vectorised cubic solver (float32 and float64)."""
+
+import numpy as np
+import pytest
+
+from c3rc_reflections.addon.core.cubic import max_root_magnitude, solve_cubic
+
+
+def _from_roots(r, lead):
+    c3 = lead
+    c2 = -lead * r.sum(-1)
+    c1 = lead * (r[..., 0] * r[..., 1] + r[..., 1] * r[..., 2] + r[..., 0] * r[..., 2])
+    c0 = -lead * r.prod(-1)
+    return c0, c1, c2, c3
+
+
+def _well_separated_roots(rng, n):
+    r = np.sort(rng.uniform(-3, 3, size=(n, 3)), axis=1)
+    keep = np.min(np.diff(r, axis=1), axis=1) > 0.3
+    return r[keep]
+
+
+def test_three_known_roots_float64():
+    rng = np.random.default_rng(0)
+    r = _well_separated_roots(rng, 4000)
+    lead = rng.choice([-1, 1], len(r)) * 10 ** rng.uniform(-3, 3, len(r))
+    s, m = solve_cubic(*_from_roots(r, lead))
+    assert s.dtype == np.float64 and s.shape == r.shape
+    assert m.all()
+    np.testing.assert_allclose(s, r, rtol=0, atol=1e-9)
+
+
+def test_against_np_roots_random_coefficients():
+    rng = np.random.default_rng(1)
+    c = rng.normal(size=(300, 4))
+    s, m = solve_cubic(c[:, 0], c[:, 1], c[:, 2], c[:, 3])
+    for i in range(len(c)):  # reference only: np.roots is not vectorised
+        ref = np.roots(c[i, ::-1])
+        ref = np.sort(ref[np.abs(ref.imag) < 1e-9].real)
+        got = np.sort(s[i][m[i]])
+        if len(ref) != len(got):  # only a near-double root may flip between 1 and 3 real roots
+            assert np.min(np.abs(np.diff(np.sort(np.roots(c[i, ::-1]).real)))) < 1e-3
+            continue
+        np.testing.assert_allclose(got, ref, atol=1e-8 * max(1.0, np.abs(ref).max()))
+
+
+def test_float32_known_roots_and_dtype():
+    rng = np.random.default_rng(2)
+    r = _well_separated_roots(rng, 4000)
+    c = [x.astype(np.float32) for x in _from_roots(r, np.ones(len(r)))]
+    s, m = solve_cubic(*c)
+    assert s.dtype == np.float32
+    assert m.all()
+    np.testing.assert_allclose(s, r, atol=2e-4)
+
+
+def test_degree_drop_quadratic_linear_none():
+    # Quadratic (t - 1)(t - 2) with a vanishing / exactly zero leading coefficient.
+    for c3 in (0.0, 1e-30, -1e-18):
+        s, m = solve_cubic(2.0, -3.0, 1.0, c3)
+        small = m & (np.abs(s) < 1e3)  # a -1e-18 lead also has a legitimate root near 1e18
+        np.testing.assert_allclose(np.sort(s[small]), [1.0, 2.0], atol=1e-12)
+        assert np.count_nonzero(m & ~small) <= 1
+    # Linear 2 t - 1.
+    s, m = solve_cubic(-1.0, 2.0, 0.0, 0.0)
+    assert m.sum() == 1 and abs(s[m][0] - 0.5) < 1e-15
+    # Constant nonzero and all zero: no roots, no NaN.
+    for c in ((3.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0)):
+        s, m = solve_cubic(*c)
+        assert not m.any() and np.all(s == 0)
+
+
+def test_tiny_leading_coefficient_keeps_finite_roots_float32():
+    # c3 tiny relative: the finite roots are those of the quadratic, the huge one is dropped or huge.
+    c = [np.float32(x) for x in (2.0, -3.0, 1.0, 1e-9)]
+    s, m = solve_cubic(*c)
+    fin = np.sort(s[m & (np.abs(s) < 1e3)])
+    np.testing.assert_allclose(fin, [1.0, 2.0], atol=1e-5)
+
+
+def test_multiple_roots():
+    s, m = solve_cubic(-2.0, 5.0, -4.0, 1.0)  # (t-1)^2 (t-2)
+    assert m.sum() >= 2
+    assert np.all(np.abs(s[m] - 1) < 1e-6) or np.any(np.abs(s[m] - 2) < 1e-9)
+    assert np.min(np.abs(s[m] - 2)) < 1e-9 and np.min(np.abs(s[m] - 1)) < 1e-6
+    s, m = solve_cubic(-1.0, 3.0, -3.0, 1.0)  # (t-1)^3
+    assert m.sum() >= 1 and np.all(np.abs(s[m] - 1) < 1e-4)
+
+
+@pytest.mark.parametrize("dt", [np.float32, np.float64])
+def test_never_nan_extreme_magnitudes(dt):
+    rng = np.random.default_rng(3)
+    mag = 10 ** rng.uniform(-30, 30, size=(20000, 4))
+    mag[rng.uniform(size=mag.shape) < 0.2] = 0
+    c = (rng.choice([-1, 1], size=mag.shape) * mag).astype(dt)
+    s, m = solve_cubic(c[:, 0], c[:, 1], c[:, 2], c[:, 3])
+    assert np.all(np.isfinite(s))
+    assert np.all(np.abs(s[m]) <= max_root_magnitude(dt))
+    assert np.all(s[~m] == 0)
+
+
+@pytest.mark.parametrize("dt", [np.float32, np.float64])
+def test_reported_roots_are_roots(dt):
+    rng = np.random.default_rng(4)
+    mag = 10 ** rng.uniform(-3, 3, size=(20000, 4))
+    mag[rng.uniform(size=mag.shape) < 0.1] = 0
+    c = (rng.choice([-1, 1], size=mag.shape) * mag).astype(dt)
+    s, m = solve_cubic(c[:, 0], c[:, 1], c[:, 2], c[:, 3])
+    # Reported roots are roots: the residual is small relative to the size of the terms.
+    cn = c.astype(np.float64) / np.max(np.abs(c.astype(np.float64)), axis=1, keepdims=True).clip(1e-300)
+    x = s.astype(np.float64)
+    res = np.abs(((cn[:, 3:] * x + cn[:, 2:3]) * x + cn[:, 1:2]) * x + cn[:, 0:1])
+    size = ((np.abs(cn[:, 3:]) * np.abs(x) + np.abs(cn[:, 2:3])) * np.abs(x) + np.abs(cn[:, 1:2])) * np.abs(x)
+    size += np.abs(cn[:, 0:1])
+    ok = res <= 1e3 * np.finfo(dt).eps * size + 1e-300
+    assert np.mean(ok[m]) > 0.999
+
+
+def test_broadcast_and_sorted():
+    s, m = solve_cubic(np.array([-6.0, 6.0]), 11.0, -6.0, 1.0)  # roots 1,2,3 for the first
+    assert s.shape == (2, 3)
+    np.testing.assert_allclose(s[0], [1, 2, 3], atol=1e-12)
+    real = s[1][m[1]]
+    assert np.all(np.diff(real) >= 0)
