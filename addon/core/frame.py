@@ -1,0 +1,178 @@
+"""One frame's CPU work, before the GPU forward phase: C3RC construction and the backward phase.
+
+``plan_frame`` turns the reflectors (world space), the eye and the diffuse sources (kd-trees in object
+space plus their matrices) into the cameras and the (camera, kd-tree leaf) candidate pairs the GPU
+draws. Everything a scene does not need is left out here, and each left-out path is counted:
+back-facing and off-screen reflector triangles make no camera, cameras smaller on screen than
+``min_footprint_px`` fall back to the environment map, planar triangles use the closed-form mirror
+pinhole, cameras that cannot have multiple projections draw one root, and a source no camera sees
+yields no pairs.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .c3rc import C3RCSet, build_c3rcs
+from .culling import cull, to_object_space
+from .kdtree import KDTree
+from .planar import planar_cameras
+from .sweeping import multi_projection_intervals
+
+__all__ = ["ReflectorInput", "SourceInput", "SourcePairs", "FramePlan", "plan_frame"]
+
+
+@dataclass(frozen=True)
+class ReflectorInput:
+    """A reflector mesh in world space: vertices (V, 3), faces (F, 3) int, vertex normals (V, 3)."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    normals: np.ndarray
+
+
+@dataclass(frozen=True)
+class SourceInput:
+    """A diffuse source: its kd-tree (object space) and object-to-world matrix (4, 4)."""
+
+    tree: KDTree
+    matrix_world: np.ndarray
+
+
+@dataclass(frozen=True)
+class SourcePairs:
+    """Candidate pairs of one source: camera, leaf point range [start, start + count) in tree order.
+
+    The first ``n_multi`` pairs belong to cameras that may have multiple projections (drawn with three
+    root slots); the rest draw one.
+    """
+
+    cam: np.ndarray
+    start: np.ndarray
+    count: np.ndarray
+    n_multi: int
+
+    @property
+    def n_pairs(self) -> int:
+        return int(self.cam.shape[0])
+
+    @property
+    def n_candidate_points(self) -> int:
+        return int(self.count.sum())
+
+
+@dataclass
+class FramePlan:
+    """What the GPU needs for one frame (cameras in world space, float64) and what was left out."""
+
+    cams: C3RCSet
+    planar: np.ndarray  # (N,) bool
+    multi: np.ndarray  # (N,) bool
+    sources: list[SourcePairs]
+    stats: dict = field(default_factory=dict)
+
+
+def _screen_filter(cams: C3RCSet, view_proj: np.ndarray, viewport: tuple[int, int], min_px: float) -> tuple:
+    """Masks (off_screen, too_small) from the base triangles' clip coordinates."""
+    v = cams.v.reshape(-1, 3)
+    clip = (np.c_[v, np.ones(len(v))] @ view_proj.T).reshape(-1, 3, 4)
+    x, y, z, w = clip[..., 0], clip[..., 1], clip[..., 2], clip[..., 3]
+    # Off screen: all three vertices beyond one clip plane.
+    beyond = (x > w, x < -w, y > w, y < -w, z < -w, w <= 0)
+    off = np.any([np.all(b, axis=1) for b in beyond], axis=0)
+    in_front = np.all(w > 0, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ndc = clip[..., :2] / np.where(w > 0, w, 1)[..., None]
+    px = ndc * (0.5 * np.asarray(viewport, np.float64))
+    e1, e2 = px[:, 1] - px[:, 0], px[:, 2] - px[:, 0]
+    area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    small = in_front & ~off & (area < min_px)
+    return off, small
+
+
+def plan_frame(
+    reflectors: list[ReflectorInput],
+    eye: np.ndarray,
+    view_proj: np.ndarray,
+    viewport: tuple[int, int],
+    sources: list[SourceInput],
+    *,
+    min_footprint_px: float = 0.5,
+    multiple_projections: bool = True,
+) -> FramePlan:
+    """Build the cameras and candidate pairs for one frame.
+
+    reflectors: world-space meshes; eye: (3,) world; view_proj: (4, 4) projection @ view (column
+    vectors); viewport: (width, height) px; sources: diffuse kd-trees with their matrices.
+    min_footprint_px: cameras whose base covers less screen area (px^2) show the environment only.
+    """
+    t0 = time.perf_counter()
+    if not reflectors:
+        raise ValueError("plan_frame needs at least one reflector")
+    offs = np.cumsum([0] + [len(r.vertices) for r in reflectors])
+    vertices = np.concatenate([np.asarray(r.vertices, np.float64) for r in reflectors])
+    normals = np.concatenate([np.asarray(r.normals, np.float64) for r in reflectors])
+    faces = np.concatenate(
+        [np.asarray(r.faces, np.int64) + o for r, o in zip(reflectors, offs, strict=False)]
+    )
+    vp = np.asarray(view_proj, np.float64)
+    all_cams = build_c3rcs(vertices, faces, np.asarray(eye, np.float64), normals, dtype=np.float64)
+    off, small = _screen_filter(all_cams, vp, viewport, min_footprint_px)
+    cams = all_cams.subset(~off & ~small)
+    f = faces[cams.tri]
+    fn = np.cross(cams.v[:, 1] - cams.v[:, 0], cams.v[:, 2] - cams.v[:, 0])
+    planar = planar_cameras(normals[f], fn)
+    multi = np.zeros(cams.count, bool)
+    if multiple_projections and cams.count:
+        multi = multi_projection_intervals(cams).possible & ~planar
+    t1 = time.perf_counter()
+
+    pairs: list[SourcePairs] = []
+    untouched = 0
+    prefilter = 0
+    for src in sources:  # a handful of objects per scene, not a per-point loop
+        if cams.count == 0:
+            res_cam = res_leaf = np.zeros(0, np.int64)
+        else:
+            v_obj, d_obj = to_object_space(cams.v, cams.d, src.matrix_world)
+            res = cull(src.tree, v_obj, d_obj, None)
+            res_cam, res_leaf = res.cam, res.leaf
+            prefilter += res.stats["prefilter_pairs"]
+        order = np.argsort(~multi[res_cam], kind="stable")
+        res_cam, res_leaf = res_cam[order], res_leaf[order]
+        untouched += int(len(res_cam) == 0)
+        pairs.append(
+            SourcePairs(
+                cam=res_cam,
+                start=src.tree.node_start[res_leaf],
+                count=src.tree.node_count[res_leaf],
+                n_multi=int(np.count_nonzero(multi[res_cam])),
+            )
+        )
+    t2 = time.perf_counter()
+    stats = {
+        "reflector_triangles": int(len(faces)),
+        "cameras": int(cams.count),
+        "skipped": {
+            **{
+                k: v for k, v in all_cams.skipped.items() if k in ("degenerate", "eye_on_plane", "backfacing")
+            },
+            "off_screen": int(np.count_nonzero(off)),
+            "small_footprint": int(np.count_nonzero(small)),
+        },
+        "normal_fixes": {k: v for k, v in all_cams.skipped.items() if k in ("zero_normal", "flipped_normal")},
+        "planar_cameras": int(np.count_nonzero(planar)),
+        "multi_cameras": int(np.count_nonzero(multi)),
+        "single_root_cameras": int(cams.count - np.count_nonzero(multi)),
+        "sources": len(sources),
+        "sources_untouched": untouched,
+        "candidate_pairs": int(sum(p.n_pairs for p in pairs)),
+        "candidate_points": int(sum(p.n_candidate_points for p in pairs)),
+        "prefilter_pairs": int(prefilter),
+        "construction_ms": 1000 * (t1 - t0),
+        "culling_ms": 1000 * (t2 - t1),
+    }
+    return FramePlan(cams=cams, planar=planar, multi=multi, sources=pairs, stats=stats)
