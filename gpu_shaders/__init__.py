@@ -38,7 +38,84 @@ def _flat_color() -> object:
     return info
 
 
-CREATE_INFOS: dict[str, Callable[[], object]] = {"flat_color": _flat_color}
+FRAME_UBO = """
+struct C3RCFrame {
+  mat4 model;
+  mat4 viewproj;
+  vec4 eye;
+  vec4 params;
+  ivec4 iparams;
+};
+"""
+# Layout of C3RCFrame in float32 words (std140: every member 16-byte aligned): see renderer.frame_ubo.
+FRAME_UBO_FLOATS = 16 + 16 + 4 + 4 + 4
+
+
+def _reflect_points(fragment: str) -> object:
+    """Forward-phase points; ``fragment`` picks what they write: colour or world position."""
+    import gpu
+
+    iface = gpu.types.GPUStageInterfaceInfo(f"c3rc_points_{fragment}_iface")
+    iface.smooth("VEC4", "v_color")
+    iface.smooth("VEC3", "v_world")
+    info = gpu.types.GPUShaderCreateInfo()
+    info.typedef_source(FRAME_UBO)
+    info.uniform_buf(0, "C3RCFrame", "frame")
+    info.sampler(0, "FLOAT_2D", "points_tex")
+    info.sampler(1, "FLOAT_2D", "colors_tex")
+    info.sampler(2, "FLOAT_2D", "cams_tex")
+    info.sampler(3, "FLOAT_2D", "pairs_tex")
+    info.vertex_in(0, "INT", "slot")
+    info.vertex_out(iface)
+    info.fragment_out(0, "VEC4", "fragColor")
+    info.vertex_source(source("c3rc_lib.glsl") + source("reflect_points.vert.glsl"))
+    info.fragment_source(source(f"reflect_points_{fragment}.frag.glsl"))
+    return info
+
+
+def _reflector_composite() -> object:
+    import gpu
+
+    iface = gpu.types.GPUStageInterfaceInfo("c3rc_composite_iface")
+    iface.smooth("VEC3", "v_world")
+    iface.smooth("VEC3", "v_normal")
+    info = gpu.types.GPUShaderCreateInfo()
+    info.vertex_in(0, "VEC3", "pos")
+    info.vertex_in(1, "VEC3", "nrm")
+    info.push_constant("MAT4", "viewproj")
+    info.push_constant("VEC4", "tint")
+    info.push_constant("VEC4", "env_color")  # w > 0.5: sample env_tex instead
+    info.push_constant("VEC4", "eye")
+    info.push_constant("VEC4", "params")  # x hole-fill radius, y linear->sRGB, w depth bias
+    info.sampler(0, "FLOAT_2D", "reflection_tex")
+    info.sampler(1, "FLOAT_2D", "env_tex")
+    info.vertex_out(iface)
+    info.fragment_out(0, "VEC4", "fragColor")
+    info.vertex_source(source("reflector_composite.vert.glsl"))
+    info.fragment_source(source("reflector_composite.frag.glsl"))
+    return info
+
+
+def _depth_only() -> object:
+    import gpu
+
+    info = gpu.types.GPUShaderCreateInfo()
+    info.vertex_in(0, "VEC3", "pos")
+    info.push_constant("MAT4", "viewproj")
+    info.push_constant("VEC4", "color")
+    info.fragment_out(0, "VEC4", "fragColor")
+    info.vertex_source(source("depth_only.vert.glsl"))
+    info.fragment_source(source("depth_only.frag.glsl"))
+    return info
+
+
+CREATE_INFOS: dict[str, Callable[[], object]] = {
+    "flat_color": _flat_color,
+    "reflect_points_color": lambda: _reflect_points("color"),
+    "reflect_points_position": lambda: _reflect_points("position"),
+    "reflector_composite": _reflector_composite,
+    "depth_only": _depth_only,
+}
 
 
 def get(name: str) -> object:

@@ -1,0 +1,46 @@
+"""Small helpers around Blender's gpu module: textures from numpy, read-back, saved draw state."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import gpu
+import numpy as np
+
+MAX_TEXTURE = 16384  # llvmpipe's limit; long tables are laid out in 2-D rows of a fixed width
+
+
+def texture_rgba32f(data: np.ndarray, width: int) -> tuple[gpu.types.GPUTexture, int]:
+    """Upload (N, 4) float32 rows as an RGBA32F texture ``width`` texels wide; returns (texture, bytes)."""
+    rows = np.ascontiguousarray(data, np.float32).reshape(-1, 4)
+    height = max(1, -(-len(rows) // width))
+    if height > MAX_TEXTURE:
+        raise MemoryError(f"{len(rows)} texels do not fit a {width} x {MAX_TEXTURE} texture")
+    padded = np.zeros((height * width, 4), np.float32)
+    padded[: len(rows)] = rows
+    buf = gpu.types.Buffer("FLOAT", padded.size, padded.ravel())
+    return gpu.types.GPUTexture((width, height), format="RGBA32F", data=buf), padded.nbytes
+
+
+def read_pixels(framebuffer: gpu.types.GPUFrameBuffer, width: int, height: int) -> np.ndarray:
+    """(H, W, 4) float32 with row 0 at the BOTTOM (OpenGL order) from the bound framebuffer."""
+    buf = framebuffer.read_color(0, 0, width, height, 4, 0, "FLOAT")
+    # Some releases export the buffer with reversed strides; memory order is always row-major pixels.
+    return np.asarray(buf).ravel(order="K").reshape(height, width, 4).copy()
+
+
+@contextmanager
+def saved_state() -> Iterator[None]:
+    """Restore depth test, depth mask, blending, point size mode and colour mask after drawing."""
+    depth_test = gpu.state.depth_test_get()
+    depth_mask = gpu.state.depth_mask_get()
+    blend = gpu.state.blend_get()
+    try:
+        yield
+    finally:
+        gpu.state.depth_test_set(depth_test)
+        gpu.state.depth_mask_set(depth_mask)
+        gpu.state.blend_set(blend)
+        gpu.state.color_mask_set(True, True, True, True)
+        gpu.state.program_point_size_set(False)

@@ -1,0 +1,459 @@
+"""The C3RC forward phase and compositing on Blender's gpu module (paper sections 3.2 and 6).
+
+One renderer with explicit inputs draws into whatever framebuffer is bound: the viewport draw handler
+and the headless ``c3rc render`` are thin adapters around it. Point clouds are uploaded once per diffuse
+object in object space and reused while only transforms change; per frame only camera data and the
+candidate (camera, leaf) list go to the GPU.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import gpu
+import numpy as np
+from gpu_extras.batch import batch_for_shader
+from mathutils import Matrix
+
+from .. import gpu_shaders
+from .core.frame import FramePlan, ReflectorInput, SourceInput, plan_frame
+from .core.kdtree import KDTree
+from .gpu_util import read_pixels, saved_state, texture_rgba32f
+
+POINTS_WIDTH = 4096
+PAIRS_WIDTH = 4096
+CAMS_PER_ROW = 1024  # 6 texels a camera: v1 (w = planar flag), v2, v3, d1, d2, d3
+DEPTH_BIAS = 2e-5  # clip-space bias letting a reflector pass the depth test against its own depth
+
+
+class BudgetError(MemoryError):
+    """The diffuse point clouds do not fit the GPU memory budget."""
+
+
+@dataclass
+class Source:
+    """A diffuse object ready for drawing: points in kd-tree order (object space) and the tree."""
+
+    key: object  # changes when the object's geometry or sampling changes; not on moves
+    name: str
+    positions: np.ndarray  # (N, 3) float32, tree order
+    colors: np.ndarray  # (N, 4) float32 linear RGBA, tree order
+    tree: KDTree
+    matrix_world: np.ndarray  # (4, 4)
+
+
+@dataclass
+class Reflector:
+    """A reflector mesh in world space with its metallic tint (linear RGBA)."""
+
+    name: str
+    vertices: np.ndarray  # (V, 3)
+    faces: np.ndarray  # (F, 3)
+    normals: np.ndarray  # (V, 3) smooth vertex normals
+    tint: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+
+
+@dataclass
+class FrameInputs:
+    """Everything one frame depends on (world space, Blender's column-vector matrices)."""
+
+    view_matrix: np.ndarray  # (4, 4)
+    projection_matrix: np.ndarray  # (4, 4)
+    viewport: tuple[int, int]  # (width, height) px
+    reflectors: list[Reflector]
+    sources: list[Source]
+    occluders: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # world (V, 3), (F, 3)
+    background: tuple[float, float, float] = (0.05, 0.05, 0.05)
+    environment: np.ndarray | None = None  # (H, W, 4) equirectangular world image, linear
+    splat_px: float = 2.0
+    hole_radius: int = 1
+    multiple_projections: bool = True
+    min_footprint_px: float = 0.5
+    srgb: bool = True  # composite writes display (sRGB) values
+
+    @property
+    def eye(self) -> np.ndarray:
+        inv = np.linalg.inv(np.asarray(self.view_matrix, np.float64))
+        if abs(self.projection_matrix[3, 3]) > 0.5:  # orthographic: a far eye along the view direction
+            return inv[:3, 3] + inv[:3, 2] * 1e4 * max(1.0, float(np.abs(inv[:3, 3]).max()))
+        return inv[:3, 3]
+
+    @property
+    def view_proj(self) -> np.ndarray:
+        return np.asarray(self.projection_matrix, np.float64) @ np.asarray(self.view_matrix, np.float64)
+
+
+class _Cloud:
+    """GPU copy of one source's points (object space, uploaded once)."""
+
+    def __init__(self, src: Source) -> None:
+        pos = np.c_[src.positions.astype(np.float32), np.ones(len(src.positions), np.float32)]
+        self.points_tex, n1 = texture_rgba32f(pos, POINTS_WIDTH)
+        self.colors_tex, n2 = texture_rgba32f(src.colors.astype(np.float32), POINTS_WIDTH)
+        self.nbytes = n1 + n2
+        self.max_leaf = int(src.tree.node_count[src.tree.leaves].max())
+        self.batches: dict[str, gpu.types.GPUBatch] = {}
+
+    def batch(self, shader_name: str) -> gpu.types.GPUBatch:
+        if shader_name not in self.batches:
+            slots = np.arange(self.max_leaf, dtype=np.int32)
+            self.batches[shader_name] = batch_for_shader(
+                gpu_shaders.get(shader_name), "POINTS", {"slot": slots}
+            )
+        return self.batches[shader_name]
+
+
+def _mat(m: np.ndarray) -> Matrix:
+    return Matrix(np.asarray(m, np.float64).tolist())
+
+
+def _col_major(m: np.ndarray) -> np.ndarray:
+    return np.asarray(m, np.float32).T.ravel()
+
+
+class ReflectionRenderer:
+    """Plans and draws C3RC reflections. Keep one per viewport (or per headless render) and reuse it."""
+
+    def __init__(self, budget_mb: float = 512.0) -> None:
+        self.budget_bytes = int(budget_mb * 2**20)
+        self._clouds: dict[object, _Cloud] = {}
+        self._plan_key: tuple | None = None
+        self._plan: FramePlan | None = None
+        self.uploads = 0  # point-cloud uploads so far (tests count them)
+        self.last_stats: dict = {}
+
+    # -- GPU memory ---------------------------------------------------------------------------------
+    @property
+    def gpu_bytes(self) -> int:
+        return sum(c.nbytes for c in self._clouds.values())
+
+    def _cloud(self, src: Source, live: set) -> _Cloud:
+        cloud = self._clouds.get(src.key)
+        if cloud is None:
+            need = 32 * len(src.positions)
+            others = sum(c.nbytes for k, c in self._clouds.items() if k in live)
+            if others + need > self.budget_bytes:
+                raise BudgetError(
+                    f"'{src.name}' needs {need / 2**20:.1f} MiB of GPU memory for {len(src.positions)} "
+                    "points; "
+                    f"with the other objects that exceeds the {self.budget_bytes / 2**20:.0f} MiB budget. "
+                    "Lower the point density or raise the budget in the add-on preferences."
+                )
+            cloud = _Cloud(src)
+            self._clouds[src.key] = cloud
+            self.uploads += 1
+        return cloud
+
+    def free(self) -> None:
+        """Drop every GPU buffer (on unregister, file load, or when the overlay turns off)."""
+        self._clouds.clear()
+        self._plan = self._plan_key = None
+
+    # -- CPU phase ----------------------------------------------------------------------------------
+    def plan(self, inputs: FrameInputs) -> tuple[FramePlan, bool]:
+        """The frame plan, reused when nothing that it depends on changed; returns (plan, reused)."""
+        key = (
+            np.asarray(inputs.view_proj, np.float64).tobytes(),
+            inputs.eye.tobytes(),
+            tuple(inputs.viewport),
+            inputs.multiple_projections,
+            inputs.min_footprint_px,
+            tuple((r.name, r.vertices.tobytes(), r.normals.tobytes()) for r in inputs.reflectors),
+            tuple((s.key, np.asarray(s.matrix_world).tobytes()) for s in inputs.sources),
+        )
+        if key == self._plan_key and self._plan is not None:
+            return self._plan, True
+        plan = plan_frame(
+            [ReflectorInput(r.vertices, r.faces, r.normals) for r in inputs.reflectors],
+            inputs.eye,
+            inputs.view_proj,
+            inputs.viewport,
+            [SourceInput(s.tree, s.matrix_world) for s in inputs.sources],
+            min_footprint_px=inputs.min_footprint_px,
+            multiple_projections=inputs.multiple_projections,
+        )
+        self._plan, self._plan_key = plan, key
+        return plan, False
+
+    # -- GPU phase ----------------------------------------------------------------------------------
+    def _depth_scale(self, inputs: FrameInputs) -> float:
+        pts = [r.vertices for r in inputs.reflectors]
+        for s in inputs.sources:
+            lo, hi = s.tree.node_lo[0], s.tree.node_hi[0]
+            box = np.array(
+                [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+            )
+            pts.append(box @ s.matrix_world[:3, :3].T + s.matrix_world[:3, 3])
+        allp = np.concatenate(pts)
+        return 1.0 / max(float(np.linalg.norm(np.ptp(allp, axis=0))), 1e-9)
+
+    def draw_points(self, inputs: FrameInputs, plan: FramePlan, what: str = "color") -> dict:
+        """Draw the reflected points of every source into the bound framebuffer (push-back depth).
+
+        ``what``: "color" (point colours) or "position" (world positions, for the AOV). The caller
+        clears the target; depth test LESS with depth writes is used and restored afterwards.
+        """
+        shader_name = f"reflect_points_{what}"
+        shader = gpu_shaders.get(shader_name)
+        t0 = time.perf_counter()
+        cams = plan.cams
+        cam_rows = np.zeros((max(cams.count, 1), 6, 4), np.float32)
+        if cams.count:
+            cam_rows[:, :3, :3] = cams.v
+            cam_rows[:, 3:, :3] = cams.d
+            cam_rows[:, 0, 3] = plan.planar
+        cams_tex, _ = texture_rgba32f(cam_rows.reshape(-1, 4), 6 * CAMS_PER_ROW)
+        live = {s.key for s in inputs.sources}
+        for k in [k for k in self._clouds if k not in live]:
+            del self._clouds[k]  # objects gone from the scene release their GPU memory
+        work = []
+        for src, pairs in zip(inputs.sources, plan.sources, strict=True):
+            if pairs.n_pairs == 0:
+                continue  # no camera sees this object: its buffers stay untouched
+            cloud = self._cloud(src, live)
+            rows = np.stack([pairs.cam, pairs.start, pairs.count, np.zeros_like(pairs.cam)], 1)
+            pairs_tex, _ = texture_rgba32f(rows.astype(np.float32), PAIRS_WIDTH)
+            work.append((src, pairs, cloud, pairs_tex))
+        t1 = time.perf_counter()
+
+        base = np.zeros(gpu_shaders.FRAME_UBO_FLOATS, np.float32)
+        base[16:32] = _col_major(inputs.view_proj)
+        base[32:35] = inputs.eye
+        base[36:40] = (inputs.splat_px, self._depth_scale(inputs), 8e-6, -1e-4)
+        ints = base[40:44].view(np.int32)
+        ints[:3] = (POINTS_WIDTH, 6 * CAMS_PER_ROW, PAIRS_WIDTH)
+        vertices = 0
+        with saved_state():
+            gpu.state.depth_test_set("LESS")
+            gpu.state.depth_mask_set(True)
+            gpu.state.blend_set("NONE")
+            gpu.state.program_point_size_set(True)
+            shader.bind()
+            for src, pairs, cloud, pairs_tex in work:
+                base[0:16] = _col_major(src.matrix_world)
+                shader.uniform_sampler("points_tex", cloud.points_tex)
+                shader.uniform_sampler("colors_tex", cloud.colors_tex)
+                shader.uniform_sampler("cams_tex", cams_tex)
+                shader.uniform_sampler("pairs_tex", pairs_tex)
+                batch = cloud.batch(shader_name)
+                # Cameras that may show a point more than once draw three root slots, the others one.
+                for roots, first, n in (
+                    (3, 0, pairs.n_multi),
+                    (1, pairs.n_multi, pairs.n_pairs - pairs.n_multi),
+                ):
+                    if n == 0:
+                        continue
+                    ints[3] = roots
+                    ubo = gpu.types.GPUUniformBuf(gpu.types.Buffer("FLOAT", base.size, base))
+                    shader.uniform_block("frame", ubo)
+                    batch.draw_instanced(shader, instance_start=first * roots, instance_count=n * roots)
+                    vertices += n * roots * cloud.max_leaf
+        return {"upload_ms": 1000 * (t1 - t0), "shader_vertices": int(vertices)}
+
+    def _reflector_batches(self, inputs: FrameInputs, shader_name: str) -> list:
+        shader = gpu_shaders.get(shader_name)
+        out = []
+        for r in inputs.reflectors:
+            attrs = {"pos": np.ascontiguousarray(r.vertices, np.float32)}
+            if shader_name == "reflector_composite":
+                attrs["nrm"] = np.ascontiguousarray(r.normals, np.float32)
+            out.append(
+                (r, batch_for_shader(shader, "TRIS", attrs, indices=np.ascontiguousarray(r.faces, np.int32)))
+            )
+        return out
+
+    def composite(self, inputs: FrameInputs, reflection_tex: gpu.types.GPUTexture) -> None:
+        """Draw the reflectors into the bound framebuffer, depth-tested against what it holds."""
+        shader = gpu_shaders.get("reflector_composite")
+        env = inputs.environment
+        env_tex = None
+        if env is not None:
+            h, w = env.shape[:2]
+            env_tex = gpu.types.GPUTexture(
+                (w, h),
+                format="RGBA32F",
+                data=gpu.types.Buffer("FLOAT", env.size, env.astype(np.float32).ravel()),
+            )
+        with saved_state():
+            gpu.state.depth_test_set("LESS_EQUAL")
+            gpu.state.depth_mask_set(False)
+            gpu.state.blend_set("NONE")
+            shader.bind()
+            shader.uniform_float("viewproj", _mat(inputs.view_proj))
+            shader.uniform_float("env_color", (*inputs.background, 1.0 if env_tex is not None else 0.0))
+            shader.uniform_float("eye", (*inputs.eye, 0.0))
+            shader.uniform_float("params", (float(inputs.hole_radius), float(inputs.srgb), 0.0, DEPTH_BIAS))
+            shader.uniform_sampler("reflection_tex", reflection_tex)
+            shader.uniform_sampler("env_tex", env_tex if env_tex is not None else reflection_tex)
+            for r, batch in self._reflector_batches(inputs, "reflector_composite"):
+                shader.uniform_float("tint", r.tint)
+                batch.draw(shader)
+
+    def draw_depth(
+        self, inputs: FrameInputs, meshes: list[tuple[np.ndarray, np.ndarray]], color: bool
+    ) -> None:
+        """Depth (and, if ``color``, white) of ``meshes`` into the bound framebuffer."""
+        shader = gpu_shaders.get("depth_only")
+        with saved_state():
+            gpu.state.depth_test_set("LESS_EQUAL")
+            gpu.state.depth_mask_set(True)
+            gpu.state.color_mask_set(color, color, color, color)
+            shader.bind()
+            shader.uniform_float("viewproj", _mat(inputs.view_proj))
+            shader.uniform_float("color", (1.0, 1.0, 1.0, 1.0))
+            for verts, faces in meshes:
+                batch = batch_for_shader(
+                    shader,
+                    "TRIS",
+                    {"pos": np.ascontiguousarray(verts, np.float32)},
+                    indices=np.ascontiguousarray(faces, np.int32),
+                )
+                batch.draw(shader)
+
+    # -- whole frames -------------------------------------------------------------------------------
+    def draw(self, inputs: FrameInputs) -> dict:
+        """Viewport path: composite reflections into the bound framebuffer, which holds the scene depth."""
+        t0 = time.perf_counter()
+        plan, reused = self.plan(inputs)
+        w, h = inputs.viewport
+        off = gpu.types.GPUOffScreen(w, h, format="RGBA16F")
+        try:
+            with off.bind():
+                fb = gpu.state.active_framebuffer_get()
+                fb.clear(color=(0.0, 0.0, 0.0, 0.0), depth=1.0)
+                gpu_stats = self.draw_points(inputs, plan)
+            self.composite(inputs, off.texture_color)
+        finally:
+            off.free()
+        stats = self._stats(plan, reused, gpu_stats, t0)
+        self.last_stats = stats
+        return stats
+
+    @staticmethod
+    def warm_up() -> float:
+        """Compile every shader now (ms spent), so frame timings do not include shader compilation."""
+        t0 = time.perf_counter()
+        for name in gpu_shaders.CREATE_INFOS:
+            gpu_shaders.get(name)
+        return 1000 * (time.perf_counter() - t0)
+
+    def render(self, inputs: FrameInputs, scene_image: np.ndarray | None = None, aov: bool = False) -> dict:
+        """Headless path: returns {"image": (H, W, 4) display RGBA, "position": (H, W, 3) or None,
+        "stats": dict}, rows with row 0 at the TOP. ``scene_image`` (H, W, 4, display values, row 0 at
+        the top) is the backdrop, else the background colour."""
+        compile_ms = self.warm_up()
+        t0 = time.perf_counter()
+        plan, reused = self.plan(inputs)
+        w, h = inputs.viewport
+        occluders = inputs.occluders or [(r.vertices, r.faces) for r in inputs.reflectors]
+        refl = gpu.types.GPUOffScreen(w, h, format="RGBA32F")
+        final = gpu.types.GPUOffScreen(w, h, format="RGBA32F")
+        try:
+            with refl.bind():
+                fb = gpu.state.active_framebuffer_get()
+                fb.clear(color=(0.0, 0.0, 0.0, 0.0), depth=1.0)
+                gpu_stats = self.draw_points(inputs, plan)
+                read_pixels(fb, 1, 1)  # GPU sync, so the projection time is honest
+            t_proj = time.perf_counter()
+            with final.bind():
+                fb = gpu.state.active_framebuffer_get()
+                bg = _display(np.asarray(inputs.background), inputs.srgb)
+                fb.clear(color=(*bg, 1.0), depth=1.0)
+                if scene_image is not None:
+                    _draw_image(scene_image)
+                self.draw_depth(inputs, occluders, color=False)
+                self.composite(inputs, refl.texture_color)
+                image = read_pixels(fb, w, h)[::-1]
+            t_comp = time.perf_counter()
+            position = self._position_aov(inputs, plan, occluders) if aov else None
+        finally:
+            refl.free()
+            final.free()
+        stats = self._stats(plan, reused, gpu_stats, t0)
+        stats["times_ms"]["projection_raster"] = 1000 * (t_proj - t0) - stats["times_ms"]["cpu_plan"]
+        stats["times_ms"]["composite"] = 1000 * (t_comp - t_proj)
+        stats["times_ms"]["total"] = 1000 * (t_comp - t0)
+        stats["times_ms"]["shader_compile"] = compile_ms
+        self.last_stats = stats
+        return {"image": image, "position": position, "stats": stats}
+
+    def _position_aov(self, inputs: FrameInputs, plan: FramePlan, occluders: list) -> np.ndarray:
+        w, h = inputs.viewport
+        pos = gpu.types.GPUOffScreen(w, h, format="RGBA32F")
+        mask = gpu.types.GPUOffScreen(w, h, format="RGBA32F")
+        try:
+            with pos.bind():
+                fb = gpu.state.active_framebuffer_get()
+                fb.clear(color=(0.0, 0.0, 0.0, 0.0), depth=1.0)
+                self.draw_points(inputs, plan, what="position")
+                p = read_pixels(fb, w, h)[::-1]
+            with mask.bind():
+                fb = gpu.state.active_framebuffer_get()
+                fb.clear(color=(0.0, 0.0, 0.0, 0.0), depth=1.0)
+                self.draw_depth(inputs, occluders, color=False)
+                self.draw_depth(inputs, [(r.vertices, r.faces) for r in inputs.reflectors], color=True)
+                m = read_pixels(fb, w, h)[::-1]
+        finally:
+            pos.free()
+            mask.free()
+        shown = (p[..., 3] > 0) & (m[..., 3] > 0)
+        return np.where(shown[..., None], p[..., :3], np.nan).astype(np.float32)
+
+    def _stats(self, plan: FramePlan, reused: bool, gpu_stats: dict, t0: float) -> dict:
+        s = dict(plan.stats)
+        times = {
+            "construction": 0.0 if reused else s.pop("construction_ms"),
+            "culling": 0.0 if reused else s.pop("culling_ms"),
+            "upload": gpu_stats["upload_ms"],
+        }
+        s.pop("construction_ms", None)
+        s.pop("culling_ms", None)
+        times["cpu_plan"] = times["construction"] + times["culling"]
+        times["total"] = 1000 * (time.perf_counter() - t0)
+        s["times_ms"] = times
+        s["shader_vertices"] = gpu_stats["shader_vertices"]
+        s["points"] = 0
+        s["leave_out"] = {
+            "reused_candidates": reused,
+            "backfacing": s["skipped"].get("backfacing", 0) > 0,
+            "off_screen": s["skipped"]["off_screen"] > 0,
+            "environment_fallback": s["skipped"]["small_footprint"] > 0,
+            "planar_pinhole": s["planar_cameras"] > 0,
+            "single_root": s["single_root_cameras"] > 0,
+            "untouched_sources": s["sources_untouched"] > 0,
+        }
+        s["uploads_total"] = self.uploads
+        return s
+
+
+def _display(rgb: np.ndarray, srgb: bool) -> np.ndarray:
+    if not srgb:
+        return rgb
+    c = np.maximum(rgb, 0.0)
+    return np.where(c > 0.0031308, 1.055 * c ** (1 / 2.4) - 0.055, 12.92 * c)
+
+
+def _draw_image(image: np.ndarray) -> None:
+    """Blit a (H, W, 4) image (row 0 at the top) over the whole bound framebuffer."""
+    h, w = image.shape[:2]
+    data = np.ascontiguousarray(image[::-1], np.float32)
+    tex = gpu.types.GPUTexture(
+        (w, h), format="RGBA32F", data=gpu.types.Buffer("FLOAT", data.size, data.ravel())
+    )
+    shader = gpu.shader.from_builtin("IMAGE")
+    batch = batch_for_shader(
+        shader,
+        "TRIS",
+        {"pos": [(-1, -1), (1, -1), (1, 1), (-1, 1)], "texCoord": [(0, 0), (1, 0), (1, 1), (0, 1)]},
+        indices=[(0, 1, 2), (0, 2, 3)],
+    )
+    with saved_state():
+        gpu.state.depth_test_set("NONE")
+        gpu.state.depth_mask_set(False)
+        with gpu.matrix.push_pop(), gpu.matrix.push_pop_projection():
+            gpu.matrix.load_identity()
+            gpu.matrix.load_projection_matrix(Matrix.Identity(4))
+            shader.bind()
+            shader.uniform_sampler("image", tex)
+            batch.draw(shader)

@@ -1,0 +1,153 @@
+// C3RC projection in float32, mirroring addon/core/cubic.py and addon/core/projection.py so that the
+// GPU and the numpy reference agree: Blinn's homogeneous cubic, guarded Newton polish on the
+// sweeping-triangle determinant, barycentrics from signed sub-areas.
+
+#define C3RC_SQRT3_2 0.8660254037844386
+#define C3RC_RMAX 1.0e12
+
+struct C3RC {
+  vec3 v1, v2, v3;  // base (the reflector triangle)
+  vec3 d1, d2, d3;  // unit construction-ray directions
+};
+
+vec3 c3rc_poly(vec4 a, vec3 s)  // value of a.w s^3 + a.z s^2 + a.y s + a.x for three s
+{
+  return ((a.w * s + a.z) * s + a.y) * s + a.x;
+}
+
+vec3 c3rc_dpoly(vec4 a, vec3 s)
+{
+  return (3.0 * a.w * s + 2.0 * a.z) * s + a.y;
+}
+
+// Real roots of c.w s^3 + c.z s^2 + c.y s + c.x; returns the number found (0..3), roots ascending.
+int c3rc_solve_cubic(vec4 c, out vec3 roots)
+{
+  roots = vec3(0.0);
+  float scale = max(max(abs(c.x), abs(c.y)), max(abs(c.z), abs(c.w)));
+  if (!(scale > 0.0)) {
+    return 0;
+  }
+  float A = c.w / scale, B = c.z / scale / 3.0, C = c.y / scale / 3.0, D = c.x / scale;
+  float d1 = A * C - B * B, d2 = A * D - B * C, d3 = B * D - C * C;
+  float disc = 4.0 * d1 * d3 - d2 * d2;
+  vec3 xs, ws;
+  if (disc >= 0.0) {
+    float sq = sqrt(max(disc, 0.0));
+    float DA = -2.0 * B * d1 + A * d2;
+    float thA = abs(atan(A * sq, -DA)) / 3.0;
+    float rA = 2.0 * sqrt(max(-d1, 0.0));
+    float x1A = rA * cos(thA);
+    float x3A = rA * (-0.5 * cos(thA) - C3RC_SQRT3_2 * sin(thA));
+    float xtL = (x1A + x3A > 2.0 * B) ? x1A : x3A;
+    float xL = xtL - B, wL = A;
+    float DD = -D * d2 + 2.0 * C * d3;
+    float thD = abs(atan(D * sq, -DD)) / 3.0;
+    float rD = 2.0 * sqrt(max(-d3, 0.0));
+    float x1D = rD * cos(thD);
+    float x3D = rD * (-0.5 * cos(thD) - C3RC_SQRT3_2 * sin(thD));
+    float xtS = (x1D + x3D < 2.0 * C) ? x1D : x3D;
+    float xS = -D, wS = xtS + C;
+    float E = wL * wS, F = -xL * wS - wL * xS, G = xL * xS;
+    xs = vec3(xL, C * F - B * G, xS);
+    ws = vec3(wL, -B * F + C * E, wS);
+  }
+  else {
+    bool useA = B * B * B * D >= A * C * C * C;
+    float At = useA ? A : D;
+    float Cb = useA ? d1 : d3;
+    float Db = useA ? (-2.0 * B * d1 + A * d2) : (-D * d2 + 2.0 * C * d3);
+    float T0 = -sign(Db) * abs(At) * sqrt(max(-disc, 0.0));
+    if (Db == 0.0) {
+      T0 = -abs(At) * sqrt(max(-disc, 0.0));
+    }
+    float T1 = -Db + T0;
+    float h = T1 / 2.0;
+    float p = sign(h) * pow(abs(h), 1.0 / 3.0);
+    float q = (T1 == T0) ? -p : -Cb / (p == 0.0 ? 1.0 : p);
+    float den = p * p + q * q + Cb;
+    float xt1 = (Cb <= 0.0) ? p + q : -Db / (den == 0.0 ? 1.0 : den);
+    xs = vec3(useA ? xt1 - B : -D, 0.0, 0.0);
+    ws = vec3(useA ? A : xt1 + C, 0.0, 0.0);
+  }
+  // Finite roots only: |x / w| <= RMAX, else a root at infinity (the degree drops).
+  bvec3 ok = lessThan(abs(xs), abs(ws) * C3RC_RMAX);
+  vec3 s = vec3(ok.x ? xs.x / ws.x : 0.0, ok.y ? xs.y / ws.y : 0.0, ok.z ? xs.z / ws.z : 0.0);
+  // Two guarded Newton steps on the normalised polynomial.
+  vec4 a = vec4(D, 3.0 * C, 3.0 * B, A);
+  vec3 pv = c3rc_poly(a, s), dpv = c3rc_dpoly(a, s);
+  for (int it = 0; it < 2; it++) {
+    vec3 sn = s - pv / mix(dpv, vec3(1.0), equal(dpv, vec3(0.0)));
+    vec3 pn = c3rc_poly(a, sn), dpn = c3rc_dpoly(a, sn);
+    bvec3 better = bvec3(vec3(ok) * vec3(notEqual(dpv, vec3(0.0))) *
+                         vec3(lessThanEqual(abs(pn), abs(pv))) * vec3(lessThanEqual(abs(sn), vec3(C3RC_RMAX))));
+    s = mix(s, sn, vec3(better));
+    pv = mix(pv, pn, vec3(better));
+    dpv = mix(dpv, dpn, vec3(better));
+  }
+  // Sort ascending with unused slots last.
+  vec3 key = vec3(ok.x ? s.x : 3.0e38, ok.y ? s.y : 3.0e38, ok.z ? s.z : 3.0e38);
+  if (key.x > key.y) { key.xy = key.yx; }
+  if (key.y > key.z) { key.yz = key.zy; }
+  if (key.x > key.y) { key.xy = key.yx; }
+  int n = int(ok.x) + int(ok.y) + int(ok.z);
+  roots = vec3(n > 0 ? key.x : 0.0, n > 1 ? key.y : 0.0, n > 2 ? key.z : 0.0);
+  return n;
+}
+
+// f(s) = det[e1(s), e2(s), W - s d1] and its derivative, in units of L relative to v1.
+vec2 c3rc_sweep_det(vec3 r2, vec3 r3, vec3 D1, vec3 D2, vec3 d1, vec3 w, float s)
+{
+  vec3 e1 = r2 + s * D1, e2 = r3 + s * D2, q = w - s * d1;
+  vec3 n = cross(e1, e2);
+  return vec2(dot(n, q), dot(cross(D1, e2) + cross(e1, D2), q) - dot(n, d1));
+}
+
+// Projections of world point P through camera cam. Returns the number of valid projections (0..3);
+// bary[k] and t[k] for k < count, in ascending t. t_min_rel: smallest t in units of L.
+int c3rc_project(C3RC cam, vec3 P, float t_min_rel, float bary_tol, out vec3 t_out, out mat3 bary_out)
+{
+  t_out = vec3(0.0);
+  bary_out = mat3(0.0);
+  vec3 E1 = cam.v2 - cam.v1, E2 = cam.v3 - cam.v1;
+  float L = max(max(length(E1), length(E2)), length(cam.v3 - cam.v2));
+  vec3 r2 = E1 / L, r3 = E2 / L;
+  vec3 D1 = cam.d2 - cam.d1, D2 = cam.d3 - cam.d1;
+  vec3 n0 = cross(r2, r3), n1 = cross(r2, D2) + cross(D1, r3), n2 = cross(D1, D2);
+  vec3 w = (P - cam.v1) / L;
+  vec4 coef = vec4(dot(n0, w), dot(n1, w) - dot(n0, cam.d1), dot(n2, w) - dot(n1, cam.d1), -dot(n2, cam.d1));
+  vec3 s;
+  int nreal = c3rc_solve_cubic(coef, s);
+  int count = 0;
+  for (int k = 0; k < 3; k++) {
+    if (k >= nreal) {
+      break;
+    }
+    float sk = s[k];
+    vec2 f = c3rc_sweep_det(r2, r3, D1, D2, cam.d1, w, sk);
+    for (int it = 0; it < 2; it++) {
+      float sn = sk - f.x / (f.y == 0.0 ? 1.0 : f.y);
+      vec2 fn = c3rc_sweep_det(r2, r3, D1, D2, cam.d1, w, sn);
+      if (f.y != 0.0 && abs(fn.x) <= abs(f.x)) {
+        sk = sn;
+        f = fn;
+      }
+    }
+    vec3 u1 = sk * cam.d1, u2 = r2 + sk * cam.d2, u3 = r3 + sk * cam.d3;
+    vec3 q1 = u1 - w, q2 = u2 - w, q3 = u3 - w;
+    vec3 n = cross(u2 - u1, u3 - u1);
+    vec3 abc = vec3(dot(cross(q2, q3), n), dot(cross(q3, q1), n), dot(cross(q1, q2), n));
+    float tot = abc.x + abc.y + abc.z;
+    if (!(abs(tot) > 0.0)) {
+      continue;
+    }
+    abc /= tot;
+    bool inside = all(greaterThanEqual(abc, vec3(-bary_tol))) && all(lessThanEqual(abc, vec3(1.0 + bary_tol)));
+    if (inside && sk >= t_min_rel) {
+      t_out[count] = sk * L;
+      bary_out[count] = abc;
+      count++;
+    }
+  }
+  return count;
+}

@@ -1,0 +1,52 @@
+"""Exact ray-traced references for renderer tests: pixel rays, sphere mirror, axis-aligned boxes."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def pixel_rays(view_proj, viewport):
+    """Unit world directions (H, W, 3) through pixel centres (row 0 at the top) and the eye."""
+    w, h = viewport
+    x = (np.arange(w) + 0.5) / w * 2 - 1
+    y = 1 - (np.arange(h) + 0.5) / h * 2
+    xx, yy = np.meshgrid(x, y)
+    inv = np.linalg.inv(view_proj)
+    near = np.stack([xx, yy, -np.ones_like(xx), np.ones_like(xx)], -1) @ inv.T
+    far = np.stack([xx, yy, np.ones_like(xx), np.ones_like(xx)], -1) @ inv.T
+    near = near[..., :3] / near[..., 3:]
+    far = far[..., :3] / far[..., 3:]
+    d = far - near
+    return near, d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def hit_sphere(o, d, center, radius):
+    """First hit distance of rays on a sphere (inf where missed)."""
+    oc = o - center
+    b = np.sum(oc * d, -1)
+    c = np.sum(oc * oc, -1) - radius**2
+    disc = b * b - c
+    t = -b - np.sqrt(np.maximum(disc, 0))
+    return np.where((disc >= 0) & (t > 0), t, np.inf)
+
+
+def hit_box(o, d, lo, hi):
+    """Entry distance of rays into an axis-aligned box (inf where missed)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (lo - o) / d
+        t2 = (hi - o) / d
+    tmin = np.nanmax(np.minimum(t1, t2), -1)
+    tmax = np.nanmin(np.maximum(t1, t2), -1)
+    return np.where((tmax >= np.maximum(tmin, 0)), np.maximum(tmin, 0), np.inf)
+
+
+def sphere_reflection_hits(view_proj, viewport, center, radius, lo, hi):
+    """Bool (H, W): the exact sphere mirror reflects the box [lo, hi] at this pixel."""
+    o, d = pixel_rays(view_proj, viewport)
+    t = hit_sphere(o, d, np.asarray(center), radius)
+    hit = np.isfinite(t)
+    p = o + np.where(hit, t, 0)[..., None] * d
+    n = (p - center) / radius
+    r = d - 2 * np.sum(d * n, -1, keepdims=True) * n
+    tb = hit_box(p + 1e-9 * n, r, np.asarray(lo), np.asarray(hi))
+    return hit & np.isfinite(tb)

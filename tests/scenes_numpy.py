@@ -1,0 +1,62 @@
+"""Scenes for renderer tests, as numpy data (no .blend): reflector, sources, view."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from c3rc_reflections.addon.core import shapes
+from c3rc_reflections.addon.core.c3rc import weld_vertex_normals
+from c3rc_reflections.addon.core.kdtree import build_kdtree
+from c3rc_reflections.addon.core.sampling import sample_mesh
+from c3rc_reflections.addon.core.views import look_at, perspective
+
+
+def source(name, verts, faces, color, count, matrix=None, seed=0):
+    from c3rc_reflections.addon.renderer import Source
+
+    fc = np.tile(np.asarray([*color, 1.0], np.float32), (len(faces), 1))
+    pts = sample_mesh(verts, faces, count=count, face_colors=fc, seed=seed)
+    tree = build_kdtree(pts.positions, leaf_size=64)
+    m = np.eye(4) if matrix is None else np.asarray(matrix, np.float64)
+    return Source(name, name, pts.positions[tree.order], pts.colors[tree.order], tree, m)
+
+
+def translation(x, y, z):
+    m = np.eye(4)
+    m[:3, 3] = (x, y, z)
+    return m
+
+
+def inputs(reflector, sources, eye, target, size=(256, 256), fov_deg=40.0, **kw):
+    from c3rc_reflections.addon.renderer import FrameInputs, Reflector
+
+    verts, faces, normals = reflector
+    occ = [(verts, faces)] + [
+        (s_verts @ s.matrix_world[:3, :3].T + s.matrix_world[:3, 3], s_faces)
+        for s, (s_verts, s_faces) in sources
+    ]
+    return FrameInputs(
+        view_matrix=look_at(eye, target),
+        projection_matrix=perspective(np.radians(fov_deg), size[0] / size[1], 0.05, 100.0),
+        viewport=size,
+        reflectors=[Reflector("R", verts, faces, normals)],
+        sources=[s for s, _ in sources],
+        occluders=occ,
+        **kw,
+    )
+
+
+def sphere_reflector(radius=1.0, segments=128, rings=64):
+    v, f = shapes.uv_sphere(radius, segments, rings)
+    return v, f, v / radius  # exact smooth normals
+
+
+def plane_reflector(size=6.0, subdivisions=4):
+    v, f = shapes.plane(size, subdivisions)
+    return v, f, np.tile([0.0, 0.0, 1.0], (len(v), 1))
+
+
+def bowl_reflector(radius=2.0):
+    v, f = shapes.bowl(radius, 64, 24, 60.0)
+    _, n = weld_vertex_normals(v, f)
+    return v, f, n

@@ -1,0 +1,160 @@
+"""The GPU forward phase and compositing, checked against exact references on Mesa llvmpipe."""
+
+import numpy as np
+import pytest
+import raytrace
+import scenes_numpy as S
+
+from c3rc_reflections.addon.core import shapes
+from c3rc_reflections.addon.core.oracle import sphere_reflection_points
+from c3rc_reflections.addon.core.projection import project
+from c3rc_reflections.addon.core.splat import reference_projections, splat
+from c3rc_reflections.addon.core.views import to_pixels
+
+pytestmark = pytest.mark.gpu
+
+
+@pytest.fixture
+def renderer(gpu_info):
+    from c3rc_reflections.addon.renderer import ReflectionRenderer
+
+    r = ReflectionRenderer()
+    yield r
+    r.free()
+
+
+def shown(out):
+    aov = out["position"]
+    mask = np.isfinite(aov[..., 0])
+    rows, cols = np.nonzero(mask)
+    return aov[mask].astype(np.float64), np.stack([cols + 0.5, rows + 0.5], 1)
+
+
+BOX = shapes.box((0.5, 0.5, 0.5))
+BOX_AT = np.array([1.3, -0.6, 0.3])
+
+
+def sphere_scene(splat_px=1.0, **kw):
+    src = S.source("box", *BOX, (0.1, 0.8, 0.1), 80000, S.translation(*BOX_AT))
+    return S.inputs(
+        S.sphere_reflector(), [(src, BOX)], eye=(0, -4, 0.8), target=(0.3, 0, 0), splat_px=splat_px, **kw
+    )
+
+
+def test_planar_mirror_matches_the_analytic_mirror_image(renderer):
+    src = S.source("box", *shapes.box((0.6, 0.6, 0.6)), (0.9, 0.1, 0.1), 60000, S.translation(0, 0.5, 0.6))
+    inp = S.inputs(
+        S.plane_reflector(), [(src, shapes.box((0.6, 0.6, 0.6)))], eye=(0, -4, 2), target=(0, 0.3, 0.2),
+        splat_px=1.0, hole_radius=0,
+    )  # fmt: skip
+    out = renderer.render(inp, aov=True)
+    assert out["stats"]["planar_cameras"] == out["stats"]["cameras"] > 0  # the closed-form pinhole path
+    P, centre = shown(out)
+    assert len(P) > 1000
+    mirrored = P * [1, 1, -1]  # the plane is z = 0
+    err = np.linalg.norm(to_pixels(mirrored, inp.view_proj, inp.viewport) - centre, axis=1)
+    assert err.max() <= 1.0, err.max()
+
+
+def test_sphere_mirror_matches_alhazen_within_a_pixel_without_holes(renderer):
+    inp = sphere_scene(background=(0.0, 0.0, 1.0))
+    out = renderer.render(inp, aov=True)
+    P, centre = shown(out)
+    X, ok = sphere_reflection_points(np.zeros(3), 1.0, inp.eye, P)
+    assert ok.all()
+    err = np.linalg.norm(to_pixels(X, inp.view_proj, inp.viewport) - centre, axis=1)
+    assert np.median(err) <= 1.0 and np.percentile(err, 95) <= 1.0, (np.median(err), np.percentile(err, 95))
+    expected = raytrace.sphere_reflection_hits(inp.view_proj, inp.viewport, np.zeros(3), 1.0, BOX_AT - 0.25,
+                                               BOX_AT + 0.25)  # fmt: skip
+    assert expected.sum() > 300
+    green = out["image"][..., 2] < 0.5  # the environment is pure blue
+    holes = expected & ~green
+    assert holes.sum() < 0.01 * expected.sum()
+
+
+def test_gpu_projections_match_the_numpy_reference(renderer):
+    inp = sphere_scene()
+    out = renderer.render(inp, aov=True)
+    plan, reused = renderer.plan(inp)
+    assert reused  # same inputs: the previous frame's candidates are reused
+    ref = reference_projections(plan, [(s.tree, s.positions, s.matrix_world) for s in inp.sources], inp.eye)
+    img = splat(ref["P"], ref["B"], inp.view_proj, inp.viewport)
+    gpu_mask = np.isfinite(out["position"][..., 0])
+    np_mask = np.isfinite(img[..., 0])
+    both = gpu_mask & np_mask
+    assert both.sum() >= 0.98 * max(gpu_mask.sum(), np_mask.sum())
+    diff = np.linalg.norm(out["position"][both] - img[both], axis=1)
+    assert np.median(diff) < 1e-4  # the same winning point at (nearly) every pixel
+
+
+def test_concave_reflector_shows_multiple_projections(renderer):
+    # A small cube in the bowl's quasi-convergence region, where single cameras fold over themselves.
+    cube = shapes.box((0.2, 0.2, 0.2))
+    src = S.source("cube", *cube, (0.9, 0.4, 0.05), 20000, S.translation(0.1, 0.7, 1.5))
+    refl = S.bowl_reflector()
+    kw = dict(eye=(0, -3, 4.5), target=(0, 0, 0.6), splat_px=1.0, hole_radius=0)
+    on = renderer.render(S.inputs(refl, [(src, cube)], multiple_projections=True, **kw), aov=True)
+    assert on["stats"]["multi_cameras"] > 0
+    plan, _ = renderer.plan(S.inputs(refl, [(src, cube)], multiple_projections=True, **kw))
+    pairs = plan.sources[0]
+    n, cnt = pairs.n_multi, pairs.count[: pairs.n_multi]
+    cam = np.repeat(pairs.cam[:n], cnt)
+    point = np.repeat(pairs.start[:n] - (np.cumsum(cnt) - cnt), cnt) + np.arange(int(cnt.sum()))
+    world = src.positions[point] @ src.matrix_world[:3, :3].T + src.matrix_world[:3, 3]
+    assert project(plan.cams, cam, world).count.max() >= 2  # one camera sees one point twice
+    off = renderer.render(S.inputs(refl, [(src, cube)], multiple_projections=False, **kw), aov=True)
+    on_px, off_px = np.isfinite(on["position"][..., 0]), np.isfinite(off["position"][..., 0])
+    assert on_px.sum() > off_px.sum()  # the second projections show as extra reflected pixels
+    assert (off_px & ~on_px).sum() <= 0.01 * off_px.sum()
+
+
+def test_object_intersecting_the_reflector_reflects_up_to_the_contact(renderer):
+    ring = shapes.torus(0.5, 0.15, 64, 16)
+    ring = (ring[0][:, [0, 2, 1]], ring[1])
+    src = S.source("ring", *ring, (0.9, 0.75, 0.1), 80000, S.translation(0.9, -0.5, 0.0))
+    inp = S.inputs(S.sphere_reflector(), [(src, ring)], eye=(0, -4.5, 1.2), target=(0, 0, 0), splat_px=1.0,
+                   hole_radius=0)  # fmt: skip
+    out = renderer.render(inp, aov=True)
+    P, centre = shown(out)
+    r = np.linalg.norm(P, axis=1)
+    assert r.min() >= 1.0 - 2e-3  # no point inside the mirror is shown
+    assert r.min() < 1.02  # reflections reach the contact
+    X, ok = sphere_reflection_points(np.zeros(3), 1.0, inp.eye, P)
+    near = ok & (r < 1.1)
+    assert near.sum() > 20
+    err = np.linalg.norm(to_pixels(X[near], inp.view_proj, inp.viewport) - centre[near], axis=1)
+    assert np.median(err) <= 1.0
+
+
+def test_push_back_keeps_the_point_nearest_the_reflector(renderer):
+    box = shapes.box((0.6, 0.6, 0.3))
+    near_src = S.source("near", *box, (1.0, 0.0, 0.0), 40000, S.translation(0, 0.4, 0.4))
+    # Higher and further back: its mirror image lies behind the near box's image along the view rays.
+    far_src = S.source("far", *box, (0.0, 0.0, 1.0), 40000, S.translation(0, 1.5, 1.2))
+    kw = dict(eye=(0, -4, 2.5), target=(0, 0.3, 0.0), splat_px=1.0, hole_radius=0)
+    refl = S.plane_reflector()
+    alone_near = renderer.render(S.inputs(refl, [(near_src, box)], **kw), aov=True)["position"]
+    alone_far = renderer.render(S.inputs(refl, [(far_src, box)], **kw), aov=True)["position"]
+    overlap = np.isfinite(alone_near[..., 0]) & np.isfinite(alone_far[..., 0])
+    assert overlap.sum() > 100
+    both = renderer.render(S.inputs(refl, [(far_src, box), (near_src, box)], **kw), aov=True)["position"]
+    assert np.all(both[overlap][:, 2] < 0.8)  # every contested pixel shows the box nearer the mirror
+
+
+def test_rigid_moves_reuse_the_uploaded_points(renderer):
+    inp = sphere_scene()
+    renderer.render(inp)
+    uploads = renderer.uploads
+    inp.sources[0].matrix_world = S.translation(*(BOX_AT + [0.1, 0.0, 0.0]))
+    out = renderer.render(inp)
+    assert renderer.uploads == uploads  # object space buffers stay on the GPU
+    assert out["stats"]["leave_out"]["reused_candidates"] is False  # but the frame was planned anew
+
+
+def test_gpu_budget_gives_a_clear_error(gpu_info):
+    from c3rc_reflections.addon.renderer import BudgetError, ReflectionRenderer
+
+    r = ReflectionRenderer(budget_mb=0.5)
+    with pytest.raises(BudgetError, match="budget"):
+        r.render(sphere_scene())
+    r.free()
