@@ -43,13 +43,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.set_defaults(func=_cmd_doctor)
-    for extra in EXTRA_COMMANDS:
-        extra(sub)
+    for add in _extra_commands():
+        add(sub)
     return parser
 
 
-# Sub-commands defined in other modules add themselves here (a function taking the subparsers object).
-EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
+def _extra_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
+    """Sub-commands defined in their own modules; their heavy imports happen only when they run."""
+    from . import render_cmd
+
+    return [render_cmd.add_parser]
 
 
 def run(argv: Sequence[str]) -> int:

@@ -35,13 +35,28 @@ def remove_draw_handlers() -> None:
         space.draw_handler_remove(handle, "WINDOW")
 
 
+def add_viewport_handler() -> None:
+    from . import viewport
+
+    add_draw_handler(bpy.types.SpaceView3D, viewport.draw_callback, (), "WINDOW", "POST_VIEW")
+
+
 @persistent
 def _on_load_pre(*_args: object) -> None:
-    # Draw handlers outlive the file they were made for; drop them before another file loads.
+    # Draw handlers and GPU buffers outlive the file they were made for; drop them before another loads.
+    from . import viewport
+
     remove_draw_handlers()
+    viewport.reset()
 
 
-APP_HANDLERS = [(bpy.app.handlers.load_pre, _on_load_pre)]
+@persistent
+def _on_load_post(*_args: object) -> None:
+    if not _draw_handles:
+        add_viewport_handler()
+
+
+APP_HANDLERS = [(bpy.app.handlers.load_pre, _on_load_pre), (bpy.app.handlers.load_post, _on_load_post)]
 
 
 def register() -> None:
@@ -54,6 +69,7 @@ def register() -> None:
         for handlers, fn in APP_HANDLERS:
             if fn not in handlers:
                 handlers.append(fn)
+        add_viewport_handler()
         if hasattr(bpy.utils, "register_cli_command") and _cli_handle is None:
             from .cli import CLI_ID, blender_command
 
@@ -66,8 +82,10 @@ def register() -> None:
 def unregister() -> None:
     global _cli_handle
     from .. import gpu_shaders
+    from . import viewport
 
     remove_draw_handlers()
+    viewport.reset()
     gpu_shaders.clear_cache()
     if _cli_handle is not None:
         bpy.utils.unregister_cli_command(_cli_handle)

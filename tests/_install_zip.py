@@ -22,7 +22,11 @@ def state() -> dict:
         "operators": sorted(n for n in ("C3RC_OT_set_role", "C3RC_OT_doctor") if hasattr(bpy.types, n)),
         "scene_prop": hasattr(bpy.types.Scene, "c3rc"),
         "object_prop": hasattr(bpy.types.Object, "c3rc"),
-        "load_pre": [f.__module__ for f in bpy.app.handlers.load_pre if "c3rc" in f.__module__],
+        "load_handlers": sorted(
+            f"{f.__module__}.{f.__name__}"
+            for f in [*bpy.app.handlers.load_pre, *bpy.app.handlers.load_post]
+            if "c3rc" in f.__module__
+        ),
     }
 
 

@@ -46,21 +46,23 @@ def test_twenty_register_cycles_leave_nothing_behind(blank_file):
         now = leftovers()
         assert now["types"] == list(OUR_TYPES)
         assert now["scene_prop"] and now["object_prop"]
-        assert now["app_handlers"] == ["load_pre:_on_load_pre"]
+        assert sorted(now["app_handlers"]) == ["load_post:_on_load_post", "load_pre:_on_load_pre"]
         assert now["state"]["cli"] == 1
+        assert now["state"]["draw_handlers"] == 1  # the viewport overlay
         c3rc_reflections.unregister()
         assert leftovers() == CLEAN
 
 
-def test_draw_handlers_are_removed_on_unregister_and_on_load(addon):
+def test_draw_handlers_are_replaced_on_load_and_removed_on_unregister(addon):
     def draw() -> None:
         pass
 
     registry.add_draw_handler(bpy.types.SpaceView3D, draw, (), "WINDOW", "POST_VIEW")
+    assert registry.registered_state()["draw_handlers"] == 2
+    before = list(registry._draw_handles)
+    bpy.ops.wm.read_homefile(app_template="")  # load_pre drops both, load_post adds the overlay again
     assert registry.registered_state()["draw_handlers"] == 1
-    bpy.ops.wm.read_homefile(app_template="")  # load_pre fires and drops the handler
-    assert registry.registered_state()["draw_handlers"] == 0
-    registry.add_draw_handler(bpy.types.SpaceView3D, draw, (), "WINDOW", "POST_VIEW")
+    assert not set(map(id, registry._draw_handles)) & set(map(id, before))
     c3rc_reflections.unregister()
     assert registry.registered_state()["draw_handlers"] == 0
     c3rc_reflections.register()  # the fixture unregisters again

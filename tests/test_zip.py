@@ -72,9 +72,10 @@ def test_zip_installs_enables_and_uninstalls_cleanly(built_zip, tmp_path):
     assert installed["package_file"].startswith(str(tmp_path))
     assert installed["operators"] == ["C3RC_OT_doctor", "C3RC_OT_set_role"]
     assert installed["scene_prop"] and installed["object_prop"]
-    assert installed["load_pre"] == ["bl_ext.user_default.c3rc_reflections.addon.registry"]
+    mod = "bl_ext.user_default.c3rc_reflections.addon.registry"
+    assert installed["load_handlers"] == [f"{mod}._on_load_post", f"{mod}._on_load_pre"]
     for stage in ("disabled", "uninstalled"):
         s = result[stage]
         assert not s["enabled"] and not s["operators"] and not s["scene_prop"] and not s["object_prop"]
-        assert not s["load_pre"]
+        assert not s["load_handlers"]
     assert not (tmp_path / "extensions" / "user_default" / "c3rc_reflections").exists()
