@@ -1,0 +1,166 @@
+"""Procedural example scenes (no external files): each builds a fresh .blend with bpy.
+
+Run ``python examples/scenes.py --out out/examples`` (in a venv made by ``make``) to write them all;
+``make demo`` does that and renders them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import bpy
+import numpy as np
+from mathutils import Vector
+
+from c3rc_reflections.addon.core import shapes
+
+
+def _reset() -> None:
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    scene.render.resolution_x = scene.render.resolution_y = 384
+    scene.render.resolution_percentage = 100
+    world = bpy.data.worlds.new("World")
+    world.use_nodes = True
+    bg = world.node_tree.nodes["Background"]
+    bg.inputs["Color"].default_value = (0.35, 0.45, 0.6, 1.0)
+    bg.inputs["Strength"].default_value = 1.0
+    world.color = (0.35, 0.45, 0.6)
+    scene.world = world
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    sun.data.energy = 3.0
+    sun.rotation_euler = (math.radians(40), 0.0, math.radians(30))
+    scene.collection.objects.link(sun)
+
+
+def _material(name: str, color: tuple, metallic: float = 0.0, roughness: float = 0.6) -> bpy.types.Material:
+    mat = bpy.data.materials.new(name)
+    mat.use_nodes = True
+    bsdf = mat.node_tree.nodes["Principled BSDF"]
+    bsdf.inputs["Base Color"].default_value = (*color, 1.0)
+    bsdf.inputs["Metallic"].default_value = metallic
+    bsdf.inputs["Roughness"].default_value = roughness
+    mat.diffuse_color = (*color, 1.0)
+    mat.metallic = metallic
+    mat.roughness = roughness
+    return mat
+
+
+def _mesh(
+    name: str,
+    verts: np.ndarray,
+    faces: np.ndarray,
+    mat: bpy.types.Material,
+    smooth: bool,
+    loc: tuple = (0, 0, 0),
+):
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(verts.tolist(), [], faces.tolist())
+    mesh.validate()
+    mesh.materials.append(mat)
+    mesh.polygons.foreach_set("use_smooth", [smooth] * len(mesh.polygons))
+    obj = bpy.data.objects.new(name, mesh)
+    obj.location = loc
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def _camera(location: tuple, target: tuple, lens: float = 50.0) -> None:
+    cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
+    cam.data.lens = lens
+    cam.location = location
+    cam.rotation_euler = (Vector(target) - Vector(location)).to_track_quat("-Z", "Y").to_euler()
+    bpy.context.scene.collection.objects.link(cam)
+    bpy.context.scene.camera = cam
+
+
+def mirror() -> bpy.types.Material:
+    return _material("Mirror", (0.95, 0.95, 0.95), metallic=1.0, roughness=0.02)
+
+
+def teapot_like() -> None:
+    """A teapot-like reflector (round body, handle, spout, knob) with a box beside it."""
+    _reset()
+    body_v, body_f = shapes.uv_sphere(1.0, 64, 32)
+    body_v[:, 2] *= 0.75
+    handle_v, handle_f = shapes.torus(0.45, 0.09, 48, 12)
+    handle_v = handle_v[:, [0, 2, 1]] + [-1.05, 0.0, 0.1]
+    spout_v, spout_f = shapes.uv_sphere(0.22, 32, 16)
+    spout_v = spout_v * [2.2, 1.0, 1.0] + [1.15, 0.0, 0.25]
+    knob_v, knob_f = shapes.uv_sphere(0.14, 24, 12, center=(0.0, 0.0, 0.82))
+    parts = [(body_v, body_f), (handle_v, handle_f), (spout_v, spout_f), (knob_v, knob_f)]
+    offs = np.cumsum([0] + [len(v) for v, _ in parts])
+    verts = np.concatenate([v for v, _ in parts])
+    faces = np.concatenate([f + o for (_, f), o in zip(parts, offs, strict=False)])
+    _mesh("Teapot", verts, faces, mirror(), smooth=True)
+    bv, bf = shapes.box((0.7, 0.7, 0.7))
+    _mesh("Box", bv, bf, _material("Red", (0.8, 0.1, 0.05)), smooth=False, loc=(0.4, -1.6, 0.0))
+    tv, tf = shapes.torus(0.35, 0.12)
+    _mesh("Ring", tv, tf, _material("Green", (0.1, 0.6, 0.15)), smooth=True, loc=(-1.2, -1.3, 0.4))
+    _camera((2.5, -5.5, 2.0), (0.0, 0.0, 0.0))
+
+
+def concave_bowl() -> None:
+    """A concave spherical mirror with a small object near its centre of curvature."""
+    _reset()
+    bv, bf = shapes.bowl(radius=2.0, segments=64, rings=24, opening_deg=60.0)
+    _mesh("Bowl", bv, bf, mirror(), smooth=True)
+    sv, sf = shapes.box((0.3, 0.3, 0.3))
+    _mesh("Cube", sv, sf, _material("Orange", (0.9, 0.4, 0.05)), smooth=False, loc=(0.25, 0.0, 1.7))
+    _camera((0.0, -3.0, 4.5), (0.0, 0.0, 0.6))
+
+
+def planar_mirror() -> None:
+    """A flat square mirror with a box standing on it."""
+    _reset()
+    pv, pf = shapes.plane(4.0, 4)
+    _mesh("Mirror", pv, pf, mirror(), smooth=False)
+    bv, bf = shapes.box((0.8, 0.8, 0.8))
+    _mesh("Box", bv, bf, _material("Blue", (0.1, 0.2, 0.85)), smooth=False, loc=(0.0, 0.0, 0.8))
+    _camera((0.0, -5.0, 2.5), (0.0, 0.0, 0.3))
+
+
+def intersecting_sphere() -> None:
+    """An object pushed into a sphere mirror (the paper's figure 2): correct up to the contact."""
+    _reset()
+    sv, sf = shapes.uv_sphere(1.0, 96, 48)
+    _mesh("Sphere", sv, sf, mirror(), smooth=True)
+    tv, tf = shapes.torus(0.5, 0.15, 64, 16)
+    tv = tv[:, [0, 2, 1]]
+    _mesh("Ring", tv, tf, _material("Yellow", (0.9, 0.75, 0.1)), smooth=True, loc=(0.9, -0.5, 0.0))
+    _camera((0.0, -4.5, 1.2), (0.0, 0.0, 0.0))
+
+
+SCENES: dict[str, Callable[[], None]] = {
+    "teapot_like": teapot_like,
+    "concave_bowl": concave_bowl,
+    "planar_mirror": planar_mirror,
+    "intersecting_sphere": intersecting_sphere,
+}
+
+
+def build(name: str, out_dir: Path) -> Path:
+    """Build scene ``name`` and save it as ``out_dir/name.blend``."""
+    SCENES[name]()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / f"{name}.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    return path
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("out/examples"))
+    parser.add_argument(
+        "names", nargs="*", default=list(SCENES), help=f"scenes (default: all of {list(SCENES)})"
+    )
+    args = parser.parse_args()
+    for name in args.names:
+        print(build(name, args.out))
+
+
+if __name__ == "__main__":
+    main()
