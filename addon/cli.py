@@ -48,11 +48,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _extra_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
-    """Sub-commands defined in their own modules; their heavy imports happen only when they run."""
-    from . import render_cmd
+# Modules that define sub-commands, each with ``add_parser(subparsers)``; they import heavy things
+# (bpy, gpu, plotting) only when their command runs.
+COMMAND_MODULES = ["render_cmd", "core_cmd"]
 
-    return [render_cmd.add_parser]
+
+def _extra_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
+    import importlib
+
+    return [importlib.import_module(f"{__package__}.{m}").add_parser for m in COMMAND_MODULES]
 
 
 def run(argv: Sequence[str]) -> int:
