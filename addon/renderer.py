@@ -17,14 +17,15 @@ from gpu_extras.batch import batch_for_shader
 from mathutils import Matrix
 
 from .. import gpu_shaders
-from .core.frame import FramePlan, ReflectorInput, SourceInput, plan_frame
+from .core.frame import FramePlan, ReflectorInput, SourceInput, SourcePairs, plan_frame
 from .core.kdtree import KDTree
 from .gpu_util import read_pixels, saved_state, texture_rgba32f
 
 POINTS_WIDTH = 4096
 PAIRS_WIDTH = 4096
 CAMS_PER_ROW = 1024  # 6 texels a camera: v1 (w = planar flag), v2, v3, d1, d2, d3
-DEPTH_BIAS = 2e-5  # clip-space bias letting a reflector pass the depth test against its own depth
+DEPTH_BIAS = 2e-5
+SLOT_STEP = 8  # clip-space bias letting a reflector pass the depth test against its own depth
 
 
 class BudgetError(MemoryError):
@@ -93,15 +94,34 @@ class _Cloud:
         self.colors_tex, n2 = texture_rgba32f(src.colors.astype(np.float32), POINTS_WIDTH)
         self.nbytes = n1 + n2
         self.max_leaf = int(src.tree.node_count[src.tree.leaves].max())
-        self.batches: dict[str, gpu.types.GPUBatch] = {}
+        self.batches: dict[tuple[str, int], gpu.types.GPUBatch] = {}
 
-    def batch(self, shader_name: str) -> gpu.types.GPUBatch:
-        if shader_name not in self.batches:
-            slots = np.arange(self.max_leaf, dtype=np.int32)
-            self.batches[shader_name] = batch_for_shader(
-                gpu_shaders.get(shader_name), "POINTS", {"slot": slots}
+    def batch(self, shader_name: str, slots: int) -> gpu.types.GPUBatch:
+        """A batch of ``slots`` point slots (one vertex each) for leaves of up to that many points."""
+        key = (shader_name, slots)
+        if key not in self.batches:
+            self.batches[key] = batch_for_shader(
+                gpu_shaders.get(shader_name), "POINTS", {"slot": np.arange(slots, dtype=np.int32)}
             )
-        return self.batches[shader_name]
+        return self.batches[key]
+
+
+def draw_groups(pairs: SourcePairs, max_leaf: int) -> tuple[np.ndarray, list[tuple[int, int, int, int]]]:
+    """Order of the pairs for drawing, and groups (roots, slots, first pair, pair count).
+
+    Every instance runs ``slots`` vertices, so pairs are grouped by their leaf size rounded up to a
+    multiple of SLOT_STEP: a slot past the leaf's end costs a vertex that does nothing, and this keeps
+    those below SLOT_STEP a pair for a few more draw calls. Multi-root cameras come first and draw
+    three root slots.
+    """
+    multi = np.arange(pairs.n_pairs) < pairs.n_multi
+    slots = -(-np.maximum(pairs.count, 1) // SLOT_STEP) * SLOT_STEP
+    order = np.lexsort((slots, ~multi))
+    key = np.stack([multi[order], slots[order]], 1)
+    starts = np.flatnonzero(np.r_[True, np.any(key[1:] != key[:-1], axis=1)])
+    ends = np.r_[starts[1:], len(order)]
+    groups = [(3 if key[a, 0] else 1, int(key[a, 1]), int(a), int(b - a)) for a, b in zip(starts, ends, strict=True)]
+    return order, groups
 
 
 def _mat(m: np.ndarray) -> Matrix:
@@ -212,9 +232,10 @@ class ReflectionRenderer:
             if pairs.n_pairs == 0:
                 continue  # no camera sees this object: its buffers stay untouched
             cloud = self._cloud(src, live)
-            rows = np.stack([pairs.cam, pairs.start, pairs.count, np.zeros_like(pairs.cam)], 1)
+            order, groups = draw_groups(pairs, cloud.max_leaf)
+            rows = np.stack([pairs.cam, pairs.start, pairs.count, np.zeros_like(pairs.cam)], 1)[order]
             pairs_tex, _ = texture_rgba32f(rows.astype(np.float32), PAIRS_WIDTH)
-            work.append((src, pairs, cloud, pairs_tex))
+            work.append((src, groups, cloud, pairs_tex))
         t1 = time.perf_counter()
 
         base = np.zeros(gpu_shaders.FRAME_UBO_FLOATS, np.float32)
@@ -230,25 +251,20 @@ class ReflectionRenderer:
             gpu.state.blend_set("NONE")
             gpu.state.program_point_size_set(True)
             shader.bind()
-            for src, pairs, cloud, pairs_tex in work:
+            for src, groups, cloud, pairs_tex in work:
                 base[0:16] = _col_major(src.matrix_world)
                 shader.uniform_sampler("points_tex", cloud.points_tex)
                 shader.uniform_sampler("colors_tex", cloud.colors_tex)
                 shader.uniform_sampler("cams_tex", cams_tex)
                 shader.uniform_sampler("pairs_tex", pairs_tex)
-                batch = cloud.batch(shader_name)
                 # Cameras that may show a point more than once draw three root slots, the others one.
-                for roots, first, n in (
-                    (3, 0, pairs.n_multi),
-                    (1, pairs.n_multi, pairs.n_pairs - pairs.n_multi),
-                ):
-                    if n == 0:
-                        continue
+                for roots, slots, first, n in groups:
                     ints[3] = roots
                     ubo = gpu.types.GPUUniformBuf(gpu.types.Buffer("FLOAT", base.size, base))
                     shader.uniform_block("frame", ubo)
+                    batch = cloud.batch(shader_name, slots)
                     batch.draw_instanced(shader, instance_start=first * roots, instance_count=n * roots)
-                    vertices += n * roots * cloud.max_leaf
+                    vertices += n * roots * slots
         return {"upload_ms": 1000 * (t1 - t0), "shader_vertices": int(vertices)}
 
     def _reflector_batches(self, inputs: FrameInputs, shader_name: str) -> list:

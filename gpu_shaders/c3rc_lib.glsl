@@ -103,9 +103,11 @@ vec2 c3rc_sweep_det(vec3 r2, vec3 r3, vec3 D1, vec3 D2, vec3 d1, vec3 w, float s
   return vec2(dot(n, q), dot(cross(D1, e2) + cross(e1, D2), q) - dot(n, d1));
 }
 
-// Projections of world point P through camera cam. Returns the number of valid projections (0..3);
-// bary[k] and t[k] for k < count, in ascending t. t_min_rel: smallest t in units of L.
-int c3rc_project(C3RC cam, vec3 P, float t_min_rel, float bary_tol, out vec3 t_out, out mat3 bary_out)
+// Projections of world point P through camera cam, in ascending t: returns how many valid ones were
+// found (0..3), bary[k] and t[k] for k < count. It stops after valid projection number `want` (0-based):
+// a vertex drawing root slot `want` needs no more, and one whose cubic has too few real roots returns
+// before any polishing. t_min_rel: smallest t in units of L.
+int c3rc_project(C3RC cam, vec3 P, float t_min_rel, float bary_tol, int want, out vec3 t_out, out mat3 bary_out)
 {
   t_out = vec3(0.0);
   bary_out = mat3(0.0);
@@ -119,8 +121,11 @@ int c3rc_project(C3RC cam, vec3 P, float t_min_rel, float bary_tol, out vec3 t_o
   vec3 s;
   int nreal = c3rc_solve_cubic(coef, s);
   int count = 0;
+  if (want >= nreal) {
+    return 0;
+  }
   for (int k = 0; k < 3; k++) {
-    if (k >= nreal) {
+    if (k >= nreal || count > want) {
       break;
     }
     float sk = s[k];

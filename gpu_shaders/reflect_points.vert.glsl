@@ -67,7 +67,7 @@ void main()
   else {
     vec3 t;
     mat3 bary;
-    int count = c3rc_project(cam, P, frame.params.w, frame.params.z, t, bary);
+    int count = c3rc_project(cam, P, frame.params.w, frame.params.z, root, t, bary);
     if (root >= count) {
       clip_away();
       return;
