@@ -145,7 +145,8 @@ def _reflector_cameras(verts: np.ndarray, faces: np.ndarray, eye: np.ndarray):
 
 def bench_scene(data_dir: str | None = DEFAULT_DATA_DIR, points: int = 37_000, seed: int = 1) -> dict:
     """The teapot + bunny scene: welded teapot reflector, bunny scaled to a third of the teapot's size
-    beside it, and an eye in front. Returns a dict of arrays and labels (procedural stand-ins if absent)."""
+    beside it, and an eye in front. Returns a dict of arrays (reflector and placed diffuse meshes, sampled
+    points, eye) and labels (procedural stand-ins if absent). The teapot is y-up, as in the OBJ file."""
     teapot = _load(data_dir, "teapot.obj")
     bunny = _load(data_dir, "stanford-bunny.obj")
     labels = []
@@ -172,7 +173,13 @@ def bench_scene(data_dir: str | None = DEFAULT_DATA_DIR, points: int = 37_000, s
     pts = sample_mesh(bv, bf, count=int(points), seed=seed).positions.astype(np.float64)
     centre = 0.5 * (t_lo + t_hi)
     eye = centre + np.array([0.6, 0.5, 1.0]) * 2.2 * np.linalg.norm(t_hi - t_lo)
-    return {"reflector": (tv, tf), "points": pts, "eye": eye, "labels": ", ".join(labels)}
+    return {
+        "reflector": (tv, tf),
+        "diffuse": (bv, bf),
+        "points": pts,
+        "eye": eye,
+        "labels": ", ".join(labels),
+    }
 
 
 def bench_culling(
