@@ -41,7 +41,7 @@ FOV = np.radians(40.0)
 def machine(gpu: bool) -> dict:
     """What ran the benchmark: CPU, cores, memory, Python, numpy, bpy and the GPU renderer."""
     info = {
-        "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "cpu": platform.processor() or platform.machine(),
         "cores": os.cpu_count(),
         "python": platform.python_version(),
@@ -285,7 +285,8 @@ def markdown(result: dict) -> str:
     out = [
         "# Benchmarks",
         "",
-        "Regenerate with `make bench` (runs `c3rc bench --markdown docs/BENCHMARKS.md --json out/bench.json`).",
+        "Regenerate with `make bench`, which runs",
+        "`c3rc bench --markdown docs/BENCHMARKS.md --json out/bench.json`.",
         "Medians of repeated runs; GPU phases include a GPU sync. Paper figures: 3.4 GHz Pentium 4 with a",
         f"Quadro FX 3400 (2006-7), 4,000-triangle teapot. Meshes: {result.get('scene_labels', '')}.",
         "",
