@@ -158,7 +158,8 @@ def cycles_frame_ms(scene: dict, points_mesh: tuple, repeats: int = 3, samples: 
     bpy.ops.wm.read_homefile(use_empty=True)
     sc = bpy.context.scene
     mirror = bpy.data.materials.new("mirror")
-    mirror.use_nodes = True
+    if bpy.app.version < (5, 0, 0):
+        mirror.use_nodes = True
     bsdf = mirror.node_tree.nodes["Principled BSDF"]
     bsdf.inputs["Metallic"].default_value = 1.0
     bsdf.inputs["Roughness"].default_value = 0.0

@@ -7,7 +7,7 @@ import numpy as np
 
 from .renderer import FrameInputs
 from .scene_cache import SceneCache, auto_density, reflector_of
-from .scene_data import MeshData, SceneDataError, read_mesh, scene_roles
+from .scene_data import MeshData, SceneDataError, read_mesh, scene_roles, uses_nodes
 
 
 def world_background(scene: bpy.types.Scene) -> tuple[tuple[float, float, float], np.ndarray | None]:
@@ -16,7 +16,7 @@ def world_background(scene: bpy.types.Scene) -> tuple[tuple[float, float, float]
     if world is None:
         return (0.05, 0.05, 0.05), None
     color = tuple(world.color)
-    if world.use_nodes and world.node_tree is not None:
+    if world.node_tree is not None and uses_nodes(world):
         for node in world.node_tree.nodes:
             if node.type == "BACKGROUND":
                 inp = node.inputs["Color"]

@@ -48,8 +48,14 @@ class MeshData:
         return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
 
+def uses_nodes(idblock: bpy.types.ID) -> bool:
+    """Whether a material or world shades with its node tree (always, from Blender 5.0 on, where
+    ``use_nodes`` is deprecated)."""
+    return bpy.app.version >= (5, 0, 0) or bool(idblock.use_nodes)
+
+
 def _principled(material: bpy.types.Material | None) -> bpy.types.Node | None:
-    if material is None or not material.use_nodes or material.node_tree is None:
+    if material is None or material.node_tree is None or not uses_nodes(material):
         return None
     for node in material.node_tree.nodes:
         if node.type == "BSDF_PRINCIPLED":

@@ -24,7 +24,8 @@ def _reset() -> None:
     scene.render.resolution_x = scene.render.resolution_y = 384
     scene.render.resolution_percentage = 100
     world = bpy.data.worlds.new("World")
-    world.use_nodes = True
+    if bpy.app.version < (5, 0, 0):
+        world.use_nodes = True  # always on (and deprecated) from 5.0
     bg = world.node_tree.nodes["Background"]
     bg.inputs["Color"].default_value = (0.35, 0.45, 0.6, 1.0)
     bg.inputs["Strength"].default_value = 1.0
@@ -38,7 +39,8 @@ def _reset() -> None:
 
 def _material(name: str, color: tuple, metallic: float = 0.0, roughness: float = 0.6) -> bpy.types.Material:
     mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
+    if bpy.app.version < (5, 0, 0):
+        mat.use_nodes = True
     bsdf = mat.node_tree.nodes["Principled BSDF"]
     bsdf.inputs["Base Color"].default_value = (*color, 1.0)
     bsdf.inputs["Metallic"].default_value = metallic

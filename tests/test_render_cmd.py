@@ -1,0 +1,139 @@
+"""``c3rc render`` end to end on procedural .blend files, and its errors for bad input."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from c3rc_reflections.addon import cli
+from c3rc_reflections.addon.core.png import read_png
+from conftest import ROOT
+
+pytestmark = pytest.mark.gpu
+C3RC = str(Path(sys.executable).with_name("c3rc"))
+
+
+@pytest.fixture(scope="module")
+def example_files(tmp_path_factory):
+    """The example scenes saved as .blend files (built in a child process: it resets the file)."""
+    out = tmp_path_factory.mktemp("examples")
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "scenes.py"), "--out", str(out), "planar_mirror",
+         "teapot_like"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    return out
+
+
+def test_render_writes_image_stats_and_position_aov(example_files, tmp_path):
+    png, stats, aov = tmp_path / "r.png", tmp_path / "s.json", tmp_path / "p.npy"
+    done = subprocess.run(
+        [C3RC, "render", str(example_files / "planar_mirror.blend"), "--resolution", "96x64",
+         "--out", str(png), "--stats", str(stats), "--aov", "position", "--aov-out", str(aov)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert read_png(png).shape == (64, 96, 4)
+    s = json.loads(stats.read_text())
+    for phase in ("construction", "culling", "upload", "projection_raster", "composite", "total"):
+        assert s["times_ms"][phase] >= 0
+    assert s["reflectors"] == ["Mirror"] and s["diffuse"] == ["Box"]
+    assert s["planar_cameras"] == s["cameras"] > 0
+    assert s["leave_out"]["planar_pinhole"] and s["leave_out"]["single_root"]
+    p = np.load(aov)
+    assert p.shape == (64, 96, 3) and p.dtype == np.float32
+    shown = np.isfinite(p[..., 0])
+    assert shown.sum() > 20
+    # Every reflected point is the box (centre (0, 0, 0.8), half size 0.4), seen in the mirror's lower half.
+    assert np.all(np.abs(p[shown] - [0, 0, 0.8]).max(axis=1) <= 0.4 + 1e-3)
+    rows = np.nonzero(shown)[0]
+    assert rows.min() > 64 // 3
+
+
+def test_flags_pick_roles_camera_and_reflections_only(example_files, tmp_path, blank_file):
+    out = tmp_path / "o.png"
+    code = cli.run([
+        "render", str(example_files / "teapot_like.blend"), "--reflectors", "Teapot", "--diffuse", "Box",
+        "--resolution", "64x64", "--reflections-only", "--out", str(out), "--stats", str(tmp_path / "s.json"),
+    ])  # fmt: skip
+    assert code == 0
+    s = json.loads((tmp_path / "s.json").read_text())
+    assert s["diffuse"] == ["Box"] and s["reflectors"] == ["Teapot"]
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["render", "missing.blend"], "no such file"),
+        (["render", "{f}", "--reflectors", "Nope"], "no object named 'Nope'"),
+        (["render", "{f}", "--reflectors", "Sun"], "not a mesh"),
+        (["render", "{f}", "--diffuse", "Nope"], "no object named 'Nope'"),
+        (["render", "{f}", "--camera", "Nope"], "no object named 'Nope'"),
+        (["render", "{f}", "--camera", "Box"], "not a camera"),
+        (["render", "{f}", "--resolution", "big"], "--resolution must look like"),
+        (["render", "{f}", "--aov", "position"], "needs --aov-out"),
+    ],
+)
+def test_bad_input_exits_2_with_a_clear_message(example_files, blank_file, capsys, args, message):
+    f = str(example_files / "planar_mirror.blend")
+    assert cli.run([a.format(f=f) for a in args]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_scene_problems_are_explained(example_files, tmp_path, blank_file, capsys):
+    import bpy
+
+    bpy.ops.wm.open_mainfile(filepath=str(example_files / "planar_mirror.blend"))
+    bpy.data.objects.remove(bpy.data.objects["Box"])
+    no_diffuse = tmp_path / "no_diffuse.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(no_diffuse), copy=True)
+    assert cli.run(["render", str(no_diffuse)]) == 2
+    assert "nothing to reflect" in capsys.readouterr().err
+
+    bpy.ops.wm.open_mainfile(filepath=str(example_files / "planar_mirror.blend"))
+    bpy.context.scene.camera = None
+    bpy.data.objects.remove(bpy.data.objects["Camera"])
+    empty_mesh = bpy.data.objects.new("Flat", bpy.data.meshes.new("Flat"))
+    bpy.context.scene.collection.objects.link(empty_mesh)
+    no_cam = tmp_path / "no_cam.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(no_cam), copy=True)
+    assert cli.run(["render", str(no_cam)]) == 2
+    assert "has no camera" in capsys.readouterr().err
+    assert cli.run(["render", str(no_cam), "--reflectors", "Flat", "--camera", "Nope"]) == 2
+
+
+def test_render_never_changes_the_file_on_disk(example_files, tmp_path, blank_file):
+    import hashlib
+
+    f = example_files / "teapot_like.blend"
+    before = hashlib.sha256(f.read_bytes()).hexdigest()
+    assert cli.run(["render", str(f), "--resolution", "48x48", "--out", str(tmp_path / "x.png")]) == 0
+    assert hashlib.sha256(f.read_bytes()).hexdigest() == before
+
+
+def test_stability_command_writes_rows(tmp_path):
+    out = tmp_path / "st.json"
+    done = subprocess.run([C3RC, "stability", "--pairs", "4000", "--json", str(out)], capture_output=True,
+                          text=True, timeout=600)  # fmt: skip
+    data = json.loads(out.read_text())
+    rows = data["rows"]
+    assert {r["dtype"] for r in rows} == {"float32", "float64"}
+    for r in rows:
+        assert {
+            "case",
+            "dtype",
+            "pairs",
+            "miss_rate",
+            "floor_miss_rate",
+            "p99_bary_error",
+            "nan_count",
+        } <= set(r)
+        assert r["nan_count"] == 0
+    assert done.returncode == (1 if data["failures"] else 0)
+    assert not data["failures"], data["failures"]
+    assert [t["median_px"] for t in data["alhazen"]] == sorted([t["median_px"] for t in data["alhazen"]],
+                                                              reverse=True)  # fmt: skip
