@@ -9,18 +9,26 @@ from .cli import write_json
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("stability", help="numerical stability over stiff and extreme cases (exit 1 if the bar fails)")
+    p = sub.add_parser(
+        "stability", help="numerical stability over stiff and extreme cases (exit 1 if the bar fails)"
+    )
     p.add_argument("--json", help="write the rows as JSON here")
     p.add_argument("--markdown", help="write the Markdown report here")
     p.add_argument("--pairs", type=int, default=4000, help="pairs per case and dtype (default 4000)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-alhazen", action="store_true", help="skip the sphere-mirror (Alhazen) pixel-error table")
+    p.add_argument(
+        "--no-alhazen", action="store_true", help="skip the sphere-mirror (Alhazen) pixel-error table"
+    )
     p.set_defaults(func=run_stability)
 
-    b = sub.add_parser("bench", help="benchmarks: kd-tree (Table 1), projection, culling, rendering (Table 2)")
+    b = sub.add_parser(
+        "bench", help="benchmarks: kd-tree (Table 1), projection, culling, rendering (Table 2)"
+    )
     b.add_argument("--json", help="write all rows as JSON here")
     b.add_argument("--markdown", help="write the Markdown report (docs/BENCHMARKS.md) here")
-    b.add_argument("--data", default=None, help="folder with teapot.obj and stanford-bunny.obj (default ../shared/data)")
+    b.add_argument(
+        "--data", default=None, help="folder with teapot.obj and stanford-bunny.obj (default ../shared/data)"
+    )
     b.add_argument("--repeats", type=int, default=5, help="repetitions per measurement; medians are reported")
     b.add_argument("--quick", action="store_true", help="small sizes only (a smoke run, not for the docs)")
     b.add_argument("--no-gpu", action="store_true", help="skip the rendering and Cycles rows")
@@ -38,7 +46,9 @@ def run_stability(args: argparse.Namespace) -> int:
     table = None if args.no_alhazen else stability.alhazen_table()
     failures = stability.check_bar(rows)
     if args.json:
-        write_json(args.json, rows if table is None else {"rows": rows, "alhazen": table, "failures": failures})
+        write_json(
+            args.json, rows if table is None else {"rows": rows, "alhazen": table, "failures": failures}
+        )
     report = stability.format_report(rows, table)
     if args.markdown:
         Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)

@@ -120,7 +120,9 @@ def draw_groups(pairs: SourcePairs, max_leaf: int) -> tuple[np.ndarray, list[tup
     key = np.stack([multi[order], slots[order]], 1)
     starts = np.flatnonzero(np.r_[True, np.any(key[1:] != key[:-1], axis=1)])
     ends = np.r_[starts[1:], len(order)]
-    groups = [(3 if key[a, 0] else 1, int(key[a, 1]), int(a), int(b - a)) for a, b in zip(starts, ends, strict=True)]
+    groups = [
+        (3 if key[a, 0] else 1, int(key[a, 1]), int(a), int(b - a)) for a, b in zip(starts, ends, strict=True)
+    ]
     return order, groups
 
 
