@@ -19,6 +19,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--no-alhazen", action="store_true", help="skip the sphere-mirror (Alhazen) pixel-error table"
     )
+    p.add_argument("--alhazen-json", help="write the sphere-mirror pixel-error table as JSON here")
     p.set_defaults(func=run_stability)
 
     b = sub.add_parser(
@@ -46,10 +47,12 @@ def run_stability(args: argparse.Namespace) -> int:
     table = None if args.no_alhazen else stability.alhazen_table()
     failures = stability.check_bar(rows)
     if args.json:
-        write_json(
-            args.json, rows if table is None else {"rows": rows, "alhazen": table, "failures": failures}
-        )
+        write_json(args.json, rows)  # a list: one row per case and dtype
+    if args.alhazen_json and table is not None:
+        write_json(args.alhazen_json, table)
     report = stability.format_report(rows, table)
+    for line in failures:
+        print(f"bar missed: {line}")
     if args.markdown:
         Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
         Path(args.markdown).write_text(report)

@@ -116,11 +116,13 @@ def test_render_never_changes_the_file_on_disk(example_files, tmp_path, blank_fi
 
 
 def test_stability_command_writes_rows(tmp_path):
-    out = tmp_path / "st.json"
-    done = subprocess.run([C3RC, "stability", "--pairs", "4000", "--json", str(out)], capture_output=True,
-                          text=True, timeout=600)  # fmt: skip
-    data = json.loads(out.read_text())
-    rows = data["rows"]
+    out, table = tmp_path / "st.json", tmp_path / "alhazen.json"
+    done = subprocess.run(
+        [C3RC, "stability", "--json", str(out), "--alhazen-json", str(table)],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    rows = json.loads(out.read_text())
+    assert isinstance(rows, list) and len(rows) >= 40
     assert {r["dtype"] for r in rows} == {"float32", "float64"}
     for r in rows:
         assert {
@@ -133,7 +135,10 @@ def test_stability_command_writes_rows(tmp_path):
             "nan_count",
         } <= set(r)
         assert r["nan_count"] == 0
-    assert done.returncode == (1 if data["failures"] else 0)
-    assert not data["failures"], data["failures"]
-    assert [t["median_px"] for t in data["alhazen"]] == sorted([t["median_px"] for t in data["alhazen"]],
-                                                              reverse=True)  # fmt: skip
+        if r["dtype"] == "float64":
+            assert r["miss_rate"] == 0
+    assert done.returncode == 0, done.stdout[-3000:]  # the bar holds at the default 4000 pairs
+    assert "Bar: met in every case." in done.stdout
+    medians = [t["median_px"] for t in json.loads(table.read_text())]
+    assert medians == sorted(medians, reverse=True)  # finer tessellation, smaller error
+    assert "Sphere mirror" in done.stdout
