@@ -44,3 +44,27 @@ def saved_state() -> Iterator[None]:
         gpu.state.blend_set(blend)
         gpu.state.color_mask_set(True, True, True, True)
         gpu.state.program_point_size_set(False)
+
+
+class RenderTarget:
+    """A colour texture with a depth buffer, bound like an offscreen.
+
+    Built from textures rather than ``GPUOffScreen``: creating an offscreen inside a draw callback
+    unbinds the framebuffer Blender is drawing into, creating textures does not.
+    """
+
+    def __init__(self, width: int, height: int, format: str = "RGBA32F") -> None:
+        self.size = (int(width), int(height))
+        self.color = gpu.types.GPUTexture(self.size, format=format)
+        self.depth = gpu.types.GPUTexture(self.size, format="DEPTH_COMPONENT32F")
+        self.framebuffer = gpu.types.GPUFrameBuffer(depth_slot=self.depth, color_slots=self.color)
+
+    def bind(self) -> object:
+        return self.framebuffer.bind()
+
+    def clear(self, color: tuple = (0.0, 0.0, 0.0, 0.0)) -> None:
+        self.framebuffer.clear(color=color, depth=1.0)
+
+    def read(self) -> np.ndarray:
+        """(H, W, 4) float32, row 0 at the TOP; call while bound."""
+        return read_pixels(self.framebuffer, *self.size)[::-1]

@@ -19,7 +19,7 @@ from mathutils import Matrix
 from .. import gpu_shaders
 from .core.frame import FramePlan, ReflectorInput, SourceInput, SourcePairs, plan_frame
 from .core.kdtree import KDTree
-from .gpu_util import read_pixels, saved_state, texture_rgba32f
+from .gpu_util import RenderTarget, read_pixels, saved_state, texture_rgba32f
 
 POINTS_WIDTH = 4096
 PAIRS_WIDTH = 4096
@@ -170,6 +170,7 @@ class ReflectionRenderer:
     def free(self) -> None:
         """Drop every GPU buffer (on unregister, file load, or when the overlay turns off)."""
         self._clouds.clear()
+        self._reflection_target = None
         self._plan = self._plan_key = None
 
     # -- CPU phase ----------------------------------------------------------------------------------
@@ -334,19 +335,20 @@ class ReflectionRenderer:
         """Viewport path: composite reflections into the bound framebuffer, which holds the scene depth."""
         t0 = time.perf_counter()
         plan, reused = self.plan(inputs)
-        w, h = inputs.viewport
-        off = gpu.types.GPUOffScreen(w, h, format="RGBA16F")
-        try:
-            with off.bind():
-                fb = gpu.state.active_framebuffer_get()
-                fb.clear(color=(0.0, 0.0, 0.0, 0.0), depth=1.0)
-                gpu_stats = self.draw_points(inputs, plan)
-            self.composite(inputs, off.texture_color)
-        finally:
-            off.free()
+        target = self._target(inputs.viewport)
+        with target.bind():
+            target.clear()
+            gpu_stats = self.draw_points(inputs, plan)
+        self.composite(inputs, target.color)
         stats = self._stats(plan, reused, gpu_stats, t0)
         self.last_stats = stats
         return stats
+
+    def _target(self, size: tuple[int, int]) -> RenderTarget:
+        """The reflection target, kept between frames while the viewport keeps its size."""
+        if getattr(self, "_reflection_target", None) is None or self._reflection_target.size != tuple(size):
+            self._reflection_target = RenderTarget(*size, format="RGBA16F")
+        return self._reflection_target
 
     @staticmethod
     def warm_up() -> float:
@@ -365,29 +367,23 @@ class ReflectionRenderer:
         plan, reused = self.plan(inputs)
         w, h = inputs.viewport
         occluders = inputs.occluders or [(r.vertices, r.faces) for r in inputs.reflectors]
-        refl = gpu.types.GPUOffScreen(w, h, format="RGBA32F")
-        final = gpu.types.GPUOffScreen(w, h, format="RGBA32F")
-        try:
-            with refl.bind():
-                fb = gpu.state.active_framebuffer_get()
-                fb.clear(color=(0.0, 0.0, 0.0, 0.0), depth=1.0)
-                gpu_stats = self.draw_points(inputs, plan)
-                read_pixels(fb, 1, 1)  # GPU sync, so the projection time is honest
-            t_proj = time.perf_counter()
-            with final.bind():
-                fb = gpu.state.active_framebuffer_get()
-                bg = _display(np.asarray(inputs.background), inputs.srgb)
-                fb.clear(color=(*bg, 1.0), depth=1.0)
-                if scene_image is not None:
-                    _draw_image(scene_image)
-                self.draw_depth(inputs, occluders, color=False)
-                self.composite(inputs, refl.texture_color)
-                image = read_pixels(fb, w, h)[::-1]
-            t_comp = time.perf_counter()
-            position = self._position_aov(inputs, plan, occluders) if aov else None
-        finally:
-            refl.free()
-            final.free()
+        refl = RenderTarget(w, h)
+        final = RenderTarget(w, h)
+        with refl.bind():
+            refl.clear()
+            gpu_stats = self.draw_points(inputs, plan)
+            read_pixels(refl.framebuffer, 1, 1)  # GPU sync, so the projection time is honest
+        t_proj = time.perf_counter()
+        with final.bind():
+            bg = _display(np.asarray(inputs.background), inputs.srgb)
+            final.clear((*bg, 1.0))
+            if scene_image is not None:
+                _draw_image(scene_image)
+            self.draw_depth(inputs, occluders, color=False)
+            self.composite(inputs, refl.color)
+            image = final.read()
+        t_comp = time.perf_counter()
+        position = self._position_aov(inputs, plan, occluders) if aov else None
         stats = self._stats(plan, reused, gpu_stats, t0)
         stats["times_ms"]["projection_raster"] = 1000 * (t_proj - t0) - stats["times_ms"]["cpu_plan"]
         stats["times_ms"]["composite"] = 1000 * (t_comp - t_proj)
@@ -398,23 +394,16 @@ class ReflectionRenderer:
 
     def _position_aov(self, inputs: FrameInputs, plan: FramePlan, occluders: list) -> np.ndarray:
         w, h = inputs.viewport
-        pos = gpu.types.GPUOffScreen(w, h, format="RGBA32F")
-        mask = gpu.types.GPUOffScreen(w, h, format="RGBA32F")
-        try:
-            with pos.bind():
-                fb = gpu.state.active_framebuffer_get()
-                fb.clear(color=(0.0, 0.0, 0.0, 0.0), depth=1.0)
-                self.draw_points(inputs, plan, what="position")
-                p = read_pixels(fb, w, h)[::-1]
-            with mask.bind():
-                fb = gpu.state.active_framebuffer_get()
-                fb.clear(color=(0.0, 0.0, 0.0, 0.0), depth=1.0)
-                self.draw_depth(inputs, occluders, color=False)
-                self.draw_depth(inputs, [(r.vertices, r.faces) for r in inputs.reflectors], color=True)
-                m = read_pixels(fb, w, h)[::-1]
-        finally:
-            pos.free()
-            mask.free()
+        pos, mask = RenderTarget(w, h), RenderTarget(w, h)
+        with pos.bind():
+            pos.clear()
+            self.draw_points(inputs, plan, what="position")
+            p = pos.read()
+        with mask.bind():
+            mask.clear()
+            self.draw_depth(inputs, occluders, color=False)
+            self.draw_depth(inputs, [(r.vertices, r.faces) for r in inputs.reflectors], color=True)
+            m = mask.read()
         shown = (p[..., 3] > 0) & (m[..., 3] > 0)
         return np.where(shown[..., None], p[..., :3], np.nan).astype(np.float32)
 
