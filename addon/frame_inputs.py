@@ -27,7 +27,7 @@ def world_background(scene: bpy.types.Scene) -> tuple[tuple[float, float, float]
                         w, h = img.size
                         px = np.empty(w * h * 4, np.float32)
                         img.pixels.foreach_get(px)
-                        return color, px.reshape(h, w, 4)[::-1] * strength  # row 0 at the top
+                        return color, px.reshape(h, w, 4) * strength  # row 0 at the bottom
                 color = tuple(float(c) * strength for c in inp.default_value[:3])
                 break
     return color[:3], None

@@ -66,7 +66,7 @@ class FrameInputs:
     sources: list[Source]
     occluders: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # world (V, 3), (F, 3)
     background: tuple[float, float, float] = (0.05, 0.05, 0.05)
-    environment: np.ndarray | None = None  # (H, W, 4) equirectangular world image, linear
+    environment: np.ndarray | None = None  # (H, W, 4) equirectangular world image, linear, row 0 at the bottom
     splat_px: float = 2.0
     hole_radius: int = 1
     multiple_projections: bool = True

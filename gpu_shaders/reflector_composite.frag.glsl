@@ -12,10 +12,11 @@ vec3 environment(vec3 dir)
   if (env_color.w < 0.5) {
     return env_color.rgb;
   }
-  // Equirectangular world image, Blender's convention: +x at u = 0.5, +z up.
-  float u = atan(dir.y, -dir.x) / (2.0 * 3.14159265) + 0.5;
-  float v = acos(clamp(dir.z, -1.0, 1.0)) / 3.14159265;
-  return textureLod(env_tex, vec2(u, 1.0 - v), 0.0).rgb;
+  // Equirectangular world image as Cycles maps it: +x at the centre column, +z at the top row
+  // (the image is uploaded bottom row first, as Blender stores pixels).
+  float u = fract(0.5 - atan(dir.y, dir.x) / (2.0 * 3.14159265));
+  float v = 1.0 - acos(clamp(dir.z, -1.0, 1.0)) / 3.14159265;
+  return textureLod(env_tex, vec2(u, v), 0.0).rgb;
 }
 
 void main()

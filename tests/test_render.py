@@ -158,3 +158,27 @@ def test_gpu_budget_gives_a_clear_error(gpu_info):
     with pytest.raises(BudgetError, match="budget"):
         r.render(sphere_scene())
     r.free()
+
+
+def test_environment_map_shows_where_no_point_lands(renderer):
+    h, w = 64, 128
+    env = np.zeros((h, w, 4), np.float32)
+    env[..., 0] = (np.arange(w) + 0.5)[None, :] / w  # red encodes u
+    env[..., 1] = (np.arange(h) + 0.5)[:, None] / h  # green encodes v (row 0 at the bottom)
+    env[..., 3] = 1.0
+    eye = np.array([0.3, -4.0, 0.8])
+    inp = S.inputs(
+        S.sphere_reflector(), [], eye=eye, target=(0, 0, 0), environment=env, srgb=False, size=(96, 96)
+    )
+    image = renderer.render(inp)["image"]
+    o, d = raytrace.pixel_rays(inp.view_proj, inp.viewport)
+    t = raytrace.hit_sphere(o, d, np.zeros(3), 1.0)
+    hit = np.isfinite(t) & (t < 10)
+    p = o + np.where(hit, t, 0)[..., None] * d
+    r = d - 2 * np.sum(d * p, -1, keepdims=True) * p  # unit sphere: the normal is p
+    u = np.mod(0.5 - np.arctan2(r[..., 1], r[..., 0]) / (2 * np.pi), 1.0)
+    v = 1.0 - np.arccos(np.clip(r[..., 2], -1, 1)) / np.pi
+    inner = hit & (np.abs(u - 0.5) < 0.45)  # away from the image's wrap-around seam
+    assert inner.sum() > 1000
+    assert np.median(np.abs(image[..., 0][inner] - u[inner])) < 0.02
+    assert np.median(np.abs(image[..., 1][inner] - v[inner])) < 0.02
