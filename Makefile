@@ -34,8 +34,15 @@ $(STAMP): $(LOCK) pyproject.toml
 test: $(STAMP)
 	$(PY) -m pytest $(PYTEST_ARGS)
 
+EXAMPLES := teapot_like concave_bowl planar_mirror intersecting_sphere
+
 demo: $(STAMP)
-	$(VENV)/bin/c3rc demo --out out
+	$(PY) examples/scenes.py --out out/examples
+	@for s in $(EXAMPLES); do \
+	  $(VENV)/bin/c3rc render out/examples/$$s.blend --out out/$$s.png --stats out/$$s.json || exit 1; \
+	done
+	$(PY) tools/contact_sheet.py --out out/examples.png $(EXAMPLES:%=out/%.png)
+	@echo "demo: renders and stats in out/, all four in out/examples.png"
 
 zip: $(STAMP)
 	$(PY) tools/build_zip.py --out dist

@@ -99,9 +99,9 @@ def teapot_like() -> None:
     faces = np.concatenate([f + o for (_, f), o in zip(parts, offs, strict=False)])
     _mesh("Teapot", verts, faces, mirror(), smooth=True)
     bv, bf = shapes.box((0.7, 0.7, 0.7))
-    _mesh("Box", bv, bf, _material("Red", (0.8, 0.1, 0.05)), smooth=False, loc=(0.4, -1.6, 0.0))
+    _mesh("Box", bv, bf, _material("Red", (0.8, 0.1, 0.05)), smooth=False, loc=(1.5, -1.3, -0.1))
     tv, tf = shapes.torus(0.35, 0.12)
-    _mesh("Ring", tv, tf, _material("Green", (0.1, 0.6, 0.15)), smooth=True, loc=(-1.2, -1.3, 0.4))
+    _mesh("Ring", tv, tf, _material("Green", (0.1, 0.6, 0.15)), smooth=True, loc=(-1.0, -1.4, 0.3))
     _camera((2.5, -5.5, 2.0), (0.0, 0.0, 0.0))
 
 
