@@ -33,6 +33,23 @@ def world_background(scene: bpy.types.Scene) -> tuple[tuple[float, float, float]
     return color[:3], None
 
 
+def sun_light(
+    scene: bpy.types.Scene, view_layer: bpy.types.ViewLayer
+) -> tuple[np.ndarray | None, tuple[float, float, float]]:
+    """Direction towards the first visible sun and its diffuse factor (strength / pi x colour).
+
+    Lambert under a sun of irradiance S reflects albedo x S cos / pi, as Cycles' diffuse does
+    (without shadows). No sun: (None, 0), and the points keep their own colours.
+    """
+    for obj in scene.objects:
+        if obj.type == "LIGHT" and obj.data.type == "SUN" and obj.visible_get(view_layer=view_layer):
+            m = np.array(obj.matrix_world, np.float64)
+            direction = m[:3, 2] / np.linalg.norm(m[:3, 2])  # a sun shines along its local -Z
+            k = float(obj.data.energy) / np.pi
+            return direction, tuple(k * float(c) for c in obj.data.color)
+    return None, (0.0, 0.0, 0.0)
+
+
 def _focal_px(projection: np.ndarray, viewport: tuple[int, int]) -> float:
     return 0.5 * viewport[1] * float(projection[1, 1])
 
@@ -72,6 +89,7 @@ def build_inputs(
         sources.append(cache.source(m, density, leaf))
     cache.forget_missing({m.name for m in diff})
     background, env = world_background(scene)
+    light_dir, light_color = sun_light(scene, view_layer)
     occluders = [(m.world_vertices(), m.faces) for m in refl + diff]
     return FrameInputs(
         view_matrix=np.asarray(view_matrix, np.float64),
@@ -83,6 +101,10 @@ def build_inputs(
         background=background,
         environment=env,
         splat_px=splat,
+        light_dir=light_dir,
+        cull_backfacing_points=True,
+        light_color=light_color,
+        ambient=tuple(background) if light_dir is not None else (0.0, 0.0, 0.0),
         multiple_projections=bool(settings.multiple_projections) if settings else True,
     )
 

@@ -110,9 +110,12 @@ def _clean_viewport(space: object):
 
 
 def _view3d() -> tuple[object, object] | None:
+    """A 3D viewport of the window's own screen (drawing one that no window shows can crash)."""
     import bpy
 
-    for screen in bpy.data.screens:
+    window = bpy.context.window
+    screens = [window.screen] if window is not None and window.screen is not None else []
+    for screen in screens:
         for area in screen.areas:
             if area.type == "VIEW_3D":
                 region = next((r for r in area.regions if r.type == "WINDOW"), None)

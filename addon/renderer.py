@@ -42,6 +42,7 @@ class Source:
     colors: np.ndarray  # (N, 4) float32 linear RGBA, tree order
     tree: KDTree
     matrix_world: np.ndarray  # (4, 4)
+    normals: np.ndarray | None = None  # (N, 3) float32 object-space unit normals, tree order
 
 
 @dataclass
@@ -66,12 +67,22 @@ class FrameInputs:
     sources: list[Source]
     occluders: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # world (V, 3), (F, 3)
     background: tuple[float, float, float] = (0.05, 0.05, 0.05)
-    environment: np.ndarray | None = None  # (H, W, 4) equirectangular world image, linear, row 0 at the bottom
+    environment: np.ndarray | None = (
+        None  # (H, W, 4) equirectangular world image, linear, row 0 at the bottom
+    )
     splat_px: float = 2.0
     hole_radius: int = 1
     multiple_projections: bool = True
     min_footprint_px: float = 0.5
     srgb: bool = True  # composite writes display (sRGB) values
+    # Shading of the reflected points: a sun (unit direction towards it, and its radiance factor
+    # strength / pi x colour) plus a uniform ambient; None leaves the points' own colours.
+    light_dir: np.ndarray | None = None
+    # Cull reflected points whose normal faces away from the mirror (sources need normals; open
+    # meshes then show their front side only).
+    cull_backfacing_points: bool = False
+    light_color: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    ambient: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @property
     def eye(self) -> np.ndarray:
@@ -92,7 +103,11 @@ class _Cloud:
         pos = np.c_[src.positions.astype(np.float32), np.ones(len(src.positions), np.float32)]
         self.points_tex, n1 = texture_rgba32f(pos, POINTS_WIDTH)
         self.colors_tex, n2 = texture_rgba32f(src.colors.astype(np.float32), POINTS_WIDTH)
-        self.nbytes = n1 + n2
+        nrm = np.zeros((len(src.positions), 4), np.float32)
+        if src.normals is not None:
+            nrm[:, :3] = src.normals
+        self.normals_tex, n3 = texture_rgba32f(nrm, POINTS_WIDTH)
+        self.nbytes = n1 + n2 + n3
         self.max_leaf = int(src.tree.node_count[src.tree.leaves].max())
         self.batches: dict[tuple[str, int], gpu.types.GPUBatch] = {}
 
@@ -153,7 +168,7 @@ class ReflectionRenderer:
     def _cloud(self, src: Source, live: set) -> _Cloud:
         cloud = self._clouds.get(src.key)
         if cloud is None:
-            need = 32 * len(src.positions)
+            need = 48 * len(src.positions)
             others = sum(c.nbytes for k, c in self._clouds.items() if k in live)
             if others + need > self.budget_bytes:
                 raise BudgetError(
@@ -247,6 +262,11 @@ class ReflectionRenderer:
         base[36:40] = (inputs.splat_px, self._depth_scale(inputs), 8e-6, -1e-4)
         ints = base[40:44].view(np.int32)
         ints[:3] = (POINTS_WIDTH, 6 * CAMS_PER_ROW, PAIRS_WIDTH)
+        if inputs.light_dir is not None:
+            base[44:47] = inputs.light_dir
+            base[48:52] = (*inputs.light_color, 1.0)
+            base[52:55] = inputs.ambient
+        base[47] = float(inputs.cull_backfacing_points)
         vertices = 0
         with saved_state():
             gpu.state.depth_test_set("LESS")
@@ -260,6 +280,7 @@ class ReflectionRenderer:
                 shader.uniform_sampler("colors_tex", cloud.colors_tex)
                 shader.uniform_sampler("cams_tex", cams_tex)
                 shader.uniform_sampler("pairs_tex", pairs_tex)
+                shader.uniform_sampler("normals_tex", cloud.normals_tex)
                 # Cameras that may show a point more than once draw three root slots, the others one.
                 for roots, slots, first, n in groups:
                     ints[3] = roots

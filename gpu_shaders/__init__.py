@@ -45,10 +45,14 @@ struct C3RCFrame {
   vec4 eye;
   vec4 params;
   ivec4 iparams;
+  vec4 light_dir;
+  vec4 light_color;
+  vec4 ambient;
 };
 """
-# Layout of C3RCFrame in float32 words (std140: every member 16-byte aligned): see renderer.frame_ubo.
-FRAME_UBO_FLOATS = 16 + 16 + 4 + 4 + 4
+# Layout of C3RCFrame in float32 words (std140: every member 16-byte aligned): see
+# ReflectionRenderer.draw_points, which fills it.
+FRAME_UBO_FLOATS = 16 + 16 + 4 + 4 + 4 + 4 + 4 + 4
 
 
 def _reflect_points(fragment: str) -> object:
@@ -65,6 +69,7 @@ def _reflect_points(fragment: str) -> object:
     info.sampler(1, "FLOAT_2D", "colors_tex")
     info.sampler(2, "FLOAT_2D", "cams_tex")
     info.sampler(3, "FLOAT_2D", "pairs_tex")
+    info.sampler(4, "FLOAT_2D", "normals_tex")
     info.vertex_in(0, "INT", "slot")
     info.vertex_out(iface)
     info.fragment_out(0, "VEC4", "fragColor")

@@ -75,12 +75,25 @@ void main()
     abc = bary[root];
   }
   vec3 B = abc.x * cam.v1 + abc.y * cam.v2 + abc.z * cam.v3;  // where the point shows on the reflector
+  vec3 n = mat3(frame.model) * fetch(normals_tex, point, frame.iparams.x).xyz;
+  if (frame.light_dir.w > 0.5 && dot(n, P - B) > 0.0) {
+    // The point faces away from the mirror: the surface in front of it hides it in the reflection,
+    // and culling it keeps it from showing through sampling gaps of that surface.
+    clip_away();
+    return;
+  }
   gl_Position = frame.viewproj * vec4(B, 1.0);
   // Push-back (paper sec. 6): depth is the distance from the point to the reflector, so the reflected
   // point nearest the reflector wins wherever two land on one pixel.
   float depth = clamp(distance(P, B) * frame.params.y, 0.0, 1.0);
   gl_Position.z = (2.0 * depth - 1.0) * gl_Position.w;
   gl_PointSize = frame.params.x;
-  v_color = fetch(colors_tex, point, frame.iparams.x);
+  vec4 albedo = fetch(colors_tex, point, frame.iparams.x);
+  if (frame.light_color.w > 0.5) {
+    // Lambert under one sun plus a uniform world: what Cycles' diffuse gives without shadows.
+    float cos_l = max(dot(normalize(n), frame.light_dir.xyz), 0.0);
+    albedo.rgb *= frame.ambient.rgb + frame.light_color.rgb * cos_l;
+  }
+  v_color = albedo;
   v_world = P;
 }

@@ -57,8 +57,7 @@ def test_draw_handler_draws_the_reflection_into_the_viewport(addon, gpu_info):
     from c3rc_reflections.addon import viewport
 
     context = bpy.context
-    for obj in list(bpy.data.objects):
-        bpy.data.objects.remove(obj)
+    bpy.data.objects.remove(bpy.data.objects["Cube"])
     pv, pf = shapes.plane(6.0, 4)
     _object("Mirror", pv, pf, (0.9, 0.9, 0.9), metallic=1.0, roughness=0.02)
     bv, bf = shapes.box((0.8, 0.8, 0.8))
