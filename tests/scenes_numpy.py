@@ -18,7 +18,9 @@ def source(name, verts, faces, color, count, matrix=None, seed=0):
     pts = sample_mesh(verts, faces, count=count, face_colors=fc, seed=seed)
     tree = build_kdtree(pts.positions, leaf_size=64)
     m = np.eye(4) if matrix is None else np.asarray(matrix, np.float64)
-    return Source(name, name, pts.positions[tree.order], pts.colors[tree.order], tree, m)
+    return Source(
+        name, name, pts.positions[tree.order], pts.colors[tree.order], tree, m, pts.normals[tree.order]
+    )
 
 
 def translation(x, y, z):

@@ -182,3 +182,31 @@ def test_environment_map_shows_where_no_point_lands(renderer):
     assert inner.sum() > 1000
     assert np.median(np.abs(image[..., 0][inner] - u[inner])) < 0.02
     assert np.median(np.abs(image[..., 1][inner] - v[inner])) < 0.02
+
+
+def test_points_facing_away_from_the_mirror_are_culled_and_lit_ones_shaded(renderer):
+    up_v, up_f = shapes.plane(1.0, 2)  # faces +z: away from the mirror below it
+    down = (up_v, up_f[:, ::-1].copy())  # the same square facing the mirror
+    kw = dict(eye=(0, -4, 2.5), target=(0, 0.3, 0.0), splat_px=1.0, hole_radius=0)
+    refl = S.plane_reflector()
+    counts = {}
+    for name, mesh in (("up", (up_v, up_f)), ("down", down)):
+        src = S.source(name, *mesh, (0.5, 0.5, 0.5), 20000, S.translation(0, 0.5, 1.0))
+        for cull in (False, True):
+            out = renderer.render(S.inputs(refl, [(src, mesh)], cull_backfacing_points=cull, **kw), aov=True)
+            counts[name, cull] = int(np.isfinite(out["position"][..., 0]).sum())
+    assert counts["up", False] > 300 and counts["down", False] > 300
+    assert counts["up", True] == 0  # its back faces the mirror: nothing to see
+    assert counts["down", True] == counts["down", False]
+
+    src = S.source("down", *down, (0.5, 0.5, 0.5), 20000, S.translation(0, 0.5, 1.0))
+    lit = {}
+    for name, light in (("towards", (0.0, 0.0, -1.0)), ("away", (0.0, 0.0, 1.0))):
+        inp = S.inputs(refl, [(src, down)], light_dir=np.array(light), light_color=(2.0, 2.0, 2.0),
+                       ambient=(0.1, 0.1, 0.1), srgb=False, background=(0.0, 0.0, 0.0), **kw)  # fmt: skip
+        out = renderer.render(inp, aov=True)
+        shown = np.isfinite(out["position"][..., 0])
+        lit[name] = float(np.median(out["image"][..., 0][shown]))
+    # Lambert: albedo 0.5 x (ambient 0.1 + 2 cos) where the sun faces the square, ambient alone otherwise.
+    assert abs(lit["towards"] - 0.5 * 2.1) < 0.03
+    assert abs(lit["away"] - 0.5 * 0.1) < 0.01
