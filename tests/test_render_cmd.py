@@ -95,15 +95,19 @@ def test_scene_problems_are_explained(example_files, tmp_path, blank_file, capsy
     assert "nothing to reflect" in capsys.readouterr().err
 
     bpy.ops.wm.open_mainfile(filepath=str(example_files / "planar_mirror.blend"))
-    bpy.context.scene.camera = None
-    bpy.data.objects.remove(bpy.data.objects["Camera"])
     empty_mesh = bpy.data.objects.new("Flat", bpy.data.meshes.new("Flat"))
     bpy.context.scene.collection.objects.link(empty_mesh)
+    faceless = tmp_path / "faceless.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(faceless), copy=True)
+    assert cli.run(["render", str(faceless), "--reflectors", "Flat"]) == 2
+    assert "'Flat' has no faces" in capsys.readouterr().err
+
+    bpy.context.scene.camera = None
+    bpy.data.objects.remove(bpy.data.objects["Camera"])
     no_cam = tmp_path / "no_cam.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(no_cam), copy=True)
     assert cli.run(["render", str(no_cam)]) == 2
     assert "has no camera" in capsys.readouterr().err
-    assert cli.run(["render", str(no_cam), "--reflectors", "Flat", "--camera", "Nope"]) == 2
 
 
 def test_render_never_changes_the_file_on_disk(example_files, tmp_path, blank_file):
