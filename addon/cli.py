@@ -50,7 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 # Modules that define sub-commands, each with ``add_parser(subparsers)``; they import heavy things
 # (bpy, gpu, plotting) only when their command runs.
-COMMAND_MODULES = ["render_cmd", "core_cmd"]
+COMMAND_MODULES = ["render_cmd", "core_cmd", "compare_cmd"]
 
 
 def _extra_commands() -> list[Callable[[argparse._SubParsersAction], None]]:

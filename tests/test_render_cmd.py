@@ -103,7 +103,8 @@ def test_scene_problems_are_explained(example_files, tmp_path, blank_file, capsy
     assert "'Flat' has no faces" in capsys.readouterr().err
 
     bpy.context.scene.camera = None
-    bpy.data.objects.remove(bpy.data.objects["Camera"])
+    # Unlink rather than delete: deleting an object the UI still points at can crash a later draw.
+    bpy.context.scene.collection.objects.unlink(bpy.data.objects["Camera"])
     no_cam = tmp_path / "no_cam.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(no_cam), copy=True)
     assert cli.run(["render", str(no_cam)]) == 2

@@ -1,4 +1,13 @@
-"""The POST_VIEW draw handler draws reflections into the viewport's framebuffer (headless)."""
+"""The POST_VIEW draw handler draws reflections into the viewport's framebuffer (headless).
+
+The drawing runs in a fresh interpreter (this file as a script): draw_view3d can crash on state that
+earlier tests left in the process (objects deleted while a screen referenced them), and a test must
+not depend on what ran before it.
+"""
+
+import json
+import subprocess
+import sys
 
 import bpy
 import numpy as np
@@ -53,9 +62,15 @@ def _draw(context, area, region, space, with_overlay):
         off.free()
 
 
-def test_draw_handler_draws_the_reflection_into_the_viewport(addon, gpu_info):
+def measure() -> dict:
+    """Build the scene, draw the viewport with and without the overlay, describe what changed."""
+    import c3rc_reflections
     from c3rc_reflections.addon import viewport
+    from c3rc_reflections.addon.gpu_init import ensure_gpu
 
+    ensure_gpu()
+    bpy.ops.wm.read_homefile(app_template="")
+    c3rc_reflections.register()
     context = bpy.context
     bpy.data.objects.remove(bpy.data.objects["Cube"])
     pv, pf = shapes.plane(6.0, 4)
@@ -69,22 +84,39 @@ def test_draw_handler_draws_the_reflection_into_the_viewport(addon, gpu_info):
     region = next(r for r in area.regions if r.type == "WINDOW")
     space = area.spaces.active
     space.overlay.show_overlays = False
-    view = look_at((0.0, -5.0, 2.5), (0.0, 0.4, 0.2))
-    space.region_3d.view_matrix = Matrix(view.tolist())
+    space.region_3d.view_matrix = Matrix(look_at((0.0, -5.0, 2.5), (0.0, 0.4, 0.2)).tolist())
 
     before = _draw(context, area, region, space, with_overlay=False)
     after = _draw(context, area, region, space, with_overlay=True)
-    assert viewport.last_error() is None
-    assert viewport.last_stats()["cameras"] > 0
-
     changed = np.any(np.abs(after[..., :3] - before[..., :3]) > 2 / 255, axis=-1)
     blue = (after[..., 2] > after[..., 0] + 0.2) & changed
-    assert blue.sum() > 200  # the box's reflection appeared on the mirror
-    # And it sits inside the screen bounds of the box's mirror image (the box mirrored in z = 0).
-    proj = np.array(space.region_3d.window_matrix) @ np.array(space.region_3d.view_matrix)
-    corners = (bv + [0.0, 0.6, 0.8]) * [1, 1, -1]
-    px = to_pixels(corners, proj, (region.width, region.height))
     rows, cols = np.nonzero(blue)
-    assert px[:, 0].min() - 2 <= cols.min() and cols.max() <= px[:, 0].max() + 2
-    assert px[:, 1].min() - 2 <= rows.min() and rows.max() <= px[:, 1].max() + 2
-    assert (cols.max() - cols.min()) > 0.5 * (px[:, 0].max() - px[:, 0].min())
+    # Screen bounds of the box's mirror image (the box mirrored in z = 0).
+    proj = np.array(space.region_3d.window_matrix) @ np.array(space.region_3d.view_matrix)
+    px = to_pixels((bv + [0.0, 0.6, 0.8]) * [1, 1, -1], proj, (region.width, region.height))
+    return {
+        "error": viewport.last_error(),
+        "cameras": viewport.last_stats().get("cameras", 0),
+        "blue": int(blue.sum()),
+        "rows": [int(rows.min()), int(rows.max())] if len(rows) else None,
+        "cols": [int(cols.min()), int(cols.max())] if len(cols) else None,
+        "image_rows": [float(px[:, 1].min()), float(px[:, 1].max())],
+        "image_cols": [float(px[:, 0].min()), float(px[:, 0].max())],
+    }
+
+
+def test_draw_handler_draws_the_reflection_into_the_viewport(gpu_info):
+    done = subprocess.run([sys.executable, __file__], capture_output=True, text=True, timeout=300)
+    line = [ln for ln in done.stdout.splitlines() if ln.startswith("C3RC_RESULT ")]
+    assert done.returncode == 0 and line, done.stdout[-2000:] + done.stderr[-3000:]
+    r = json.loads(line[0].split(" ", 1)[1])
+    assert r["error"] is None and r["cameras"] > 0
+    assert r["blue"] > 200  # the box's reflection appeared on the mirror ...
+    (r0, r1), (c0, c1) = r["rows"], r["cols"]
+    (i0, i1), (j0, j1) = r["image_rows"], r["image_cols"]
+    assert i0 - 2 <= r0 and r1 <= i1 + 2 and j0 - 2 <= c0 and c1 <= j1 + 2  # ... inside the mirror image
+    assert c1 - c0 > 0.5 * (j1 - j0)
+
+
+if __name__ == "__main__":
+    print("C3RC_RESULT " + json.dumps(measure()))
