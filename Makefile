@@ -42,7 +42,9 @@ demo: $(STAMP)
 	  $(VENV)/bin/c3rc render out/examples/$$s.blend --out out/$$s.png --stats out/$$s.json || exit 1; \
 	done
 	$(PY) tools/contact_sheet.py --out out/examples.png $(EXAMPLES:%=out/%.png)
-	@echo "demo: renders and stats in out/, all four in out/examples.png"
+	$(VENV)/bin/c3rc compare out/examples/teapot_like.blend --out out/compare
+	@echo "demo: renders and stats in out/ (all four in out/examples.png); the comparison with Cycles,"
+	@echo "      error against run time included, in out/compare/report.html and out/compare/report.md"
 
 zip: $(STAMP)
 	$(PY) tools/build_zip.py --out dist
