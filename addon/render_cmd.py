@@ -49,6 +49,21 @@ def parse_resolution(text: str | None, scene: object) -> tuple[int, int]:
     return w, h
 
 
+def scene_camera(name: str | None) -> object:
+    """The camera object called ``name``, else the scene camera; CLIError says what is wrong."""
+    import bpy
+
+    scene = bpy.context.scene
+    cam = scene.objects.get(name) if name else scene.camera
+    if name and cam is None:
+        raise CLIError(f"no object named {name!r} in scene '{scene.name}'")
+    if cam is None:
+        raise CLIError(f"scene '{scene.name}' has no camera: add one or pass --camera NAME")
+    if cam.type != "CAMERA":
+        raise CLIError(f"'{cam.name}' is a {cam.type.lower()}, not a camera")
+    return cam
+
+
 def _names(text: str | None) -> list[str] | None:
     return [n.strip() for n in text.split(",") if n.strip()] if text else None
 
@@ -149,13 +164,7 @@ def render_scene(
     except GPUUnavailableError as exc:
         raise CLIError(str(exc)) from None
     scene = bpy.context.scene
-    cam = scene.objects.get(camera) if camera else scene.camera
-    if camera and cam is None:
-        raise CLIError(f"no object named {camera!r} in scene '{scene.name}'")
-    if cam is None:
-        raise CLIError(f"scene '{scene.name}' has no camera: add one or pass --camera NAME")
-    if cam.type != "CAMERA":
-        raise CLIError(f"'{cam.name}' is a {cam.type.lower()}, not a camera")
+    cam = scene_camera(camera)
     size = parse_resolution(resolution, scene)
     t0 = time.perf_counter()
     try:

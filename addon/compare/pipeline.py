@@ -44,17 +44,11 @@ METHOD_NOTES = [
 def resolve_view(
     camera: str | None, reflectors: list[str] | None, diffuse: list[str] | None, resolution: str | None
 ) -> passes.View:
-    from ..render_cmd import parse_resolution
+    from ..render_cmd import parse_resolution, scene_camera
     from ..scene_data import SceneDataError, scene_roles
 
     scene = bpy.context.scene
-    cam = scene.objects.get(camera) if camera else scene.camera
-    if camera and cam is None:
-        raise CLIError(f"no object named {camera!r} in scene '{scene.name}'")
-    if cam is None:
-        raise CLIError(f"scene '{scene.name}' has no camera: add one or pass --camera NAME")
-    if cam.type != "CAMERA":
-        raise CLIError(f"'{cam.name}' is a {cam.type.lower()}, not a camera")
+    cam = scene_camera(camera)
     if resolution is None:
         w, h = parse_resolution(None, scene)
         k = DEFAULT_LONG_SIDE / max(w, h)

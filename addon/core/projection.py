@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._arrays import as_float_array, as_index_array
+from ._vec import dot as _dot
 from .c3rc import C3RCSet
 from .cubic import solve_cubic
 
@@ -59,22 +60,6 @@ class ProjectionResult:
 def default_bary_tol(dtype: np.dtype | type) -> float:
     """Default barycentric tolerance: 64 eps (float64 ~1.4e-14, float32 ~7.6e-6)."""
     return float(64 * np.finfo(dtype).eps)
-
-
-def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    # Explicit sum (no einsum/BLAS): the same rounding whatever the batch size or chunking.
-    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.stack(
-        [
-            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
-        ],
-        axis=-1,
-    )
 
 
 def cubic_coefficients(cams: C3RCSet, cam_idx: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, ...]:

@@ -32,6 +32,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._arrays import as_float_array, as_index_array
+from ._vec import cross as _cross
+from ._vec import dot as _dot
 from .c3rc import C3RCSet, make_c3rcs
 from .cubic import solve_cubic
 from .projection import default_bary_tol, project
@@ -42,21 +44,6 @@ __all__ = ["box_intersects_hull", "box_intersects_view_volume"]
 _TRIPLES = np.array(list(combinations(range(6), 3)), dtype=np.int64)  # (20, 3)
 _PAIRS = np.array(list(combinations(range(6), 2)), dtype=np.int64)  # (15, 2)
 _WALLS = ((0, 1), (1, 2), (2, 0))
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.stack(
-        [
-            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
-        ],
-        axis=-1,
-    )
-
-
-def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
 
 
 def _hull_separated(H: np.ndarray, lo: np.ndarray, hi: np.ndarray, tol: np.ndarray) -> np.ndarray:
