@@ -24,8 +24,8 @@ from .gpu_util import RenderTarget, read_pixels, saved_state, texture_rgba32f
 POINTS_WIDTH = 4096
 PAIRS_WIDTH = 4096
 CAMS_PER_ROW = 1024  # 6 texels a camera: v1 (w = planar flag), v2, v3, d1, d2, d3
-DEPTH_BIAS = 2e-5
-SLOT_STEP = 8  # clip-space bias letting a reflector pass the depth test against its own depth
+DEPTH_BIAS = 2e-5  # clip-space bias letting a reflector pass the depth test against its own depth
+SLOT_STEP = 8  # leaf sizes are rounded up to this many point slots per instance (see draw_groups)
 
 
 class BudgetError(MemoryError):
