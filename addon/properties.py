@@ -3,7 +3,14 @@
 from __future__ import annotations
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
+from bpy.props import (
+    BoolProperty,
+    EnumProperty,
+    FloatProperty,
+    FloatVectorProperty,
+    IntProperty,
+    PointerProperty,
+)
 
 ROLE_ITEMS = [
     ("AUTO", "Automatic", "Reflector if the material is metallic with low roughness, else a diffuse source"),
@@ -12,19 +19,57 @@ ROLE_ITEMS = [
     ("IGNORE", "Ignore", "Neither reflect nor be reflected"),
 ]
 
+BACKGROUND_ITEMS = [
+    ("WORLD", "World", "Rays that miss every diffuse object show the world colour or environment texture"),
+    ("COLOR", "Custom Colour", "Rays that miss every diffuse object show the colour chosen below"),
+]
+
+
+def _on_enabled(self: C3RC_PG_scene, context: bpy.types.Context) -> None:
+    from . import preferences, viewport
+
+    if self.enabled and not self.initialized:
+        # The first time a scene turns reflections on it takes the density from the preferences.
+        self.initialized = True
+        default = preferences.current(context).default_density
+        if default > 0.0 and self.density == 0.0:
+            self.density = default
+    if not self.enabled:
+        viewport.release_gpu()  # an overlay that is off holds no GPU memory
+    viewport.tag_redraw()
+
+
+def _redraw(_self: bpy.types.PropertyGroup, _context: bpy.types.Context) -> None:
+    from . import viewport
+
+    viewport.tag_redraw()
+
 
 class C3RC_PG_scene(bpy.types.PropertyGroup):
     """Scene-wide C3RC settings."""
 
     enabled: BoolProperty(
-        name="Reflections", description="Draw C3RC reflections in the viewport", default=False
+        name="Reflections",
+        description="Draw C3RC reflections on the reflectors in the 3D viewport",
+        default=False,
+        update=_on_enabled,
+    )
+    initialized: BoolProperty(
+        name="Initialised",
+        description="Reflections were turned on once in this scene (the preferences' density was applied)",
+        default=False,
+        options={"HIDDEN"},
     )
     density: FloatProperty(
         name="Point Density",
-        description="Points sampled per square unit of diffuse surface (0 = chosen from the splat size)",
+        description=(
+            "Points sampled per square unit of diffuse surface (0 = automatic: chosen from the splat size "
+            "and the view). Higher is sharper, slower and uses more GPU memory"
+        ),
         default=0.0,
         min=0.0,
         soft_max=1e6,
+        update=_redraw,
     )
     leaf_size: IntProperty(
         name="Leaf Size",
@@ -32,26 +77,86 @@ class C3RC_PG_scene(bpy.types.PropertyGroup):
         default=64,
         min=1,
         soft_max=1024,
+        update=_redraw,
     )
     splat_size: FloatProperty(
         name="Splat Size",
-        description="Size of a reflected point on screen",
+        description="Size of a reflected point on screen, in pixels",
         default=2.0,
         min=1.0,
         max=16.0,
         subtype="PIXEL",
+        update=_redraw,
     )
     multiple_projections: BoolProperty(
         name="Multiple Projections",
         description="Render every valid projection of a point, not only the first",
         default=True,
+        update=_redraw,
+    )
+    background: EnumProperty(
+        name="Background",
+        description="What reflected rays that hit no diffuse object show",
+        items=BACKGROUND_ITEMS,
+        default="WORLD",
+        update=_redraw,
+    )
+    background_color: FloatVectorProperty(
+        name="Background Colour",
+        description="Colour shown by reflected rays that hit no diffuse object (when Background is Custom)",
+        subtype="COLOR",
+        size=3,
+        min=0.0,
+        soft_max=1.0,
+        default=(0.05, 0.05, 0.05),
+        update=_redraw,
+    )
+    debug_rays: BoolProperty(
+        name="Construction Rays",
+        description=(
+            "Draw the C3RC of each triangle of the selected reflectors: the triangle in grey and its "
+            "three construction rays (the eye ray reflected at the vertex normals) in red, as in the "
+            "paper's figure 3"
+        ),
+        default=False,
+        update=_redraw,
+    )
+    debug_ray_length: FloatProperty(
+        name="Ray Length",
+        description="Length of the drawn construction rays",
+        default=0.5,
+        min=0.0,
+        soft_max=10.0,
+        subtype="DISTANCE",
+        unit="LENGTH",
+        update=_redraw,
+    )
+    debug_leaves: BoolProperty(
+        name="Leaf Boxes",
+        description="Draw the bounding boxes of the kd-tree leaves of every diffuse source",
+        default=False,
+        update=_redraw,
+    )
+    debug_heatmap: BoolProperty(
+        name="Candidate Heat Map",
+        description=(
+            "Colour each reflector triangle by how many candidate points its camera projects "
+            "(blue few, red many; grey none)"
+        ),
+        default=False,
+        update=_redraw,
     )
 
 
 class C3RC_PG_object(bpy.types.PropertyGroup):
     """Per-object C3RC role."""
 
-    role: EnumProperty(name="C3RC Role", description="What this object does for C3RC", items=ROLE_ITEMS)
+    role: EnumProperty(
+        name="C3RC Role",
+        description="What this object does for C3RC reflections",
+        items=ROLE_ITEMS,
+        update=_redraw,
+    )
 
 
 CLASSES = [C3RC_PG_scene, C3RC_PG_object]
