@@ -2,6 +2,6 @@
 
 from __future__ import annotations
 
-from . import roles, system
+from . import resample, roles, system, view
 
-CLASSES = [*roles.CLASSES, *system.CLASSES]
+CLASSES = [*roles.CLASSES, *view.CLASSES, *resample.CLASSES, *system.CLASSES]
