@@ -6,10 +6,12 @@ Classes come from one ``CLASSES`` list per module. What is registered is recorde
 
 from __future__ import annotations
 
+import atexit
+
 import bpy
 from bpy.app.handlers import persistent
 
-from . import properties
+from . import live, preferences, properties
 
 _registered_classes: list[type] = []
 _cli_handle: object | None = None
@@ -18,8 +20,9 @@ _draw_handles: list[tuple[type, object]] = []
 
 def _all_classes() -> list[type]:
     from .. import operators
+    from . import ui
 
-    return [*properties.CLASSES, *operators.CLASSES]
+    return [*properties.CLASSES, *preferences.CLASSES, *operators.CLASSES, *ui.CLASSES]
 
 
 def add_draw_handler(space: type, callback: object, args: tuple, region: str, kind: str) -> object:
@@ -47,6 +50,7 @@ def _on_load_pre(*_args: object) -> None:
     from . import viewport
 
     remove_draw_handlers()
+    live.reset()
     viewport.reset()
 
 
@@ -56,11 +60,28 @@ def _on_load_post(*_args: object) -> None:
         add_viewport_handler()
 
 
-APP_HANDLERS = [(bpy.app.handlers.load_pre, _on_load_pre), (bpy.app.handlers.load_post, _on_load_post)]
+APP_HANDLERS = [
+    (bpy.app.handlers.load_pre, _on_load_pre),
+    (bpy.app.handlers.load_post, _on_load_post),
+    *live.APP_HANDLERS,
+]
+
+
+def _at_exit() -> None:
+    # bpy as a Python module (the wheel) frees its space types and command handlers after Python has
+    # shut down; a Python draw handler or CLI command still registered then crashes the process on
+    # exit (seen with bpy 4.5). Unregistering while Python still runs avoids that.
+    try:
+        unregister()
+    except Exception:
+        pass
 
 
 def register() -> None:
     global _cli_handle
+    if not bpy.app.binary_path:  # bpy imported as a module, not running inside the Blender executable
+        atexit.unregister(_at_exit)
+        atexit.register(_at_exit)
     try:
         for cls in _all_classes():
             bpy.utils.register_class(cls)
@@ -82,9 +103,12 @@ def register() -> None:
 def unregister() -> None:
     global _cli_handle
     from .. import gpu_shaders
+
+    atexit.unregister(_at_exit)
     from . import viewport
 
     remove_draw_handlers()
+    live.reset()
     viewport.reset()
     gpu_shaders.clear_cache()
     if _cli_handle is not None:
@@ -105,4 +129,11 @@ def registered_state() -> dict[str, int]:
         "draw_handlers": len(_draw_handles),
         "cli": int(_cli_handle is not None),
         "app_handlers": sum(fn in handlers for handlers, fn in APP_HANDLERS),
+        "timers": sum(bpy.app.timers.is_registered(fn) for fn in _timer_functions()),
     }
+
+
+def _timer_functions() -> list:
+    from . import viewport
+
+    return [live.flush, viewport._disable_overlay]

@@ -65,8 +65,11 @@ class SamplingJob:
         leaf_size: int,
         seed: int = 0,
         chunk_points: int | None = None,
+        autocommit: bool = True,
     ) -> None:
         self.cache, self.mesh, self.density, self.leaf_size, self.seed = cache, mesh, density, leaf_size, seed
+        self.autocommit = autocommit  # False: the caller installs with ``commit()`` (all-or-nothing jobs)
+        self.key = cache.key(mesh, density, leaf_size, seed)
         self.count = point_count(mesh, density)
         chunk = max(1, int(chunk_points or self.count))
         self._chunks = [min(chunk, self.count - i) for i in range(0, self.count, chunk)]
@@ -106,9 +109,8 @@ class SamplingJob:
         colors = np.concatenate([p.colors for p in parts]) if len(parts) > 1 else parts[0].colors
         normals = np.concatenate([p.normals for p in parts]) if len(parts) > 1 else parts[0].normals
         tree = build_kdtree(positions, leaf_size=self.leaf_size)
-        key = self.cache.key(m, self.density, self.leaf_size, self.seed)
         src = Source(
-            key=(m.name, key),
+            key=(m.name, self.key),
             name=m.name,
             positions=positions[tree.order],
             colors=colors[tree.order],
@@ -116,11 +118,18 @@ class SamplingJob:
             matrix_world=m.matrix_world,
             normals=normals[tree.order],
         )
-        self.cache.install(m.name, key, src)
         self.done_steps += 1
         self.result = src
         self._parts = []
+        if self.autocommit:
+            self.commit()
         return True
+
+    def commit(self) -> None:
+        """Put the finished Source into the cache (replacing the previous one)."""
+        if self.result is None:
+            raise RuntimeError(f"sampling of '{self.mesh.name}' is not finished")
+        self.cache.install(self.mesh.name, self.key, self.result)
 
     def run(self) -> Source:
         while not self.step():
@@ -211,10 +220,16 @@ class SceneCache:
         return None
 
     def job(
-        self, mesh: MeshData, density: float, leaf_size: int, seed: int = 0, chunk_points: int | None = None
+        self,
+        mesh: MeshData,
+        density: float,
+        leaf_size: int,
+        seed: int = 0,
+        chunk_points: int | None = None,
+        autocommit: bool = True,
     ) -> SamplingJob:
         """A stepwise resample of ``mesh`` (see SamplingJob); installs into this cache when done."""
-        return SamplingJob(self, mesh, density, leaf_size, seed, chunk_points)
+        return SamplingJob(self, mesh, density, leaf_size, seed, chunk_points, autocommit)
 
     def source(self, mesh: MeshData, density: float, leaf_size: int, seed: int = 0) -> Source:
         """The Source for ``mesh``: cached unless geometry, density or leaf size changed."""

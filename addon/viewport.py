@@ -3,12 +3,17 @@
 It reads the view from ``context.region_data`` and draws into the bound framebuffer, which holds the
 viewport's depth, so reflections show only where the reflector itself is visible. It never raises
 every frame: the first exception turns the overlay off and keeps one message for the panel and the
-info area.
+info area (``last_error``; ``c3rc.reset_error`` clears it).
+
+State here holds numpy arrays and names only, never a bpy object, so undo, file loads and deleted
+objects cannot leave a stale reference behind.
 """
 
 from __future__ import annotations
 
+import time
 import traceback
+from collections import deque
 
 import bpy
 import numpy as np
@@ -16,7 +21,18 @@ import numpy as np
 from .frame_inputs import build_inputs
 from .scene_cache import SceneCache
 
-_state: dict = {"renderer": None, "cache": None, "error": None, "frames": 0}
+AUTO_DENSITY_TOLERANCE = 2.0  # automatic density: resample only when the asked density changes 2x
+FPS_FRAMES = 30
+
+_state: dict = {
+    "renderer": None,
+    "cache": None,
+    "error": None,
+    "frames": 0,
+    "reports": 0,  # messages sent to the info area (one per error)
+    "times": deque(maxlen=FPS_FRAMES),
+    "scene": None,  # name of the scene last drawn
+}
 
 
 def last_error() -> str | None:
@@ -24,9 +40,34 @@ def last_error() -> str | None:
     return _state["error"]
 
 
+def clear_error() -> None:
+    """Forget the error so the overlay may draw again (``c3rc.reset_error``)."""
+    _state["error"] = None
+    _state["times"].clear()
+    release_gpu()
+
+
+def fps() -> float:
+    """Frames per second over the last frames drawn (0 before two frames)."""
+    t = _state["times"]
+    if len(t) < 2 or t[-1] <= t[0]:
+        return 0.0
+    return (len(t) - 1) / (t[-1] - t[0])
+
+
 def last_stats() -> dict:
+    """The renderer's last frame statistics plus ``fps``, ``points`` (sampled) and ``valid_ratio``."""
     r = _state["renderer"]
-    return dict(r.last_stats) if r is not None else {}
+    stats = dict(r.last_stats) if r is not None else {}
+    if stats:
+        stats["fps"] = fps()
+        c = _state["cache"]
+        stats["points"] = stats.get("points") or (c.total_points() if c is not None else 0)
+        if "valid_ratio" not in stats:
+            valid = stats.get("valid_projections")
+            cand = stats.get("candidate_points") or stats.get("shader_vertices")
+            stats["valid_ratio"] = (valid / cand) if (valid is not None and cand) else None
+    return stats
 
 
 def cache() -> SceneCache:
@@ -35,26 +76,79 @@ def cache() -> SceneCache:
     return _state["cache"]
 
 
-def reset() -> None:
-    """Free GPU buffers and caches (file load, unregister)."""
+def cache_if_any() -> SceneCache | None:
+    """The cache if one exists (live updates must not create one)."""
+    return _state["cache"]
+
+
+def renderer() -> object | None:
+    return _state["renderer"]
+
+
+def release_gpu() -> None:
+    """Free the renderer's GPU buffers but keep the sampled points (overlay off, scene switch)."""
     r = _state["renderer"]
     if r is not None:
         r.free()
-    _state.update(renderer=None, cache=None, error=None, frames=0)
+    _state["renderer"] = None
+
+
+def reset() -> None:
+    """Free GPU buffers and caches (file load, unregister)."""
+    release_gpu()
+    if bpy.app.timers.is_registered(_disable_overlay):
+        bpy.app.timers.unregister(_disable_overlay)
+    _state.update(cache=None, error=None, frames=0, reports=0, scene=None)
+    _state["times"].clear()
+
+
+def tag_redraw() -> None:
+    """Ask every 3D viewport to redraw (no-op without a window manager, e.g. headless)."""
+    wm = getattr(bpy.context, "window_manager", None)
+    for window in getattr(wm, "windows", ()):
+        for area in window.screen.areas:
+            if area.type == "VIEW_3D":
+                area.tag_redraw()
+
+
+def scene_still_shown(name: str | None) -> bool:
+    """Whether a window still shows scene ``name`` (two windows may show two scenes)."""
+    if name is None:
+        return False
+    wm = getattr(bpy.context, "window_manager", None)
+    windows = list(getattr(wm, "windows", ()))
+    return any(w.scene is not None and w.scene.name == name for w in windows)
+
+
+def _disable_overlay() -> None:
+    # ID data cannot be written from a draw callback; this timer runs outside it.
+    for scene in bpy.data.scenes:
+        settings = getattr(scene, "c3rc", None)
+        if settings is not None and settings.enabled:
+            settings.enabled = False
+    message = _state["error"]
+    if message:
+        try:  # an operator's report is what reaches the info area and the status bar
+            bpy.ops.c3rc.report_error(message=f"C3RC reflections turned off: {message}")
+        except Exception:
+            print(f"C3RC Reflections: reflections turned off: {message}")
+    tag_redraw()
+    return None
 
 
 def _turn_off(message: str) -> None:
     _state["error"] = message
-    print(f"C3RC Reflections: overlay turned off: {message}")
+    _state["reports"] += 1
+    release_gpu()
+    if not bpy.app.timers.is_registered(_disable_overlay):
+        bpy.app.timers.register(_disable_overlay, first_interval=0.0)
 
-    def later() -> None:
-        # ID data cannot be written from a draw callback; a timer runs outside it.
-        for scene in bpy.data.scenes:
-            if hasattr(scene, "c3rc"):
-                scene.c3rc.enabled = False
-        return None
 
-    bpy.app.timers.register(later, first_interval=0.0)
+def apply_background(inputs: object, settings: object) -> None:
+    """Use the panel's custom background colour instead of the world when asked."""
+    if settings is not None and getattr(settings, "background", "WORLD") == "COLOR":
+        inputs.background = tuple(float(c) for c in settings.background_color)
+        inputs.environment = None
 
 
 def draw_callback() -> None:
@@ -62,34 +156,48 @@ def draw_callback() -> None:
     context = bpy.context
     scene = context.scene
     settings = getattr(scene, "c3rc", None)
-    if settings is None or not settings.enabled or _state["error"] is not None:
+    if settings is None:
+        return
+    if _state["scene"] != scene.name:  # scene switch: the other scene's GPU copies go
+        if not scene_still_shown(_state["scene"]):
+            release_gpu()
+        _state["scene"] = scene.name
+    if not settings.enabled or _state["error"] is not None:
         return
     rv3d, region = context.region_data, context.region
     if rv3d is None or region is None:
         return
     try:
+        from . import preferences
         from .renderer import ReflectionRenderer
 
         if _state["renderer"] is None:
-            prefs = _preferences(context)
-            _state["renderer"] = ReflectionRenderer(budget_mb=prefs.get("budget_mb", 512.0))
+            _state["renderer"] = ReflectionRenderer(budget_mb=preferences.current(context).gpu_budget_mb)
+        c = cache()
+        c.density_tolerance = AUTO_DENSITY_TOLERANCE if settings.density == 0.0 else 1.0
         inputs = build_inputs(
             scene,
             context.view_layer,
             np.array(rv3d.view_matrix, np.float64),
             np.array(rv3d.window_matrix, np.float64),
             (region.width, region.height),
-            cache(),
+            c,
         )
+        apply_background(inputs, settings)
         _state["renderer"].draw(inputs)
+        if settings.debug_rays or settings.debug_leaves or settings.debug_heatmap:
+            from . import debug_draw
+
+            debug_draw.draw(context, settings, inputs, _state["renderer"])
         _state["frames"] += 1
+        _state["times"].append(time.perf_counter())
     except Exception as exc:  # never raise every frame: turn off once, explain once
         traceback.print_exc()
-        _turn_off(f"{type(exc).__name__}: {exc}")
+        _turn_off(f"{type(exc).__name__}: {exc}" if not _is_user_error(exc) else str(exc))
 
 
-def _preferences(context: bpy.types.Context) -> dict:
-    package = __package__.rpartition(".")[0]
-    addon = context.preferences.addons.get(package)
-    prefs = getattr(addon, "preferences", None)
-    return {"budget_mb": float(getattr(prefs, "gpu_budget_mb", 512.0))}
+def _is_user_error(exc: Exception) -> bool:
+    from .renderer import BudgetError
+    from .scene_data import SceneDataError
+
+    return isinstance(exc, SceneDataError | BudgetError)

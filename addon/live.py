@@ -1,0 +1,137 @@
+"""Live updates: keep the sampled point clouds in step with the scene while the artist works.
+
+* A rigid move (location, rotation, scale, parenting, animation) only changes the object's matrix: the
+  kd-tree is in object space, so nothing is resampled (``SceneCache.source`` matches on geometry).
+* An edit of geometry or modifiers marks that object dirty and *holds* its old points (the cache keeps
+  serving them) until no edit came for ``DEBOUNCE_S``; then a timer (``flush``) resamples that object
+  only, once.
+* Deleted or renamed objects, undo/redo, file loads and scene switches: the cache is keyed by object name
+  and holds no bpy reference; names that no longer exist are dropped, holds are released, and GPU copies
+  of a scene that is no longer shown are freed.
+"""
+
+from __future__ import annotations
+
+import bpy
+from bpy.app.handlers import persistent
+
+from . import preferences, viewport
+
+DEBOUNCE_S = 0.4
+
+_pending: set[str] = set()
+_last_scene: list[str | None] = [None]
+
+
+def pending() -> set[str]:
+    """Objects whose resample waits for the debounce timer."""
+    return set(_pending)
+
+
+def _schedule() -> None:
+    # Restart the timer on every edit: the resample runs DEBOUNCE_S after the last one.
+    if bpy.app.timers.is_registered(flush):
+        bpy.app.timers.unregister(flush)
+    bpy.app.timers.register(flush, first_interval=DEBOUNCE_S)
+
+
+@persistent
+def on_depsgraph_update(scene: bpy.types.Scene, depsgraph: bpy.types.Depsgraph) -> None:
+    """depsgraph_update_post: note geometry edits of cached objects; react to scene switches."""
+    try:
+        previous = _last_scene[0]
+        if previous is not None and scene is not None and scene.name != previous:
+            if not viewport.scene_still_shown(previous):
+                viewport.release_gpu()  # the other scene's GPU copies are not shown any more
+        _last_scene[0] = scene.name if scene is not None else None
+        cache = viewport.cache_if_any()
+        if cache is None or not cache.names():
+            return
+        dirty = False
+        for update in depsgraph.updates:
+            obj = update.id
+            if not isinstance(obj, bpy.types.Object) or not update.is_updated_geometry:
+                continue  # transform-only updates need nothing: the matrix is read every frame
+            name = getattr(obj.original, "name", obj.name)
+            if name in cache:
+                cache.hold(name)
+                _pending.add(name)
+                dirty = True
+        # Deleted and renamed objects are left to the next frame: it drops names that left the scene and
+        # adopts a renamed object's points (same geometry), so a rename costs no resample.
+        if dirty:
+            _schedule()
+    except Exception as exc:  # a handler must never break Blender's update loop
+        preferences.log(f"live update skipped: {type(exc).__name__}: {exc}")
+
+
+def flush() -> None:
+    """Debounce timer: resample each pending object once, with the settings its points were made with."""
+    names = sorted(_pending)
+    _pending.clear()
+    cache = viewport.cache_if_any()
+    if cache is None or not names:
+        return None
+    from .scene_data import SceneDataError, read_mesh
+
+    try:
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+    except Exception:
+        for name in names:
+            cache.release(name)
+        return None
+    for name in names:
+        entry = cache.entry(name)
+        cache.release(name)
+        obj = bpy.data.objects.get(name)
+        if entry is None or obj is None or obj.type != "MESH":
+            cache.forget(name)
+            continue
+        key, _src = entry
+        _geometry, density, leaf, seed = key
+        try:
+            mesh = read_mesh(obj, depsgraph)
+            before = cache.rebuilds
+            cache.source(mesh, density, leaf, seed)
+            preferences.log(f"'{name}' edited: resampled ({cache.rebuilds - before} rebuild)")
+        except SceneDataError as exc:  # e.g. every face deleted: drop it, the next frame explains
+            cache.forget(name)
+            preferences.log(str(exc))
+        except Exception as exc:
+            cache.forget(name)
+            preferences.log(f"resampling '{name}' failed: {type(exc).__name__}: {exc}")
+    viewport.tag_redraw()
+    return None
+
+
+@persistent
+def on_undo_redo(*_args: object) -> None:
+    """undo_post / redo_post: data was replaced wholesale; no hold or pending name may survive it."""
+    cache = viewport.cache_if_any()
+    for name in list(_pending):
+        if cache is not None:
+            cache.release(name)
+    _pending.clear()
+    if bpy.app.timers.is_registered(flush):
+        bpy.app.timers.unregister(flush)
+    if cache is not None:
+        existing = set(bpy.data.objects.keys())
+        for name in cache.names():
+            if name not in existing:
+                cache.forget(name)
+    viewport.tag_redraw()
+
+
+def reset() -> None:
+    """Drop pending work and the timer (file load, unregister)."""
+    _pending.clear()
+    _last_scene[0] = None
+    if bpy.app.timers.is_registered(flush):
+        bpy.app.timers.unregister(flush)
+
+
+APP_HANDLERS = [
+    (bpy.app.handlers.depsgraph_update_post, on_depsgraph_update),
+    (bpy.app.handlers.undo_post, on_undo_redo),
+    (bpy.app.handlers.redo_post, on_undo_redo),
+]
