@@ -6,7 +6,32 @@ import pytest
 import c3rc_reflections
 from c3rc_reflections.addon import registry
 
-OUR_TYPES = ("C3RC_OT_set_role", "C3RC_OT_doctor", "C3RC_PG_scene", "C3RC_PG_object")
+OUR_TYPES = (
+    "C3RC_OT_set_role",
+    "C3RC_OT_add_selection",
+    "C3RC_OT_remove_selection",
+    "C3RC_OT_toggle",
+    "C3RC_OT_reset_error",
+    "C3RC_OT_report_error",
+    "C3RC_OT_resample",
+    "C3RC_OT_doctor",
+    "C3RC_PG_scene",
+    "C3RC_PG_object",
+    "C3RC_AP_preferences",
+    "C3RC_PT_main",
+    "C3RC_PT_objects",
+    "C3RC_PT_sampling",
+    "C3RC_PT_background",
+    "C3RC_PT_stats",
+    "C3RC_PT_debug",
+)
+OUR_HANDLERS = [
+    "depsgraph_update_post:on_depsgraph_update",
+    "load_post:_on_load_post",
+    "load_pre:_on_load_pre",
+    "redo_post:on_undo_redo",
+    "undo_post:on_undo_redo",
+]
 
 
 def registered_types() -> list[str]:
@@ -46,7 +71,7 @@ def test_twenty_register_cycles_leave_nothing_behind(blank_file):
         now = leftovers()
         assert now["types"] == list(OUR_TYPES)
         assert now["scene_prop"] and now["object_prop"]
-        assert sorted(now["app_handlers"]) == ["load_post:_on_load_post", "load_pre:_on_load_pre"]
+        assert sorted(now["app_handlers"]) == OUR_HANDLERS
         assert now["state"]["cli"] == 1
         assert now["state"]["draw_handlers"] == 1  # the viewport overlay
         c3rc_reflections.unregister()
@@ -108,12 +133,27 @@ def test_settings_survive_save_and_reload(addon, tmp_path):
     scene = bpy.context.scene
     scene.c3rc.leaf_size = 17
     scene.c3rc.enabled = True
+    scene.c3rc.density = 1234.5
+    scene.c3rc.splat_size = 3.5
+    scene.c3rc.multiple_projections = False
+    scene.c3rc.background = "COLOR"
+    scene.c3rc.background_color = (0.25, 0.5, 0.75)
+    scene.c3rc.debug_rays = True
+    scene.c3rc.debug_ray_length = 1.25
+    scene.c3rc.debug_leaves = True
+    scene.c3rc.debug_heatmap = True
     bpy.data.objects["Cube"].c3rc.role = "DIFFUSE"
     path = tmp_path / "settings.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(path))
     bpy.ops.wm.read_homefile(app_template="")
     assert bpy.context.scene.c3rc.leaf_size == 64
     bpy.ops.wm.open_mainfile(filepath=str(path))
-    assert bpy.context.scene.c3rc.leaf_size == 17
-    assert bpy.context.scene.c3rc.enabled
+    s = bpy.context.scene.c3rc
+    assert s.leaf_size == 17
+    assert s.enabled
+    assert s.density == pytest.approx(1234.5) and s.splat_size == pytest.approx(3.5)
+    assert not s.multiple_projections
+    assert s.background == "COLOR" and tuple(s.background_color) == pytest.approx((0.25, 0.5, 0.75))
+    assert s.debug_rays and s.debug_leaves and s.debug_heatmap
+    assert s.debug_ray_length == pytest.approx(1.25)
     assert bpy.data.objects["Cube"].c3rc.role == "DIFFUSE"
