@@ -89,6 +89,8 @@ def build_inputs(
         sources.append(cache.source(m, density, leaf))
     cache.forget_missing({m.name for m in diff})
     background, env = world_background(scene)
+    if settings is not None and settings.background == "COLOR":  # the panel's own colour, no HDRI
+        background, env = tuple(float(c) for c in settings.background_color), None
     light_dir, light_color = sun_light(scene, view_layer)
     occluders = [(m.world_vertices(), m.faces) for m in refl + diff]
     return FrameInputs(

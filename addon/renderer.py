@@ -25,6 +25,7 @@ POINTS_WIDTH = 4096
 PAIRS_WIDTH = 4096
 CAMS_PER_ROW = 1024  # 6 texels a camera: v1 (w = planar flag), v2, v3, d1, d2, d3
 DEPTH_BIAS = 2e-5  # clip-space bias letting a reflector pass the depth test against its own depth
+GPU_BYTES_PER_POINT = 48  # position, colour and normal: three RGBA32F texels
 SLOT_STEP = 8  # leaf sizes are rounded up to this many point slots per instance (see draw_groups)
 
 
@@ -168,7 +169,7 @@ class ReflectionRenderer:
     def _cloud(self, src: Source, live: set) -> _Cloud:
         cloud = self._clouds.get(src.key)
         if cloud is None:
-            need = 48 * len(src.positions)
+            need = GPU_BYTES_PER_POINT * len(src.positions)
             others = sum(c.nbytes for k, c in self._clouds.items() if k in live)
             if others + need > self.budget_bytes:
                 raise BudgetError(

@@ -34,7 +34,6 @@ def auto_density(
     return float(density_for_splats(splat, focal_px, max(z, 1e-6), d))
 
 
-GPU_BYTES_PER_POINT = 48  # what ReflectionRenderer._cloud uploads a point: three RGBA32F texels
 CHUNK_POINTS = 200_000  # points sampled per step of a chunked (cancellable) resample
 
 

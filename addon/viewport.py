@@ -144,13 +144,6 @@ def _turn_off(message: str) -> None:
         bpy.app.timers.register(_disable_overlay, first_interval=0.0)
 
 
-def apply_background(inputs: object, settings: object) -> None:
-    """Use the panel's custom background colour instead of the world when asked."""
-    if settings is not None and getattr(settings, "background", "WORLD") == "COLOR":
-        inputs.background = tuple(float(c) for c in settings.background_color)
-        inputs.environment = None
-
-
 def draw_callback() -> None:
     """Draw C3RC reflections for the current 3D viewport region."""
     context = bpy.context
@@ -183,7 +176,6 @@ def draw_callback() -> None:
             (region.width, region.height),
             c,
         )
-        apply_background(inputs, settings)
         _state["renderer"].draw(inputs)
         if settings.debug_rays or settings.debug_leaves or settings.debug_heatmap:
             from . import debug_draw

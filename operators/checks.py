@@ -10,7 +10,8 @@ import bpy
 import numpy as np
 
 from ..addon import preferences
-from ..addon.scene_cache import GPU_BYTES_PER_POINT, auto_density, point_count
+from ..addon.renderer import GPU_BYTES_PER_POINT
+from ..addon.scene_cache import auto_density, point_count
 from ..addon.scene_data import MeshData, SceneDataError, is_reflector, read_mesh
 
 ROLE_NAMES = {"REFLECTOR": "reflector", "DIFFUSE": "diffuse source"}

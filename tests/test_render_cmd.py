@@ -147,3 +147,19 @@ def test_stability_command_writes_rows(tmp_path):
     medians = [t["median_px"] for t in json.loads(table.read_text())]
     assert medians == sorted(medians, reverse=True)  # finer tessellation, smaller error
     assert "Sphere mirror" in done.stdout
+
+
+def test_panel_background_colour_replaces_the_world(example_files, tmp_path, addon):
+    import bpy
+
+    bpy.ops.wm.open_mainfile(filepath=str(example_files / "planar_mirror.blend"))
+    bpy.context.scene.c3rc.background = "COLOR"
+    bpy.context.scene.c3rc.background_color = (1.0, 0.0, 0.0)
+    f = tmp_path / "red.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(f), copy=True)
+    out = tmp_path / "red.png"
+    assert cli.run(["render", str(f), "--resolution", "64x64", "--reflections-only", "--out", str(out)]) == 0
+    img = read_png(out)[..., :3].astype(int)
+    mirror = img[48:60, 8:56]  # the lower part of the frame shows the mirror
+    redish = (mirror[..., 0] > 200) & (mirror[..., 1] < 60) & (mirror[..., 2] < 60)
+    assert redish.mean() > 0.5
