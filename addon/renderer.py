@@ -21,9 +21,9 @@ from .core.frame import FramePlan, ReflectorInput, SourceInput, SourcePairs, pla
 from .core.kdtree import KDTree
 from .gpu_util import RenderTarget, read_pixels, saved_state, texture_rgba32f
 
-POINTS_WIDTH = 4096
-PAIRS_WIDTH = 4096
-CAMS_PER_ROW = 1024  # 6 texels a camera: v1 (w = planar flag), v2, v3, d1, d2, d3
+POINTS_SHIFT = 12  # tables are 2^shift texels wide (the shader addresses them with shifts and masks)
+PAIRS_SHIFT = 12
+CAMS_SHIFT = 10  # cameras a row; 8 texels a camera: v1 (w = planar flag), v2, v3, d1, d2, d3, 2 unused
 DEPTH_BIAS = 2e-5  # clip-space bias letting a reflector pass the depth test against its own depth
 GPU_BYTES_PER_POINT = 48  # position, colour and normal: three RGBA32F texels
 SLOT_STEP = 8  # leaf sizes are rounded up to this many point slots per instance (see draw_groups)
@@ -102,12 +102,12 @@ class _Cloud:
 
     def __init__(self, src: Source) -> None:
         pos = np.c_[src.positions.astype(np.float32), np.ones(len(src.positions), np.float32)]
-        self.points_tex, n1 = texture_rgba32f(pos, POINTS_WIDTH)
-        self.colors_tex, n2 = texture_rgba32f(src.colors.astype(np.float32), POINTS_WIDTH)
+        self.points_tex, n1 = texture_rgba32f(pos, 1 << POINTS_SHIFT)
+        self.colors_tex, n2 = texture_rgba32f(src.colors.astype(np.float32), 1 << POINTS_SHIFT)
         nrm = np.zeros((len(src.positions), 4), np.float32)
         if src.normals is not None:
             nrm[:, :3] = src.normals
-        self.normals_tex, n3 = texture_rgba32f(nrm, POINTS_WIDTH)
+        self.normals_tex, n3 = texture_rgba32f(nrm, 1 << POINTS_SHIFT)
         self.nbytes = n1 + n2 + n3
         self.max_leaf = int(src.tree.node_count[src.tree.leaves].max())
         self.batches: dict[tuple[str, int], gpu.types.GPUBatch] = {}
@@ -237,12 +237,12 @@ class ReflectionRenderer:
         shader = gpu_shaders.get(shader_name)
         t0 = time.perf_counter()
         cams = plan.cams
-        cam_rows = np.zeros((max(cams.count, 1), 6, 4), np.float32)
+        cam_rows = np.zeros((max(cams.count, 1), 8, 4), np.float32)
         if cams.count:
-            cam_rows[:, :3, :3] = cams.v
-            cam_rows[:, 3:, :3] = cams.d
+            cam_rows[:, 0:3, :3] = cams.v
+            cam_rows[:, 3:6, :3] = cams.d
             cam_rows[:, 0, 3] = plan.planar
-        cams_tex, _ = texture_rgba32f(cam_rows.reshape(-1, 4), 6 * CAMS_PER_ROW)
+        cams_tex, _ = texture_rgba32f(cam_rows.reshape(-1, 4), 8 << CAMS_SHIFT)
         live = {s.key for s in inputs.sources}
         for k in [k for k in self._clouds if k not in live]:
             del self._clouds[k]  # objects gone from the scene release their GPU memory
@@ -253,7 +253,7 @@ class ReflectionRenderer:
             cloud = self._cloud(src, live)
             order, groups = draw_groups(pairs, cloud.max_leaf)
             rows = np.stack([pairs.cam, pairs.start, pairs.count, np.zeros_like(pairs.cam)], 1)[order]
-            pairs_tex, _ = texture_rgba32f(rows.astype(np.float32), PAIRS_WIDTH)
+            pairs_tex, _ = texture_rgba32f(rows.astype(np.float32), 1 << PAIRS_SHIFT)
             work.append((src, groups, cloud, pairs_tex))
         t1 = time.perf_counter()
 
@@ -262,7 +262,7 @@ class ReflectionRenderer:
         base[32:35] = inputs.eye
         base[36:40] = (inputs.splat_px, self._depth_scale(inputs), 8e-6, -1e-4)
         ints = base[40:44].view(np.int32)
-        ints[:3] = (POINTS_WIDTH, 6 * CAMS_PER_ROW, PAIRS_WIDTH)
+        ints[:3] = (POINTS_SHIFT, CAMS_SHIFT, PAIRS_SHIFT)
         if inputs.light_dir is not None:
             base[44:47] = inputs.light_dir
             base[48:52] = (*inputs.light_color, 1.0)

@@ -103,14 +103,15 @@ vec2 c3rc_sweep_det(vec3 r2, vec3 r3, vec3 D1, vec3 D2, vec3 d1, vec3 w, float s
   return vec2(dot(n, q), dot(cross(D1, e2) + cross(e1, D2), q) - dot(n, d1));
 }
 
-// Projections of world point P through camera cam, in ascending t: returns how many valid ones were
-// found (0..3), bary[k] and t[k] for k < count. It stops after valid projection number `want` (0-based):
-// a vertex drawing root slot `want` needs no more, and one whose cubic has too few real roots returns
-// before any polishing. t_min_rel: smallest t in units of L.
-int c3rc_project(C3RC cam, vec3 P, float t_min_rel, float bary_tol, int want, out vec3 t_out, out mat3 bary_out)
+// Valid projection number `want` (0-based, in ascending t) of world point P through camera cam: returns
+// whether it exists, with its barycentrics and t. A vertex drawing root slot `want` needs no other, so
+// the search stops there, and one whose cubic has too few real roots returns before any polishing.
+// (Only the wanted projection is written: a dynamically indexed output is slow on software drivers.)
+// t_min_rel: smallest t in units of L.
+bool c3rc_project(C3RC cam, vec3 P, float t_min_rel, float bary_tol, int want, out float t_out, out vec3 bary_out)
 {
-  t_out = vec3(0.0);
-  bary_out = mat3(0.0);
+  t_out = 0.0;
+  bary_out = vec3(0.0);
   vec3 E1 = cam.v2 - cam.v1, E2 = cam.v3 - cam.v1;
   float L = max(max(length(E1), length(E2)), length(cam.v3 - cam.v2));
   vec3 r2 = E1 / L, r3 = E2 / L;
@@ -122,10 +123,10 @@ int c3rc_project(C3RC cam, vec3 P, float t_min_rel, float bary_tol, int want, ou
   int nreal = c3rc_solve_cubic(coef, s);
   int count = 0;
   if (want >= nreal) {
-    return 0;
+    return false;
   }
   for (int k = 0; k < 3; k++) {
-    if (k >= nreal || count > want) {
+    if (k >= nreal) {
       break;
     }
     float sk = s[k];
@@ -149,10 +150,13 @@ int c3rc_project(C3RC cam, vec3 P, float t_min_rel, float bary_tol, int want, ou
     abc /= tot;
     bool inside = all(greaterThanEqual(abc, vec3(-bary_tol))) && all(lessThanEqual(abc, vec3(1.0 + bary_tol)));
     if (inside && sk >= t_min_rel) {
-      t_out[count] = sk * L;
-      bary_out[count] = abc;
+      if (count == want) {
+        t_out = sk * L;
+        bary_out = abc;
+        return true;
+      }
       count++;
     }
   }
-  return count;
+  return false;
 }

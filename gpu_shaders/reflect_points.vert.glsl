@@ -2,9 +2,11 @@
 // Instance i draws pair i / roots_per_pair, root i % roots_per_pair; the vertex attribute `slot`
 // is the point's place inside the pair's kd-tree leaf. Invalid roots and empty slots are clipped.
 
-vec4 fetch(sampler2D tex, int index, int width)
+// Tables are laid out in rows of 2^shift texels: shifts and masks, because integer division is
+// scalarised on software rasterisers and costs more than the fetch itself.
+vec4 fetch(sampler2D tex, int index, int shift)
 {
-  return texelFetch(tex, ivec2(index % width, index / width), 0);
+  return texelFetch(tex, ivec2(index & ((1 << shift) - 1), index >> shift), 0);
 }
 
 void clip_away()
@@ -37,24 +39,28 @@ int planar_project(C3RC cam, vec3 P, float bary_tol, out vec3 abc)
 
 void main()
 {
-  int roots_per_pair = frame.iparams.w;
-  int pair = gpu_InstanceIndex / roots_per_pair;
-  int root = gpu_InstanceIndex % roots_per_pair;
+  int pair = gpu_InstanceIndex, root = 0;
+  if (frame.iparams.w == 3) {  // three root slots a pair: divide by 3 as a float (exact below 2^22)
+    pair = int(floor((float(gpu_InstanceIndex) + 0.5) / 3.0));
+    root = gpu_InstanceIndex - 3 * pair;
+  }
   vec4 pr = fetch(pairs_tex, pair, frame.iparams.z);
   if (slot >= int(pr.z)) {
     clip_away();
     return;
   }
   int point = int(pr.y) + slot;
-  int cam_base = int(pr.x) * 6;
+  // A camera is 8 consecutive texels of one row: v1 (w: planar flag), v2, v3, d1, d2, d3, unused.
+  int cam_index = int(pr.x);
+  ivec2 cam_at = ivec2((cam_index & ((1 << frame.iparams.y) - 1)) << 3, cam_index >> frame.iparams.y);
   C3RC cam;
-  vec4 t0 = fetch(cams_tex, cam_base, frame.iparams.y);
+  vec4 t0 = texelFetch(cams_tex, cam_at, 0);
   cam.v1 = t0.xyz;
-  cam.v2 = fetch(cams_tex, cam_base + 1, frame.iparams.y).xyz;
-  cam.v3 = fetch(cams_tex, cam_base + 2, frame.iparams.y).xyz;
-  cam.d1 = fetch(cams_tex, cam_base + 3, frame.iparams.y).xyz;
-  cam.d2 = fetch(cams_tex, cam_base + 4, frame.iparams.y).xyz;
-  cam.d3 = fetch(cams_tex, cam_base + 5, frame.iparams.y).xyz;
+  cam.v2 = texelFetch(cams_tex, cam_at + ivec2(1, 0), 0).xyz;
+  cam.v3 = texelFetch(cams_tex, cam_at + ivec2(2, 0), 0).xyz;
+  cam.d1 = texelFetch(cams_tex, cam_at + ivec2(3, 0), 0).xyz;
+  cam.d2 = texelFetch(cams_tex, cam_at + ivec2(4, 0), 0).xyz;
+  cam.d3 = texelFetch(cams_tex, cam_at + ivec2(5, 0), 0).xyz;
   vec3 P = (frame.model * vec4(fetch(points_tex, point, frame.iparams.x).xyz, 1.0)).xyz;
 
   vec3 abc;
@@ -65,14 +71,11 @@ void main()
     }
   }
   else {
-    vec3 t;
-    mat3 bary;
-    int count = c3rc_project(cam, P, frame.params.w, frame.params.z, root, t, bary);
-    if (root >= count) {
+    float t;
+    if (!c3rc_project(cam, P, frame.params.w, frame.params.z, root, t, abc)) {
       clip_away();
       return;
     }
-    abc = bary[root];
   }
   vec3 B = abc.x * cam.v1 + abc.y * cam.v2 + abc.z * cam.v3;  // where the point shows on the reflector
   vec3 n = mat3(frame.model) * fetch(normals_tex, point, frame.iparams.x).xyz;
