@@ -339,12 +339,12 @@ def markdown(result: dict) -> str:
         "`lost` counts valid projections missing from the candidates on a brute-force subset (must be 0).",
         "",
     ]
-    if result.get("render"):
+    if result.get("rows"):
         out += [
             f"## Whole frames at {RESOLUTION[0]}x{RESOLUTION[1]} (paper Table 2)",
             "",
             _table(
-                result["render"],
+                result["rows"],
                 [
                     ("points", "points"),
                     ("paper scene", "paper_scene"),
@@ -404,7 +404,8 @@ def main(args: argparse.Namespace) -> int:
     )  # fmt: skip
     if gpu:
         print("rendering ...", flush=True)
-        result["render"] = bench_render(data, sizes, args.repeats, cycles=not args.quick)
+        # Table 2 rows: the keys the issue names (scene, points, reflector_triangles, kdtree_ms, ...).
+        result["rows"] = bench_render(data, sizes, args.repeats, cycles=True)
         print("reflector scaling ...", flush=True)
         segs = (16, 32) if args.quick else (16, 32, 64, 96, 128)
         result["reflector_scaling"] = bench_reflector_scaling(data, segs, args.repeats)

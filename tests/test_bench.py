@@ -1,0 +1,37 @@
+"""``c3rc bench --quick`` runs end to end and writes the rows and the Markdown the docs are made of."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = [pytest.mark.gpu, pytest.mark.slow, pytest.mark.cycles]
+C3RC = str(Path(sys.executable).with_name("c3rc"))
+ROW_KEYS = {"scene", "points", "reflector_triangles", "kdtree_ms", "culling_ms", "projection_ms", "total_ms",
+            "valid_ratio", "cycles_1spp_ms"}  # fmt: skip
+
+
+def test_quick_bench_writes_table_rows(tmp_path, gpu_info):
+    out, md = tmp_path / "bench.json", tmp_path / "BENCH.md"
+    done = subprocess.run(
+        [C3RC, "bench", "--quick", "--repeats", "1", "--json", str(out), "--markdown", str(md)],
+        capture_output=True, text=True, timeout=900,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    result = json.loads(out.read_text())
+    assert (
+        result["machine"]["cores"] >= 1
+        and "llvmpipe" in result["machine"]["gpu"].lower()
+        or result["machine"]["gpu"]
+    )
+    rows = result["rows"]
+    assert [r["points"] for r in rows] == [10_000, 37_000]
+    for r in rows:
+        assert ROW_KEYS <= set(r)
+        assert r["total_ms"] > 0 and r["cycles_1spp_ms"] > 0 and 0 < r["valid_ratio"] <= 1
+        assert r["total_ms"] >= r["culling_ms"] and r["total_ms"] >= r["projection_ms"]
+    assert all(k["faster_than_paper"] is not None for k in result["kdtree"])
+    text = md.read_text()
+    assert "paper Table 1" in text and "paper Table 2" in text and "## Machine" in text
