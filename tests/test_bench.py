@@ -21,11 +21,7 @@ def test_quick_bench_writes_table_rows(tmp_path, gpu_info):
     )  # fmt: skip
     assert done.returncode == 0, done.stderr[-3000:]
     result = json.loads(out.read_text())
-    assert (
-        result["machine"]["cores"] >= 1
-        and "llvmpipe" in result["machine"]["gpu"].lower()
-        or result["machine"]["gpu"]
-    )
+    assert result["machine"]["cores"] >= 1 and result["machine"]["gpu"]  # the machine is described
     rows = result["rows"]
     assert [r["points"] for r in rows] == [10_000, 37_000]
     for r in rows:
