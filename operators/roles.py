@@ -70,6 +70,18 @@ def _problems_for_role(context: bpy.types.Context, objects: list[bpy.types.Objec
     return [budget] if budget else []
 
 
+def _assign(op: bpy.types.Operator, context: bpy.types.Context, role: str) -> list | None:
+    """Give the selected meshes ``role``, all or nothing; None (after reporting why) when refused."""
+    objects = _selected(context)
+    problems = _problems_for_role(context, objects, role)
+    if problems:
+        op.report({"ERROR"}, "; ".join(problems))
+        return None
+    for obj in objects:
+        obj.c3rc.role = role
+    return objects
+
+
 class C3RC_OT_set_role(bpy.types.Operator):
     """Set the C3RC role of the selected mesh objects"""
 
@@ -84,13 +96,9 @@ class C3RC_OT_set_role(bpy.types.Operator):
         return _poll_selection(cls, context)
 
     def execute(self, context: bpy.types.Context) -> set[str]:
-        objects = _selected(context)
-        problems = _problems_for_role(context, objects, self.role)
-        if problems:
-            self.report({"ERROR"}, "; ".join(problems))
+        objects = _assign(self, context, self.role)
+        if objects is None:
             return {"CANCELLED"}
-        for obj in objects:
-            obj.c3rc.role = self.role
         self.report({"INFO"}, f"{len(objects)} object(s) set to {self.role.lower()}")
         return {"FINISHED"}
 
@@ -113,13 +121,9 @@ class C3RC_OT_add_selection(bpy.types.Operator):
         return _poll_selection(cls, context)
 
     def execute(self, context: bpy.types.Context) -> set[str]:
-        objects = _selected(context)
-        problems = _problems_for_role(context, objects, self.role)
-        if problems:
-            self.report({"ERROR"}, "; ".join(problems))
+        objects = _assign(self, context, self.role)
+        if objects is None:
             return {"CANCELLED"}
-        for obj in objects:
-            obj.c3rc.role = self.role
         what = checks.ROLE_NAMES[self.role]
         self.report({"INFO"}, f"Added {', '.join(repr(o.name) for o in objects)} as {what}(s)")
         return {"FINISHED"}
