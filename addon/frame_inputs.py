@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import bpy
 import numpy as np
 
@@ -63,8 +65,12 @@ def build_inputs(
     cache: SceneCache,
     reflectors: list[str] | None = None,
     diffuse: list[str] | None = None,
+    read: Callable[[bpy.types.Object, bpy.types.Depsgraph], MeshData] = read_mesh,
 ) -> FrameInputs:
-    """FrameInputs for one view; raises SceneDataError for scenes C3RC cannot use."""
+    """FrameInputs for one view; raises SceneDataError for scenes C3RC cannot use.
+
+    ``read`` turns an object into MeshData: ``read_mesh``, or the viewport's ``mesh_cache.read``.
+    """
     depsgraph = bpy.context.evaluated_depsgraph_get()
     refl_objs, diff_objs = scene_roles(scene, view_layer, reflectors, diffuse)
     if not refl_objs:
@@ -74,8 +80,8 @@ def build_inputs(
         )
     if not diff_objs:
         raise SceneDataError("nothing to reflect: no other visible mesh; add one or pass --diffuse NAME")
-    refl = [read_mesh(o, depsgraph) for o in refl_objs]
-    diff: list[MeshData] = [read_mesh(o, depsgraph) for o in diff_objs]
+    refl = [read(o, depsgraph) for o in refl_objs]
+    diff: list[MeshData] = [read(o, depsgraph) for o in diff_objs]
     settings = getattr(scene, "c3rc", None)
     leaf = int(settings.leaf_size) if settings else 64
     splat = float(settings.splat_size) if settings else 2.0

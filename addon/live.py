@@ -15,7 +15,7 @@ from __future__ import annotations
 import bpy
 from bpy.app.handlers import persistent
 
-from . import preferences, viewport
+from . import mesh_cache, preferences, viewport
 
 DEBOUNCE_S = 0.4
 
@@ -44,15 +44,24 @@ def on_depsgraph_update(scene: bpy.types.Scene, depsgraph: bpy.types.Depsgraph) 
             if not viewport.scene_still_shown(previous):
                 viewport.release_gpu()  # the other scene's GPU copies are not shown any more
         _last_scene[0] = scene.name if scene is not None else None
-        cache = viewport.cache_if_any()
-        if cache is None or not cache.names():
-            return
-        dirty = False
+        edited = []
         for update in depsgraph.updates:
             obj = update.id
-            if not isinstance(obj, bpy.types.Object) or not update.is_updated_geometry:
-                continue  # transform-only updates need nothing: the matrix is read every frame
-            name = getattr(obj.original, "name", obj.name)
+            if isinstance(obj, bpy.types.Material | bpy.types.Image | bpy.types.World | bpy.types.NodeTree):
+                mesh_cache.bump()  # colours and textures may have changed for every object
+            elif isinstance(obj, bpy.types.Object) and (
+                update.is_updated_geometry or update.is_updated_shading
+            ):
+                # Transform-only updates need nothing: the matrix is read every frame.
+                name = getattr(obj.original, "name", obj.name)
+                mesh_cache.bump(name)
+                if update.is_updated_geometry:
+                    edited.append(name)
+        cache = viewport.cache_if_any()
+        if cache is None:
+            return
+        dirty = False
+        for name in edited:
             if name in cache:
                 cache.hold(name)
                 _pending.add(name)
@@ -107,6 +116,7 @@ def flush() -> None:
 @persistent
 def on_undo_redo(*_args: object) -> None:
     """undo_post / redo_post: data was replaced wholesale; no hold or pending name may survive it."""
+    mesh_cache.clear()
     cache = viewport.cache_if_any()
     for name in list(_pending):
         if cache is not None:
@@ -124,6 +134,7 @@ def on_undo_redo(*_args: object) -> None:
 
 def reset() -> None:
     """Drop pending work and the timer (file load, unregister)."""
+    mesh_cache.clear()
     _pending.clear()
     _last_scene[0] = None
     if bpy.app.timers.is_registered(flush):

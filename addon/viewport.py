@@ -18,6 +18,7 @@ from collections import deque
 import bpy
 import numpy as np
 
+from . import mesh_cache
 from .frame_inputs import build_inputs
 from .scene_cache import SceneCache
 
@@ -175,6 +176,7 @@ def draw_callback() -> None:
             np.array(rv3d.window_matrix, np.float64),
             (region.width, region.height),
             c,
+            read=mesh_cache.read,
         )
         _state["renderer"].draw(inputs)
         if settings.debug_rays or settings.debug_leaves or settings.debug_heatmap:

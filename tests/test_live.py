@@ -212,3 +212,41 @@ def test_turning_reflections_off_frees_the_gpu_copies(scene):
     FakeRenderer.freed = 0
     scene.c3rc.enabled = False
     assert FakeRenderer.freed == 1 and viewport.renderer() is None
+
+
+def test_viewport_frames_read_only_the_meshes_that_changed(scene):
+    from c3rc_reflections.addon import mesh_cache
+
+    def cached_frame():
+        return build_inputs(bpy.context.scene, bpy.context.view_layer, VIEW, PROJ, (64, 64), viewport.cache(),
+                            read=mesh_cache.read)  # fmt: skip
+
+    cached_frame()
+    reads = mesh_cache.stats["reads"]
+    cube = bpy.data.objects["Cube"]
+    cube.location.x += 1.0
+    update()
+    inputs = cached_frame()
+    assert mesh_cache.stats["reads"] == reads, "a move re-reads no mesh"
+    src = next(s for s in inputs.sources if s.name == "Cube")
+    assert np.allclose(src.matrix_world, np.array(cube.matrix_world))
+
+    cube.data.vertices[0].co.x += 0.1
+    cube.data.update()
+    update()
+    cached_frame()
+    assert mesh_cache.stats["reads"] == reads + 1, "an edit re-reads that object only"
+
+    mat = bpy.data.materials.new("Paint")
+    cube.data.materials.append(mat)
+    update()
+    cached_frame()
+    after_slot = mesh_cache.stats["reads"]
+    assert after_slot >= reads + 2, "a new material slot re-reads the object using it"
+    mat.diffuse_color = (1.0, 0.0, 0.0, 1.0)
+    update()
+    cached_frame()
+    assert mesh_cache.stats["reads"] > after_slot, "a material edit re-reads what it colours"
+    settled = mesh_cache.stats["reads"]
+    cached_frame()
+    assert mesh_cache.stats["reads"] == settled, "nothing changed: nothing is read"
