@@ -18,8 +18,10 @@ from bpy.app.handlers import persistent
 from . import mesh_cache, preferences, viewport
 
 DEBOUNCE_S = 0.4
+LIVE_CHUNK_POINTS = 200_000  # edits of objects with more points resample in chunks of this size
 
 _pending: set[str] = set()
+_jobs: list[tuple[str, object]] = []  # (object name, SamplingJob) resampling in steps
 _last_scene: list[str | None] = [None]
 
 
@@ -75,12 +77,18 @@ def on_depsgraph_update(scene: bpy.types.Scene, depsgraph: bpy.types.Depsgraph) 
 
 
 def flush() -> None:
-    """Debounce timer: resample each pending object once, with the settings its points were made with."""
+    """Debounce timer: resample each pending object once, with the settings its points were made with.
+
+    Small objects resample here and now. Above LIVE_CHUNK_POINTS points the work goes in chunks, one per
+    timer call (``step_jobs``), so the interface stays responsive; the old points stay on screen (the
+    object is held) until the new ones are complete.
+    """
     names = sorted(_pending)
     _pending.clear()
     cache = viewport.cache_if_any()
     if cache is None or not names:
         return None
+    from .scene_cache import point_count
     from .scene_data import SceneDataError, read_mesh
 
     try:
@@ -91,26 +99,53 @@ def flush() -> None:
         return None
     for name in names:
         entry = cache.entry(name)
-        cache.release(name)
         obj = bpy.data.objects.get(name)
         if entry is None or obj is None or obj.type != "MESH":
+            cache.release(name)
             cache.forget(name)
             continue
         key, _src = entry
         _geometry, density, leaf, seed = key
         try:
             mesh = read_mesh(obj, depsgraph)
-            before = cache.rebuilds
-            cache.source(mesh, density, leaf, seed)
-            preferences.log(f"'{name}' edited: resampled ({cache.rebuilds - before} rebuild)")
         except SceneDataError as exc:  # e.g. every face deleted: drop it, the next frame explains
+            cache.release(name)
             cache.forget(name)
             preferences.log(str(exc))
-        except Exception as exc:
-            cache.forget(name)
-            preferences.log(f"resampling '{name}' failed: {type(exc).__name__}: {exc}")
+            continue
+        if cache.key(mesh, density, leaf, seed) == key:  # back to what was sampled (undo): keep it
+            cache.release(name)
+            continue
+        chunk = LIVE_CHUNK_POINTS if point_count(mesh, density) > LIVE_CHUNK_POINTS else None
+        _jobs.append((name, cache.job(mesh, density, leaf, seed, chunk_points=chunk)))
+    while _jobs and _jobs[0][1].steps <= 2:  # one chunk and the kd-tree: not worth a timer
+        step_jobs()
+    if _jobs and not bpy.app.timers.is_registered(step_jobs):
+        bpy.app.timers.register(step_jobs, first_interval=0.0)
     viewport.tag_redraw()
     return None
+
+
+def step_jobs() -> float | None:
+    """One step of the first pending resample; the timer calls again until none is left."""
+    if not _jobs:
+        return None
+    cache = viewport.cache_if_any()
+    name, job = _jobs[0]
+    try:
+        done = job.step()
+    except Exception as exc:
+        done = True
+        if cache is not None:
+            cache.forget(name)
+        preferences.log(f"resampling '{name}' failed: {type(exc).__name__}: {exc}")
+    if done:
+        _jobs.pop(0)
+        if cache is not None:
+            cache.release(name)
+        preferences.log(f"'{name}' edited: resampled in {job.steps} step(s)")
+        viewport.tag_redraw()
+    return 0.0 if _jobs else None
 
 
 @persistent
@@ -118,10 +153,13 @@ def on_undo_redo(*_args: object) -> None:
     """undo_post / redo_post: data was replaced wholesale; no hold or pending name may survive it."""
     mesh_cache.clear()
     cache = viewport.cache_if_any()
-    for name in list(_pending):
+    for name in [*_pending, *(n for n, _job in _jobs)]:
         if cache is not None:
             cache.release(name)
     _pending.clear()
+    _jobs.clear()
+    if bpy.app.timers.is_registered(step_jobs):
+        bpy.app.timers.unregister(step_jobs)
     if bpy.app.timers.is_registered(flush):
         bpy.app.timers.unregister(flush)
     if cache is not None:
@@ -136,6 +174,9 @@ def reset() -> None:
     """Drop pending work and the timer (file load, unregister)."""
     mesh_cache.clear()
     _pending.clear()
+    _jobs.clear()
+    if bpy.app.timers.is_registered(step_jobs):
+        bpy.app.timers.unregister(step_jobs)
     _last_scene[0] = None
     if bpy.app.timers.is_registered(flush):
         bpy.app.timers.unregister(flush)

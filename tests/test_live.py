@@ -250,3 +250,24 @@ def test_viewport_frames_read_only_the_meshes_that_changed(scene):
     settled = mesh_cache.stats["reads"]
     cached_frame()
     assert mesh_cache.stats["reads"] == settled, "nothing changed: nothing is read"
+
+
+def test_large_edits_resample_in_chunks_keeping_the_old_points_meanwhile(scene, monkeypatch):
+    monkeypatch.setattr(live, "LIVE_CHUNK_POINTS", 500)  # the cube's ~2000 points then take 4+ chunks
+    cube = bpy.data.objects["Cube"]
+    cache = viewport.cache()
+    old = cache.entry("Cube")[1]
+    cube.data.vertices[0].co.x += 0.2
+    cube.data.update()
+    update()
+    live.flush()
+    assert cache.rebuilds == 2 and bpy.app.timers.is_registered(live.step_jobs)
+    steps = 0
+    while live.step_jobs() is not None:  # what the timer does, one chunk a call
+        steps += 1
+        inputs = frame()  # the viewport keeps drawing the old points between chunks
+        assert next(s for s in inputs.sources if s.name == "Cube").positions is old.positions
+        assert cache.rebuilds == 2
+    assert steps >= 3
+    assert cache.rebuilds == 3 and "Cube" not in cache.held
+    assert cache.entry("Cube")[1].positions is not old.positions
