@@ -1,7 +1,8 @@
 """Debug views drawn over the reflections in the viewport.
 
-* Construction rays (the paper's figure 3): for each triangle of the selected reflectors, the triangle
-  in grey and its three construction rays (the eye ray reflected about the vertex normals) in red.
+* Construction rays (the paper's figure 3): for each triangle of the selected reflectors, and for the
+  reflector triangle under the mouse, the triangle in grey and its three construction rays (the eye ray
+  reflected about the vertex normals) in red.
 * kd-tree leaf boxes of every diffuse source, in world space.
 * A per-camera candidate heat map: each reflector triangle coloured by the number of candidate points
   its camera projects this frame (log scale, blue few to red many, grey none).
@@ -32,16 +33,84 @@ _BOX_EDGES = np.array(
 )
 
 
+# The mouse over a 3D viewport, kept by the c3rc.track_hover operator: (region pointer, x, y) or None.
+_hover: dict = {"at": None, "tracking": False}
+
+
+def hover() -> tuple[int, int, int] | None:
+    return _hover["at"]
+
+
+def set_hover(at: tuple[int, int, int] | None) -> None:
+    _hover["at"] = at
+
+
+def hover_tracking() -> bool:
+    return _hover["tracking"]
+
+
+def set_hover_tracking(on: bool) -> None:
+    _hover["tracking"] = on
+
+
+def pixel_ray(view_proj: np.ndarray, viewport: tuple[int, int], x: float, y: float) -> tuple:
+    """World ray (origin, unit direction) through region pixel (x, y); y counts up from the bottom, as
+    Blender's event.mouse_region_y does."""
+    w, h = viewport
+    ndc = np.array([2 * x / w - 1, 2 * y / h - 1])
+    inv = np.linalg.inv(np.asarray(view_proj, np.float64))
+    near, far = (inv @ np.array([ndc[0], ndc[1], z, 1.0]) for z in (-1.0, 1.0))
+    near, far = near[:3] / near[3], far[:3] / far[3]
+    d = far - near
+    return near, d / np.linalg.norm(d)
+
+
+def pick_triangle(reflectors: list, origin: np.ndarray, direction: np.ndarray) -> tuple[int, int] | None:
+    """(reflector index, face index) of the nearest reflector triangle the ray hits, or None.
+
+    Moller-Trumbore over every triangle at once (vectorised; no loop over triangles).
+    """
+    best = (np.inf, None)
+    for ri, r in enumerate(reflectors):  # a few reflector objects
+        v = np.asarray(r.vertices, np.float64)[np.asarray(r.faces)]
+        e1, e2 = v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]
+        p = np.cross(direction, e2)
+        det = np.einsum("ij,ij->i", e1, p)
+        ok = np.abs(det) > 1e-12
+        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+        s = origin - v[:, 0]
+        u = np.einsum("ij,ij->i", s, p) * inv
+        q = np.cross(s, e1)
+        w = (q @ direction) * inv
+        t = np.einsum("ij,ij->i", e2, q) * inv
+        hit = ok & (u >= 0) & (w >= 0) & (u + w <= 1) & (t > 0)
+        if np.any(hit):
+            k = int(np.argmin(np.where(hit, t, np.inf)))
+            if t[k] < best[0]:
+                best = (float(t[k]), (ri, k))
+    return best[1]
+
+
 def _stride(n: int, cap: int) -> np.ndarray:
     return np.arange(n) if n <= cap else np.linspace(0, n - 1, cap).astype(np.int64)
 
 
-def construction_rays(reflectors: list, eye: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray]:
-    """LINES (positions (M, 3), colours (M, 4)): triangle outlines and construction rays, world space."""
+def construction_rays(
+    reflectors: list, eye: np.ndarray, length: float, faces: list[np.ndarray | None] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """LINES (positions (M, 3), colours (M, 4)): triangle outlines and construction rays, world space.
+
+    ``faces``: per reflector, the face indices to show (None: all, thinned to MAX_RAY_TRIANGLES).
+    """
     pos, col = [], []
-    for r in reflectors:
+    for i, r in enumerate(reflectors):
         cams = build_c3rcs(r.vertices, r.faces, np.asarray(eye, np.float64), r.normals, dtype=np.float64)
-        idx = _stride(cams.count, MAX_RAY_TRIANGLES)
+        want = None if faces is None else faces[i]
+        idx = (
+            _stride(cams.count, MAX_RAY_TRIANGLES)
+            if want is None
+            else np.flatnonzero(np.isin(cams.tri, want))
+        )
         v, d = cams.v[idx], cams.d[idx]
         edges = np.stack([v, np.roll(v, -1, axis=1)], axis=2).reshape(-1, 3)  # (n, 3 edges, 2 ends)
         rays = np.stack([v, v + length * d], axis=2).reshape(-1, 3)
@@ -125,6 +194,16 @@ def selected_reflectors(context: bpy.types.Context, reflectors: list) -> list:
     return [r for r in reflectors if r.name in names]
 
 
+def hovered_triangle(context: bpy.types.Context, inputs: object) -> tuple[int, int] | None:
+    """(reflector index, face) under the mouse when it is over this region, else None."""
+    at = hover()
+    region = getattr(context, "region", None)
+    if at is None or region is None or at[0] != region.as_pointer():
+        return None
+    origin, direction = pixel_ray(inputs.view_proj, inputs.viewport, at[1] + 0.5, at[2] + 0.5)
+    return pick_triangle(inputs.reflectors, origin, direction)
+
+
 def draw(context: bpy.types.Context, settings: object, inputs: object, renderer: object) -> dict:
     """Draw the debug views that are on into the bound framebuffer; returns vertices drawn per view."""
     import gpu
@@ -144,6 +223,15 @@ def draw(context: bpy.types.Context, settings: object, inputs: object, renderer:
             drawn["leaf_boxes"] = _draw("LINES", *leaf_boxes(inputs.sources), vp)
         if settings.debug_rays:
             refl = selected_reflectors(context, inputs.reflectors)
-            pos, col = construction_rays(refl, inputs.eye, float(settings.debug_ray_length))
+            faces: list = [None] * len(refl)
+            hovered = hovered_triangle(context, inputs)
+            if hovered is not None:
+                r = inputs.reflectors[hovered[0]]
+                if r in refl:
+                    faces[refl.index(r)] = None  # already shown whole
+                else:
+                    refl.append(r)
+                    faces.append(np.array([hovered[1]]))
+            pos, col = construction_rays(refl, inputs.eye, float(settings.debug_ray_length), faces)
             drawn["construction_rays"] = _draw("LINES", pos, col, vp)
     return drawn

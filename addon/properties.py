@@ -45,6 +45,16 @@ def _redraw(_self: bpy.types.PropertyGroup, _context: bpy.types.Context) -> None
     viewport.tag_redraw()
 
 
+def _debug_rays_changed(self: bpy.types.PropertyGroup, context: bpy.types.Context) -> None:
+    _redraw(self, context)
+    # Follow the mouse so the hovered triangle's rays show too; needs a real window's event loop.
+    if self.debug_rays and not bpy.app.background and context.window is not None:
+        try:
+            bpy.ops.c3rc.track_hover("INVOKE_DEFAULT")
+        except RuntimeError:
+            pass  # no 3D view to track here: the selected reflectors still show their rays
+
+
 class C3RC_PG_scene(bpy.types.PropertyGroup):
     """Scene-wide C3RC settings."""
 
@@ -114,12 +124,12 @@ class C3RC_PG_scene(bpy.types.PropertyGroup):
     debug_rays: BoolProperty(
         name="Construction Rays",
         description=(
-            "Draw the C3RC of each triangle of the selected reflectors: the triangle in grey and its "
-            "three construction rays (the eye ray reflected at the vertex normals) in red, as in the "
-            "paper's figure 3"
+            "Draw the C3RC of each triangle of the selected reflectors, and of the reflector triangle "
+            "under the mouse: the triangle in grey and its three construction rays (the eye ray "
+            "reflected at the vertex normals) in red, as in the paper's figure 3"
         ),
         default=False,
-        update=_redraw,
+        update=_debug_rays_changed,
     )
     debug_ray_length: FloatProperty(
         name="Ray Length",

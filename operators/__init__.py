@@ -2,6 +2,6 @@
 
 from __future__ import annotations
 
-from . import resample, roles, system, view
+from . import hover, resample, roles, system, view
 
-CLASSES = [*roles.CLASSES, *view.CLASSES, *resample.CLASSES, *system.CLASSES]
+CLASSES = [*roles.CLASSES, *view.CLASSES, *resample.CLASSES, *system.CLASSES, *hover.CLASSES]

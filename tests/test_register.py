@@ -15,6 +15,7 @@ OUR_TYPES = (
     "C3RC_OT_report_error",
     "C3RC_OT_resample",
     "C3RC_OT_doctor",
+    "C3RC_OT_track_hover",
     "C3RC_PG_scene",
     "C3RC_PG_object",
     "C3RC_AP_preferences",
