@@ -17,7 +17,7 @@ from gpu_extras.batch import batch_for_shader
 from mathutils import Matrix
 
 from .. import gpu_shaders
-from .core.frame import FramePlan, ReflectorInput, SourceInput, SourcePairs, plan_frame
+from .core.frame import FramePlan, ReflectorInput, SourceInput, SourcePairs, plan_frame, sample_valid_ratio
 from .core.kdtree import KDTree
 from .gpu_util import RenderTarget, read_pixels, saved_state, texture_rgba32f
 
@@ -211,6 +211,9 @@ class ReflectionRenderer:
             [SourceInput(s.tree, s.matrix_world) for s in inputs.sources],
             min_footprint_px=inputs.min_footprint_px,
             multiple_projections=inputs.multiple_projections,
+        )
+        plan.stats["valid_ratio"] = sample_valid_ratio(
+            plan, [s.positions for s in inputs.sources], [s.matrix_world for s in inputs.sources], inputs.eye
         )
         self._plan, self._plan_key = plan, key
         return plan, False

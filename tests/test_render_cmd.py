@@ -43,6 +43,7 @@ def test_render_writes_image_stats_and_position_aov(example_files, tmp_path):
         assert s["times_ms"][phase] >= 0
     assert s["reflectors"] == ["Mirror"] and s["diffuse"] == ["Box"]
     assert s["planar_cameras"] == s["cameras"] > 0
+    assert 0 < s["valid_ratio"] <= 1  # sampled from the candidates, as in the paper's Table 2
     assert s["leave_out"]["planar_pinhole"] and s["leave_out"]["single_root"]
     p = np.load(aov)
     assert p.shape == (64, 96, 3) and p.dtype == np.float32

@@ -16,13 +16,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .c3rc import C3RCSet, build_c3rcs
+from .c3rc import C3RCSet, build_c3rcs, make_c3rcs
 from .culling import cull, to_object_space
 from .kdtree import KDTree
-from .planar import planar_cameras
+from .planar import planar_cameras, project_planar
+from .projection import project
 from .sweeping import multi_projection_intervals
 
-__all__ = ["ReflectorInput", "SourceInput", "SourcePairs", "FramePlan", "plan_frame"]
+__all__ = ["ReflectorInput", "SourceInput", "SourcePairs", "FramePlan", "plan_frame", "sample_valid_ratio"]
 
 
 @dataclass(frozen=True)
@@ -176,3 +177,47 @@ def plan_frame(
         "culling_ms": 1000 * (t2 - t1),
     }
     return FramePlan(cams=cams, planar=planar, multi=multi, sources=pairs, stats=stats)
+
+
+def sample_valid_ratio(
+    plan: FramePlan,
+    positions: list[np.ndarray],
+    matrices: list[np.ndarray],
+    eye: np.ndarray,
+    samples: int = 1024,
+    seed: int = 0,
+) -> float | None:
+    """Estimated fraction of candidate (camera, point) pairs with a valid projection (paper Table 2).
+
+    ``positions``: per source, its object-space points in kd-tree order (N, 3), with its object-to-world
+    ``matrices`` (4, 4); only the sampled points are transformed. ``samples`` pairs are
+    drawn uniformly from all candidates and projected in float32 as the GPU does (about 2.5 us a pair),
+    so the statistic costs a few milliseconds whatever the scene. None when there are no candidates.
+    """
+    counts = np.array([p.n_candidate_points for p in plan.sources], np.int64)
+    total = int(counts.sum())
+    if total == 0:
+        return None
+    rng = np.random.default_rng(seed)
+    flat = np.sort(rng.integers(0, total, size=int(samples)))  # with replacement
+    src = np.searchsorted(np.cumsum(counts), flat, side="right")
+    cam_all, pts_all = [], []
+    for s in np.unique(src):  # a handful of sources
+        pairs = plan.sources[s]
+        local = flat[src == s] - (counts[:s].sum())
+        ends = np.cumsum(pairs.count)
+        k = np.searchsorted(ends, local, side="right")
+        point = pairs.start[k] + (local - (ends[k] - pairs.count[k]))
+        cam_all.append(pairs.cam[k])
+        m = np.asarray(matrices[s], np.float64)
+        pts_all.append(np.asarray(positions[s], np.float64)[point] @ m[:3, :3].T + m[:3, 3])
+    cam, pts = np.concatenate(cam_all), np.concatenate(pts_all)
+    c32 = make_c3rcs(plan.cams.v.astype(np.float32), plan.cams.d.astype(np.float32), plan.cams.tri)
+    valid = project(c32, cam, pts.astype(np.float32)).count > 0
+    planar = plan.planar[cam]
+    if np.any(planar):
+        _, pv, _ = project_planar(
+            c32, cam[planar], pts[planar].astype(np.float32), np.asarray(eye, np.float32)
+        )
+        valid[planar] = pv
+    return float(valid.mean())

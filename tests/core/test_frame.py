@@ -1,0 +1,68 @@
+"""The per-frame plan: each leave-out path fires where it should, and the sampled valid ratio is right."""
+
+import numpy as np
+
+from c3rc_reflections.addon.core import shapes
+from c3rc_reflections.addon.core.c3rc import weld_vertex_normals
+from c3rc_reflections.addon.core.frame import ReflectorInput, SourceInput, plan_frame, sample_valid_ratio
+from c3rc_reflections.addon.core.kdtree import build_kdtree
+from c3rc_reflections.addon.core.projection import project
+from c3rc_reflections.addon.core.sampling import sample_mesh
+from c3rc_reflections.addon.core.views import look_at, perspective
+
+EYE = np.array([0.0, -5.0, 1.0])
+PROJ = perspective(np.radians(40.0), 1.0, 0.1, 100.0)
+
+
+def sphere():
+    v, f = shapes.uv_sphere(1.0, 48, 24)
+    return ReflectorInput(v, f, weld_vertex_normals(v, f)[1])
+
+
+def box_source(center=(1.6, -0.8, 0.3), n=3000):
+    bv, bf = shapes.box((0.5, 0.5, 0.5))
+    pts = sample_mesh(bv, bf, count=n, seed=3).positions
+    tree = build_kdtree(pts, leaf_size=32)
+    m = np.eye(4)
+    m[:3, 3] = center
+    return SourceInput(tree, m), pts[tree.order]
+
+
+def test_leave_out_paths_fire_where_they_should():
+    src, _ = box_source()
+    full = plan_frame([sphere()], EYE, PROJ @ look_at(EYE, (0, 0, 0)), (256, 256), [src])
+    s = full.stats
+    assert s["skipped"]["backfacing"] > 0.3 * s["reflector_triangles"]  # the far side makes no camera
+    assert s["skipped"]["off_screen"] == 0 and s["cameras"] > 0
+    assert s["candidate_pairs"] > 0 and s["sources_untouched"] == 0
+    aside = plan_frame([sphere()], EYE, PROJ @ look_at(EYE, (2.2, 0, 0)), (256, 256), [src])
+    assert aside.stats["skipped"]["off_screen"] > 0  # half the sphere leaves the frame
+    tiny = plan_frame([sphere()], EYE, PROJ @ look_at(EYE, (0, 0, 0)), (16, 16), [src])
+    assert tiny.stats["skipped"]["small_footprint"] > 0 and tiny.stats["cameras"] < s["cameras"]
+    far_src, _ = box_source(center=(0.0, 40.0, 0.0))  # behind the sphere, seen by no camera
+    hidden = plan_frame([sphere()], EYE, PROJ @ look_at(EYE, (0, 0, 0)), (256, 256), [far_src])
+    assert hidden.stats["sources_untouched"] == 1 and hidden.stats["candidate_pairs"] == 0
+    pv, pf = shapes.plane(4.0, 3)
+    flat = plan_frame([ReflectorInput(pv, pf, np.tile([0, 0, 1.0], (len(pv), 1)))], np.array([0, -4, 2.0]),
+                      PROJ @ look_at((0, -4, 2), (0, 0, 0)), (128, 128), [src])  # fmt: skip
+    assert flat.stats["planar_cameras"] == flat.stats["cameras"] > 0 and flat.stats["multi_cameras"] == 0
+
+
+def test_sampled_valid_ratio_matches_the_exact_ratio_when_it_samples_everything():
+    src, pts = box_source()
+    plan = plan_frame([sphere()], EYE, PROJ @ look_at(EYE, (0, 0, 0)), (256, 256), [src])
+    pairs = plan.sources[0]
+    cam = np.repeat(pairs.cam, pairs.count)
+    point = np.repeat(pairs.start - (np.cumsum(pairs.count) - pairs.count), pairs.count) + np.arange(
+        pairs.n_candidate_points
+    )
+    world = pts[point].astype(np.float64) + src.matrix_world[:3, 3]
+    from c3rc_reflections.addon.core.c3rc import make_c3rcs
+
+    c32 = make_c3rcs(plan.cams.v.astype(np.float32), plan.cams.d.astype(np.float32), plan.cams.tri)
+    exact = float(np.mean(project(c32, cam, world.astype(np.float32)).count > 0))
+    est = sample_valid_ratio(plan, [pts], [src.matrix_world], EYE, samples=40_000)
+    assert abs(est - exact) < 0.015  # about 6 standard deviations at 40k samples
+    small = sample_valid_ratio(plan, [pts], [src.matrix_world], EYE, samples=1024, seed=1)
+    assert abs(small - exact) < 0.06  # about 3 standard deviations at 1024 samples
+    assert 0.0 < exact < 1.0
