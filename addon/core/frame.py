@@ -212,12 +212,14 @@ def sample_valid_ratio(
         m = np.asarray(matrices[s], np.float64)
         pts_all.append(np.asarray(positions[s], np.float64)[point] @ m[:3, :3].T + m[:3, 3])
     cam, pts = np.concatenate(cam_all), np.concatenate(pts_all)
-    c32 = make_c3rcs(plan.cams.v.astype(np.float32), plan.cams.d.astype(np.float32), plan.cams.tri)
-    valid = project(c32, cam, pts.astype(np.float32)).count > 0
+    # Only the sampled pairs' cameras, in float32: one camera per pair.
+    c32 = make_c3rcs(plan.cams.v[cam].astype(np.float32), plan.cams.d[cam].astype(np.float32))
+    own = np.arange(len(cam))
+    valid = project(c32, own, pts.astype(np.float32)).count > 0
     planar = plan.planar[cam]
     if np.any(planar):
         _, pv, _ = project_planar(
-            c32, cam[planar], pts[planar].astype(np.float32), np.asarray(eye, np.float32)
+            c32, own[planar], pts[planar].astype(np.float32), np.asarray(eye, np.float32)
         )
         valid[planar] = pv
     return float(valid.mean())
