@@ -46,6 +46,7 @@ SWEEP_COLUMNS = [
     "points",
     "cameras",
 ]
+METRIC_COLUMNS = SWEEP_COLUMNS[SWEEP_COLUMNS.index("frame_s") : SWEEP_COLUMNS.index("ssim") + 1]
 
 
 def _cmap(name: str, values: np.ndarray, lo: float, hi: float) -> np.ndarray:
@@ -227,22 +228,7 @@ def markdown(summary: dict, rows: list[dict], pngs: list[str]) -> str:
         "| metric | value |",
         "|---|---|",
     ]
-    for k in (
-        "frame_s",
-        "cold_s",
-        "geom_err_px_median",
-        "geom_err_px_p95",
-        "geom_err_world_median",
-        "geom_err_world_p95",
-        "hole_rate",
-        "spurious_rate",
-        "reflector_occluded_shown_rate",
-        "flip",
-        "psnr_db",
-        "ssim",
-        "points",
-        "cameras",
-    ):
+    for k in (*METRIC_COLUMNS, "points", "cameras"):
         lines.append(f"| {k} | {_fmt(c3.get(k))} |")
     if c3.get("times_ms"):
         phases = ", ".join(f"{k} {v:.1f}" for k, v in c3["times_ms"].items())
