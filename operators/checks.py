@@ -17,6 +17,14 @@ from ..addon.scene_data import MeshData, SceneDataError, is_reflector, read_mesh
 ROLE_NAMES = {"REFLECTOR": "reflector", "DIFFUSE": "diffuse source"}
 
 
+def poll_scene_settings(cls: type, context: bpy.types.Context) -> bool:
+    """Operator poll: the scene carries the add-on's settings (else a message says why not)."""
+    if getattr(getattr(context, "scene", None), "c3rc", None) is None:
+        cls.poll_message_set("No scene with C3RC settings (is the add-on enabled?)")
+        return False
+    return True
+
+
 def selection_problem(objects: list[bpy.types.Object]) -> str | None:
     if not objects:
         return "Nothing is selected: select one or more mesh objects in the 3D viewport first"

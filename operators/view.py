@@ -48,10 +48,7 @@ class C3RC_OT_toggle(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
-        if getattr(getattr(context, "scene", None), "c3rc", None) is None:
-            cls.poll_message_set("No scene with C3RC settings (is the add-on enabled?)")
-            return False
-        return True
+        return checks.poll_scene_settings(cls, context)
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         settings = context.scene.c3rc
