@@ -9,9 +9,10 @@ from __future__ import annotations
 
 def register() -> None:
     """Register the add-on's classes, properties, handlers and command line sub-command."""
+    from . import operators
     from .addon import registry
 
-    registry.register()
+    registry.register(operators.CLASSES)
 
 
 def unregister() -> None:

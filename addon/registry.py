@@ -1,7 +1,8 @@
 """Registration of everything the add-on adds to Blender, and its exact undoing.
 
-Classes come from one ``CLASSES`` list per module. What is registered is recorded here, so that
-``unregister`` removes exactly that, also after a registration that failed half-way.
+Classes come from one ``CLASSES`` list per module. The operators live outside ``addon`` (they use it,
+it never imports them), so the extension root hands their classes in. What is registered is recorded
+here, so that ``unregister`` removes exactly that, also after a registration that failed half-way.
 """
 
 from __future__ import annotations
@@ -11,18 +12,19 @@ import atexit
 import bpy
 from bpy.app.handlers import persistent
 
-from . import live, preferences, properties
+from .blender import live, runtime
+from .ui import preferences, properties
 
 _registered_classes: list[type] = []
 _cli_handle: object | None = None
 _draw_handles: list[tuple[type, object]] = []
 
 
-def _all_classes() -> list[type]:
-    from .. import operators
-    from . import ui
+def all_classes(operator_classes: list[type]) -> list[type]:
+    """Every class to register, in order: settings first, then operators, then the panels using them."""
+    from .ui import panels
 
-    return [*properties.CLASSES, *preferences.CLASSES, *operators.CLASSES, *ui.CLASSES]
+    return [*properties.CLASSES, *preferences.CLASSES, *operator_classes, *panels.CLASSES]
 
 
 def add_draw_handler(space: type, callback: object, args: tuple, region: str, kind: str) -> object:
@@ -39,7 +41,7 @@ def remove_draw_handlers() -> None:
 
 
 def add_viewport_handler() -> None:
-    from . import viewport
+    from .ui import viewport
 
     add_draw_handler(bpy.types.SpaceView3D, viewport.draw_callback, (), "WINDOW", "POST_VIEW")
 
@@ -47,11 +49,9 @@ def add_viewport_handler() -> None:
 @persistent
 def _on_load_pre(*_args: object) -> None:
     # Draw handlers and GPU buffers outlive the file they were made for; drop them before another loads.
-    from . import viewport
-
     remove_draw_handlers()
-    live.reset()
-    viewport.reset()
+    _stop_timers()
+    runtime.drop()
 
 
 @persistent
@@ -77,22 +77,23 @@ def _at_exit() -> None:
         pass
 
 
-def register() -> None:
+def register(operator_classes: list[type]) -> None:
     global _cli_handle
     if not bpy.app.binary_path:  # bpy imported as a module, not running inside the Blender executable
         atexit.unregister(_at_exit)
         atexit.register(_at_exit)
     try:
-        for cls in _all_classes():
+        for cls in all_classes(operator_classes):
             bpy.utils.register_class(cls)
             _registered_classes.append(cls)
+        runtime.get()
         properties.attach()
         for handlers, fn in APP_HANDLERS:
             if fn not in handlers:
                 handlers.append(fn)
         add_viewport_handler()
         if hasattr(bpy.utils, "register_cli_command") and _cli_handle is None:
-            from .cli import CLI_ID, blender_command
+            from .cli.main import CLI_ID, blender_command
 
             _cli_handle = bpy.utils.register_cli_command(CLI_ID, blender_command)
     except Exception:
@@ -105,11 +106,9 @@ def unregister() -> None:
     from .. import gpu_shaders
 
     atexit.unregister(_at_exit)
-    from . import viewport
-
     remove_draw_handlers()
-    live.reset()
-    viewport.reset()
+    _stop_timers()
+    runtime.drop()
     gpu_shaders.clear_cache()
     if _cli_handle is not None:
         bpy.utils.unregister_cli_command(_cli_handle)
@@ -134,6 +133,12 @@ def registered_state() -> dict[str, int]:
 
 
 def _timer_functions() -> list:
-    from . import viewport
+    from .ui import viewport
 
-    return [live.flush, viewport._disable_overlay]
+    return [*live.TIMERS, viewport._disable_overlay]
+
+
+def _stop_timers() -> None:
+    for fn in _timer_functions():
+        if bpy.app.timers.is_registered(fn):
+            bpy.app.timers.unregister(fn)

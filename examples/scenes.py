@@ -15,7 +15,7 @@ import bpy
 import numpy as np
 from mathutils import Vector
 
-from c3rc_reflections.addon.core import shapes
+from c3rc_reflections.addon.dev import shapes
 
 
 def _reset() -> None:

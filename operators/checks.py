@@ -9,10 +9,10 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-from ..addon import preferences
-from ..addon.renderer import GPU_BYTES_PER_POINT
-from ..addon.scene_cache import auto_density, point_count
-from ..addon.scene_data import MeshData, SceneDataError, is_reflector, read_mesh
+from ..addon.blender.scene_cache import auto_density, point_count
+from ..addon.blender.scene_data import MeshData, SceneDataError, is_reflector, read_mesh
+from ..addon.core.budget import GPU_BYTES_PER_POINT
+from ..addon.ui import preferences
 
 ROLE_NAMES = {"REFLECTOR": "reflector", "DIFFUSE": "diffuse source"}
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import bpy
 
-from ..addon import debug_draw
+from ..addon.ui import debug_draw
 
 
 class C3RC_OT_track_hover(bpy.types.Operator):

@@ -11,9 +11,9 @@ from __future__ import annotations
 import bpy
 from bpy.props import BoolProperty
 
-from ..addon import preferences, viewport
-from ..addon.scene_cache import CHUNK_POINTS, SamplingJob
-from ..addon.scene_data import SceneDataError, read_mesh, scene_roles
+from ..addon.blender.scene_cache import CHUNK_POINTS, SamplingJob
+from ..addon.blender.scene_data import SceneDataError, read_mesh, scene_roles
+from ..addon.ui import preferences, viewport
 from . import checks
 
 CHUNKED_POINTS = 400_000  # above this many points in all, the operator runs modal and cancellable

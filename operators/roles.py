@@ -9,9 +9,9 @@ from __future__ import annotations
 import bpy
 from bpy.props import EnumProperty, StringProperty
 
-from ..addon.properties import ROLE_ITEMS
-from ..addon.scene_cache import mesh_area
-from ..addon.scene_data import SceneDataError, read_mesh, scene_roles
+from ..addon.blender.scene_cache import mesh_area
+from ..addon.blender.scene_data import SceneDataError, read_mesh, scene_roles
+from ..addon.ui.properties import ROLE_ITEMS
 from . import checks
 from .checks import mesh_problem
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import bpy
 
-from ..addon import doctor
+from ..addon.cli import doctor
 
 
 class C3RC_OT_doctor(bpy.types.Operator):

@@ -5,8 +5,8 @@ from __future__ import annotations
 import bpy
 from bpy.props import BoolProperty, StringProperty
 
-from ..addon import viewport
-from ..addon.scene_data import SceneDataError, read_mesh, scene_roles
+from ..addon.blender.scene_data import SceneDataError, read_mesh, scene_roles
+from ..addon.ui import viewport
 from . import checks
 
 

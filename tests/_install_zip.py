@@ -4,6 +4,9 @@ Usage: python tests/_install_zip.py ZIP  -> prints one JSON line describing each
 BLENDER_USER_RESOURCES must point at an empty folder before bpy is imported (the caller sets it).
 """
 
+import contextlib
+import importlib
+import io
 import json
 import sys
 
@@ -36,6 +39,12 @@ bpy.ops.extensions.package_install_files(filepath=zip_path, repo="user_default",
 result["installed"] = state()
 mod = sys.modules.get(MODULE)
 result["installed"]["package_file"] = getattr(mod, "__file__", None)
+# The developer tools are not in the zip: their sub-commands say so and where they run instead.
+cli = importlib.import_module(MODULE + ".addon.cli.main")
+err = io.StringIO()
+with contextlib.redirect_stderr(err):
+    result["installed"]["bench_exit"] = cli.run(["bench", "--quick"])
+result["installed"]["bench_message"] = err.getvalue()
 bpy.ops.preferences.addon_disable(module=MODULE)
 result["disabled"] = state()
 repo_index = [r.module for r in bpy.context.preferences.extensions.repos].index("user_default")

@@ -20,7 +20,7 @@ def sphere_and_box(out_dir: Path) -> Path:
     """Save ``out_dir/sphere_and_box.blend``: unit sphere mirror, a 0.5 box at (1.3, -0.6, 0.3)."""
     import bpy
 
-    from c3rc_reflections.addon.core import shapes
+    from c3rc_reflections.addon.dev import shapes
 
     s = example_scenes()
     s._reset()

@@ -21,7 +21,7 @@ def gpu_info() -> object:
     """Initialise Blender's gpu module once (gpu.init or a Workbench render) and describe it."""
     import bpy  # noqa: F401  (gpu cannot be imported before bpy)
 
-    from c3rc_reflections.addon.gpu_init import GPUUnavailableError, ensure_gpu
+    from c3rc_reflections.addon.gpu.init import GPUUnavailableError, ensure_gpu
 
     try:
         return ensure_gpu()

@@ -4,23 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from c3rc_reflections.addon.core import shapes
 from c3rc_reflections.addon.core.c3rc import weld_vertex_normals
+from c3rc_reflections.addon.core.frame import FrameInputs, Reflector, Source
 from c3rc_reflections.addon.core.kdtree import build_kdtree
 from c3rc_reflections.addon.core.sampling import sample_mesh
 from c3rc_reflections.addon.core.views import look_at, perspective
+from c3rc_reflections.addon.dev import shapes
 
 
 def source(name, verts, faces, color, count, matrix=None, seed=0):
-    from c3rc_reflections.addon.renderer import Source
-
     fc = np.tile(np.asarray([*color, 1.0], np.float32), (len(faces), 1))
     pts = sample_mesh(verts, faces, count=count, face_colors=fc, seed=seed)
     tree = build_kdtree(pts.positions, leaf_size=64)
     m = np.eye(4) if matrix is None else np.asarray(matrix, np.float64)
-    return Source(
-        name, name, pts.positions[tree.order], pts.colors[tree.order], tree, m, pts.normals[tree.order]
-    )
+    return Source(name, tree, m, pts.positions[tree.order], pts.colors[tree.order], pts.normals[tree.order])
 
 
 def translation(x, y, z):
@@ -30,8 +27,6 @@ def translation(x, y, z):
 
 
 def inputs(reflector, sources, eye, target, size=(256, 256), fov_deg=40.0, **kw):
-    from c3rc_reflections.addon.renderer import FrameInputs, Reflector
-
     verts, faces, normals = reflector
     occ = [(verts, faces)] + [
         (s_verts @ s.matrix_world[:3, :3].T + s.matrix_world[:3, 3], s_faces)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from c3rc_reflections.addon import cli
+from c3rc_reflections.addon.cli import main as cli
 
 C3RC = str(Path(sys.executable).with_name("c3rc"))
 
@@ -44,7 +44,7 @@ def test_doctor_reports_blender_numpy_and_gpu(gpu_info):
 def test_doctor_explains_a_missing_bpy():
     code = (
         "import sys; sys.modules['bpy'] = None\n"
-        "from c3rc_reflections.addon import doctor\n"
+        "from c3rc_reflections.addon.cli import doctor\n"
         "print(doctor.collect())"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from compare_scene import example_scenes, sphere_and_box
 
-from c3rc_reflections.addon import cli
+from c3rc_reflections.addon.dev import console as cli
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +31,7 @@ def sha256(path):
 
 # -- the metric code --------------------------------------------------------------------------------------
 def test_identical_images_give_flip_zero_psnr_inf_ssim_one():
-    from c3rc_reflections.addon.compare import metrics
+    from c3rc_reflections.addon.dev.compare import metrics
 
     rng = np.random.default_rng(1)
     img = rng.random((48, 40, 3))
@@ -49,7 +49,7 @@ def test_identical_images_give_flip_zero_psnr_inf_ssim_one():
 
 def synthetic_geometry(h=40, w=50):
     """A reference that shows the plane z = 0 with x = 0.1 col, y = 0.1 row at pixel (row, col)."""
-    from c3rc_reflections.addon.compare import passes
+    from c3rc_reflections.addon.dev.compare import passes
 
     rows, cols = np.mgrid[0:h, 0:w].astype(np.float64)
     pos = np.stack([0.1 * cols, 0.1 * rows, np.zeros_like(rows)], -1)
@@ -62,7 +62,7 @@ def synthetic_geometry(h=40, w=50):
 
 
 def test_geometric_error_in_pixels_recovers_a_known_sub_pixel_shift():
-    from c3rc_reflections.addon.compare import metrics
+    from c3rc_reflections.addon.dev.compare import metrics
 
     ref, rows, cols = synthetic_geometry()
     dx, dy = 2.3, -1.2  # the test frame shows at p what the reference shows at p + (dx, dy)
@@ -81,7 +81,7 @@ def test_geometric_error_in_pixels_recovers_a_known_sub_pixel_shift():
 
 
 def test_a_point_the_reference_does_not_show_nearby_counts_as_the_cap():
-    from c3rc_reflections.addon.compare import metrics
+    from c3rc_reflections.addon.dev.compare import metrics
 
     ref, rows, cols = synthetic_geometry()
     far = ref.position + np.array([0.0, 0.0, 5.0])  # off the plane: nowhere in the reference
@@ -90,7 +90,7 @@ def test_a_point_the_reference_does_not_show_nearby_counts_as_the_cap():
 
 
 def test_a_missing_metric_package_names_it_and_the_make_target(monkeypatch):
-    from c3rc_reflections.addon.compare import deps
+    from c3rc_reflections.addon.dev.compare import deps
 
     monkeypatch.setitem(sys.modules, "flip_evaluator", None)  # makes the import fail
     with pytest.raises(cli.CLIError, match=r"flip-evaluator.*make venv"):
@@ -113,9 +113,9 @@ def test_register_imports_no_plotting_or_metric_package():
 def test_position_coded_cycles_pass_matches_the_mirror_image_on_a_planar_mirror(scene_files, tmp_path):
     import bpy
 
-    from c3rc_reflections.addon.compare import passes, pipeline
-    from c3rc_reflections.addon.compare.scene_state import edits
     from c3rc_reflections.addon.core.views import to_pixels
+    from c3rc_reflections.addon.dev.compare import passes, pipeline
+    from c3rc_reflections.addon.dev.compare.scene_state import edits
 
     path = scene_files["planar_mirror"]
     before = sha256(path)

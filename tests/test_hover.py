@@ -2,10 +2,10 @@
 
 import numpy as np
 
-from c3rc_reflections.addon import debug_draw
-from c3rc_reflections.addon.core import shapes
+from c3rc_reflections.addon.core.frame import FrameInputs, Reflector
 from c3rc_reflections.addon.core.views import look_at, perspective, to_pixels
-from c3rc_reflections.addon.renderer import FrameInputs, Reflector
+from c3rc_reflections.addon.dev import shapes
+from c3rc_reflections.addon.ui import debug_draw
 
 VIEW = look_at((0.0, -4.0, 3.0), (0.0, 0.0, 0.0))
 PROJ = perspective(np.radians(45.0), 1.5, 0.1, 100.0)

@@ -5,10 +5,12 @@ import bpy
 import numpy as np
 import pytest
 
-from c3rc_reflections.addon import live, registry, viewport
-from c3rc_reflections.addon.core import shapes
+from c3rc_reflections.addon import registry
+from c3rc_reflections.addon.blender import live, runtime
+from c3rc_reflections.addon.blender.view_inputs import build_inputs
 from c3rc_reflections.addon.core.views import look_at, perspective
-from c3rc_reflections.addon.frame_inputs import build_inputs
+from c3rc_reflections.addon.dev import shapes
+from c3rc_reflections.addon.ui import viewport
 
 VIEW = look_at((0.0, -8.0, 4.0), (0.0, 0.0, 0.0))
 PROJ = perspective(np.radians(50.0), 1.0, 0.1, 100.0)
@@ -163,7 +165,7 @@ def test_file_load_drops_pending_work_and_the_cache(scene, tmp_path):
     bpy.ops.wm.save_as_mainfile(filepath=str(path))
     bpy.ops.wm.open_mainfile(filepath=str(path))
     assert not bpy.app.timers.is_registered(live.flush) and live.pending() == set()
-    assert viewport.cache_if_any() is None and viewport.renderer() is None
+    assert not viewport.cache().names() and viewport.renderer() is None
     assert registry.registered_state()["draw_handlers"] == 1
     assert bpy.data.objects["Cube"].c3rc.role == "DIFFUSE"
     frame()
@@ -193,13 +195,13 @@ def test_scene_switch_frees_the_gpu_copies(scene):
     with view3d_override():
         viewport.draw_callback()  # reflections off: draws nothing, but notes the scene
     link_marker(scene, "Marker")  # the depsgraph handler notes the scene too
-    viewport._state["renderer"] = FakeRenderer()
+    runtime.get().renderer = FakeRenderer()
     other = bpy.data.scenes.new("Other")
     bpy.context.window.scene = other
     link_marker(other, "Other Marker")  # the depsgraph handler notices the switch ...
     assert FakeRenderer.freed == 1 and viewport.renderer() is None
 
-    viewport._state["renderer"] = FakeRenderer()
+    runtime.get().renderer = FakeRenderer()
     with view3d_override():
         viewport.draw_callback()  # ... and so does the first redraw of the other scene
     assert FakeRenderer.freed == 2 and viewport.renderer() is None
@@ -208,26 +210,26 @@ def test_scene_switch_frees_the_gpu_copies(scene):
 
 def test_turning_reflections_off_frees_the_gpu_copies(scene):
     scene.c3rc.enabled = True
-    viewport._state["renderer"] = FakeRenderer()
+    runtime.get().renderer = FakeRenderer()
     FakeRenderer.freed = 0
     scene.c3rc.enabled = False
     assert FakeRenderer.freed == 1 and viewport.renderer() is None
 
 
 def test_viewport_frames_read_only_the_meshes_that_changed(scene):
-    from c3rc_reflections.addon import mesh_cache
+    meshes = runtime.get().meshes
 
     def cached_frame():
         return build_inputs(bpy.context.scene, bpy.context.view_layer, VIEW, PROJ, (64, 64), viewport.cache(),
-                            read=mesh_cache.read)  # fmt: skip
+                            read=meshes.read)  # fmt: skip
 
     cached_frame()
-    reads = mesh_cache.stats["reads"]
+    reads = meshes.reads
     cube = bpy.data.objects["Cube"]
     cube.location.x += 1.0
     update()
     inputs = cached_frame()
-    assert mesh_cache.stats["reads"] == reads, "a move re-reads no mesh"
+    assert meshes.reads == reads, "a move re-reads no mesh"
     src = next(s for s in inputs.sources if s.name == "Cube")
     assert np.allclose(src.matrix_world, np.array(cube.matrix_world))
 
@@ -235,21 +237,21 @@ def test_viewport_frames_read_only_the_meshes_that_changed(scene):
     cube.data.update()
     update()
     cached_frame()
-    assert mesh_cache.stats["reads"] == reads + 1, "an edit re-reads that object only"
+    assert meshes.reads == reads + 1, "an edit re-reads that object only"
 
     mat = bpy.data.materials.new("Paint")
     cube.data.materials.append(mat)
     update()
     cached_frame()
-    after_slot = mesh_cache.stats["reads"]
+    after_slot = meshes.reads
     assert after_slot >= reads + 2, "a new material slot re-reads the object using it"
     mat.diffuse_color = (1.0, 0.0, 0.0, 1.0)
     update()
     cached_frame()
-    assert mesh_cache.stats["reads"] > after_slot, "a material edit re-reads what it colours"
-    settled = mesh_cache.stats["reads"]
+    assert meshes.reads > after_slot, "a material edit re-reads what it colours"
+    settled = meshes.reads
     cached_frame()
-    assert mesh_cache.stats["reads"] == settled, "nothing changed: nothing is read"
+    assert meshes.reads == settled, "nothing changed: nothing is read"
 
 
 def test_large_edits_resample_in_chunks_keeping_the_old_points_meanwhile(scene, monkeypatch):

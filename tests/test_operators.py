@@ -4,8 +4,8 @@ import bpy
 import numpy as np
 import pytest
 
-from c3rc_reflections.addon import preferences, viewport
-from c3rc_reflections.addon.core import shapes
+from c3rc_reflections.addon.dev import shapes
+from c3rc_reflections.addon.ui import preferences, viewport
 from c3rc_reflections.operators import resample
 
 

@@ -4,6 +4,7 @@ import bpy
 import pytest
 
 import c3rc_reflections
+from c3rc_reflections import operators
 from c3rc_reflections.addon import registry
 
 OUR_TYPES = (
@@ -37,7 +38,7 @@ OUR_HANDLERS = [
 
 def registered_types() -> list[str]:
     # PropertyGroups are not exposed in bpy.types, so ask each class; operators are looked up too.
-    classes = registry._all_classes()
+    classes = registry.all_classes(operators.CLASSES)
     assert sorted(c.__name__ for c in classes) == sorted(OUR_TYPES)
     names = {c.__name__ for c in classes if c.is_registered}
     names |= {n for n in OUR_TYPES if hasattr(bpy.types, n)}

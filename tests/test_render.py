@@ -5,18 +5,18 @@ import pytest
 import raytrace
 import scenes_numpy as S
 
-from c3rc_reflections.addon.core import shapes
-from c3rc_reflections.addon.core.oracle import sphere_reflection_points
 from c3rc_reflections.addon.core.projection import project
-from c3rc_reflections.addon.core.splat import reference_projections, splat
 from c3rc_reflections.addon.core.views import to_pixels
+from c3rc_reflections.addon.dev import shapes
+from c3rc_reflections.addon.dev.oracle import sphere_reflection_points
+from c3rc_reflections.addon.dev.splat import reference_projections, splat
 
 pytestmark = pytest.mark.gpu
 
 
 @pytest.fixture
 def renderer(gpu_info):
-    from c3rc_reflections.addon.renderer import ReflectionRenderer
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
 
     r = ReflectionRenderer()
     yield r
@@ -48,7 +48,7 @@ def test_planar_mirror_matches_the_analytic_mirror_image(renderer):
         splat_px=1.0, hole_radius=0,
     )  # fmt: skip
     out = renderer.render(inp, aov=True)
-    assert out["stats"]["planar_cameras"] == out["stats"]["cameras"] > 0  # the closed-form pinhole path
+    assert out["stats"].planar_cameras == out["stats"].cameras > 0  # the closed-form pinhole path
     P, centre = shown(out)
     assert len(P) > 1000
     mirrored = P * [1, 1, -1]  # the plane is z = 0
@@ -94,7 +94,7 @@ def test_concave_reflector_shows_multiple_projections(renderer):
     refl = S.bowl_reflector()
     kw = dict(eye=(0, -3, 4.5), target=(0, 0, 0.6), splat_px=1.0, hole_radius=0)
     on = renderer.render(S.inputs(refl, [(src, cube)], multiple_projections=True, **kw), aov=True)
-    assert on["stats"]["multi_cameras"] > 0
+    assert on["stats"].multi_cameras > 0
     plan, _ = renderer.plan(S.inputs(refl, [(src, cube)], multiple_projections=True, **kw))
     pairs = plan.sources[0]
     n, cnt = pairs.n_multi, pairs.count[: pairs.n_multi]
@@ -148,11 +148,11 @@ def test_rigid_moves_reuse_the_uploaded_points(renderer):
     inp.sources[0].matrix_world = S.translation(*(BOX_AT + [0.1, 0.0, 0.0]))
     out = renderer.render(inp)
     assert renderer.uploads == uploads  # object space buffers stay on the GPU
-    assert out["stats"]["leave_out"]["reused_candidates"] is False  # but the frame was planned anew
+    assert out["stats"].leave_out["reused_candidates"] is False  # but the frame was planned anew
 
 
 def test_gpu_budget_gives_a_clear_error(gpu_info):
-    from c3rc_reflections.addon.renderer import BudgetError, ReflectionRenderer
+    from c3rc_reflections.addon.gpu.renderer import BudgetError, ReflectionRenderer
 
     r = ReflectionRenderer(budget_mb=0.5)
     with pytest.raises(BudgetError, match="budget"):

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from c3rc_reflections.addon import cli
-from c3rc_reflections.addon.core.png import read_png
+from c3rc_reflections.addon.cli import main as cli
+from c3rc_reflections.addon.cli.png import read_png
 from conftest import ROOT
 
 pytestmark = pytest.mark.gpu

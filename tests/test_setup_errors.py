@@ -28,7 +28,7 @@ def test_gpu_failure_says_what_to_install(monkeypatch):
     import bpy
     import gpu
 
-    from c3rc_reflections.addon import gpu_init
+    from c3rc_reflections.addon.gpu import init as gpu_init
 
     def no_egl() -> None:
         raise SystemError("EGL: no display")

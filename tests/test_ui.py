@@ -14,9 +14,11 @@ import bpy
 import numpy as np
 import pytest
 
-from c3rc_reflections.addon import debug_draw, preferences, properties, ui, viewport
-from c3rc_reflections.addon.core import shapes
+from c3rc_reflections.addon.blender import runtime
 from c3rc_reflections.addon.core.kdtree import build_kdtree
+from c3rc_reflections.addon.dev import shapes
+from c3rc_reflections.addon.ui import debug_draw, preferences, properties, viewport
+from c3rc_reflections.addon.ui import panels as ui
 
 ICONS = set(bpy.types.UILayout.bl_rna.functions["label"].parameters["icon"].enum_items.keys())
 FLAGS = {"alert", "active", "enabled", "scale_x", "scale_y", "use_property_split", "use_property_decorate"}
@@ -233,7 +235,7 @@ def test_draw_callback_error_turns_off_once_with_one_message(addon, monkeypatch)
         viewport.draw_callback()  # the next frame does not try again, nor report again
     assert len(calls) == 1
     assert viewport.last_error() == "RuntimeError: kaputt"
-    assert viewport._state["reports"] == 1
+    assert runtime.get().reports == 1
     assert bpy.app.timers.is_registered(viewport._disable_overlay)
     assert scene.c3rc.enabled, "ID data is not written from inside a draw callback"
     viewport._disable_overlay()  # the timer, run by hand
@@ -299,7 +301,7 @@ def test_debug_views_draw_in_the_viewport(addon, gpu_info):
     import gpu
 
     from c3rc_reflections import gpu_shaders
-    from c3rc_reflections.addon.gpu_util import read_pixels
+    from c3rc_reflections.addon.gpu.targets import read_pixels
 
     pv, pf = shapes.plane(6.0, 4)
     mirror = make_mesh("Mirror", pv, pf, location=(0, 0, -1.5))

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from mathutils import Matrix
 
-from c3rc_reflections.addon.core import shapes
 from c3rc_reflections.addon.core.views import look_at, to_pixels
+from c3rc_reflections.addon.dev import shapes
 
 pytestmark = pytest.mark.gpu
 
@@ -43,8 +43,8 @@ def _draw(context, area, region, space, with_overlay):
     """draw_view3d into an offscreen, then (optionally) the add-on's callback over it, as Blender does."""
     import gpu
 
-    from c3rc_reflections.addon import viewport
-    from c3rc_reflections.addon.gpu_util import read_pixels
+    from c3rc_reflections.addon.gpu.targets import read_pixels
+    from c3rc_reflections.addon.ui import viewport
 
     rv3d = space.region_3d
     w, h = region.width, region.height
@@ -65,8 +65,8 @@ def _draw(context, area, region, space, with_overlay):
 def measure() -> dict:
     """Build the scene, draw the viewport with and without the overlay, describe what changed."""
     import c3rc_reflections
-    from c3rc_reflections.addon import viewport
-    from c3rc_reflections.addon.gpu_init import ensure_gpu
+    from c3rc_reflections.addon.gpu.init import ensure_gpu
+    from c3rc_reflections.addon.ui import viewport
 
     ensure_gpu()
     bpy.ops.wm.read_homefile(app_template="")

@@ -32,7 +32,11 @@ def test_zip_holds_the_addon_and_nothing_else(built_zip):
         "blender_manifest.toml",
         "__init__.py",
         "addon/registry.py",
-        "addon/core/__init__.py",
+        "addon/core/frame.py",
+        "addon/gpu/renderer.py",
+        "addon/blender/live.py",
+        "addon/ui/viewport.py",
+        "addon/cli/render.py",
         "operators/__init__.py",
         "gpu_shaders/__init__.py",
         "gpu_shaders/flat_color.vert.glsl",
@@ -50,6 +54,7 @@ def test_zip_holds_the_addon_and_nothing_else(built_zip):
         ".ci",
         "conftest",
         ".egg-info",
+        "addon/dev/",  # compare, bench, stability, oracles: developer tools only
     )
     assert not [n for n in names if any(f in n for f in forbidden)]
 
@@ -72,6 +77,7 @@ def test_zip_installs_enables_and_uninstalls_cleanly(built_zip, tmp_path):
     assert installed["package_file"].startswith(str(tmp_path))
     assert installed["operators"] == ["C3RC_OT_doctor", "C3RC_OT_set_role"]
     assert installed["scene_prop"] and installed["object_prop"]
+    assert installed["bench_exit"] == 2 and "developer tool" in installed["bench_message"]
     mod = "bl_ext.user_default.c3rc_reflections.addon.registry"
     assert installed["load_handlers"] == [f"{mod}._on_load_post", f"{mod}._on_load_pre"]
     for stage in ("disabled", "uninstalled"):

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from c3rc_reflections.addon.core.png import read_png, write_png
+from c3rc_reflections.addon.cli.png import read_png, write_png
 
 
 def main() -> None:

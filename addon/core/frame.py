@@ -1,4 +1,5 @@
-"""One frame's CPU work, before the GPU forward phase: C3RC construction and the backward phase.
+"""One frame: what it is drawn from (``FrameInputs``) and its CPU work before the GPU forward phase,
+C3RC construction and the backward phase (``plan_frame``).
 
 ``plan_frame`` turns the reflectors (world space), the eye and the diffuse sources (kd-trees in object
 space plus their matrices) into the cameras and the (camera, kd-tree leaf) candidate pairs the GPU
@@ -21,26 +22,85 @@ from .culling import cull, to_object_space
 from .kdtree import KDTree
 from .planar import planar_cameras, project_planar
 from .projection import project
+from .stats import FrameStats
 from .sweeping import multi_projection_intervals
 
-__all__ = ["ReflectorInput", "SourceInput", "SourcePairs", "FramePlan", "plan_frame", "sample_valid_ratio"]
+__all__ = [
+    "Reflector",
+    "Source",
+    "FrameInputs",
+    "SourcePairs",
+    "FramePlan",
+    "plan_frame",
+    "sample_valid_ratio",
+]
 
 
-@dataclass(frozen=True)
-class ReflectorInput:
-    """A reflector mesh in world space: vertices (V, 3), faces (F, 3) int, vertex normals (V, 3)."""
+@dataclass
+class Reflector:
+    """A reflector mesh in world space with its metallic tint (linear RGBA)."""
 
-    vertices: np.ndarray
-    faces: np.ndarray
-    normals: np.ndarray
+    name: str
+    vertices: np.ndarray  # (V, 3)
+    faces: np.ndarray  # (F, 3) int
+    normals: np.ndarray  # (V, 3) smooth vertex normals
+    tint: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
 
 
-@dataclass(frozen=True)
-class SourceInput:
-    """A diffuse source: its kd-tree (object space) and object-to-world matrix (4, 4)."""
+@dataclass
+class Source:
+    """A diffuse object: its sampled points in kd-tree order (object space), the tree and its matrix."""
 
+    name: str
     tree: KDTree
-    matrix_world: np.ndarray
+    matrix_world: np.ndarray  # (4, 4) object to world; the only thing a rigid move changes
+    positions: np.ndarray  # (N, 3) float32, tree order
+    colors: np.ndarray | None = None  # (N, 4) float32 linear RGBA, tree order
+    normals: np.ndarray | None = None  # (N, 3) float32 object-space unit normals, tree order
+    key: object = None  # changes when the geometry or sampling changes, never on moves; None: the name
+
+    def __post_init__(self) -> None:
+        if self.key is None:
+            self.key = self.name
+
+
+@dataclass
+class FrameInputs:
+    """Everything one frame depends on (world space, Blender's column-vector matrices)."""
+
+    view_matrix: np.ndarray  # (4, 4)
+    projection_matrix: np.ndarray  # (4, 4)
+    viewport: tuple[int, int]  # (width, height) px
+    reflectors: list[Reflector]
+    sources: list[Source]
+    occluders: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # world (V, 3), (F, 3)
+    background: tuple[float, float, float] = (0.05, 0.05, 0.05)
+    # (H, W, 4) equirectangular world image, linear, row 0 at the bottom
+    environment: np.ndarray | None = None
+    splat_px: float = 2.0
+    hole_radius: int = 1
+    multiple_projections: bool = True
+    min_footprint_px: float = 0.5
+    srgb: bool = True  # composite writes display (sRGB) values
+    # Shading of the reflected points: a sun (unit direction towards it, and its radiance factor
+    # strength / pi x colour) plus a uniform ambient; None leaves the points' own colours.
+    light_dir: np.ndarray | None = None
+    # Cull reflected points whose normal faces away from the mirror (sources need normals; open
+    # meshes then show their front side only).
+    cull_backfacing_points: bool = False
+    light_color: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    ambient: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @property
+    def eye(self) -> np.ndarray:
+        inv = np.linalg.inv(np.asarray(self.view_matrix, np.float64))
+        if abs(self.projection_matrix[3, 3]) > 0.5:  # orthographic: a far eye along the view direction
+            return inv[:3, 3] + inv[:3, 2] * 1e4 * max(1.0, float(np.abs(inv[:3, 3]).max()))
+        return inv[:3, 3]
+
+    @property
+    def view_proj(self) -> np.ndarray:
+        return np.asarray(self.projection_matrix, np.float64) @ np.asarray(self.view_matrix, np.float64)
 
 
 @dataclass(frozen=True)
@@ -73,7 +133,9 @@ class FramePlan:
     planar: np.ndarray  # (N,) bool
     multi: np.ndarray  # (N,) bool
     sources: list[SourcePairs]
-    stats: dict = field(default_factory=dict)
+    stats: FrameStats = field(default_factory=FrameStats)
+    construction_ms: float = 0.0
+    culling_ms: float = 0.0
 
 
 def _screen_filter(cams: C3RCSet, view_proj: np.ndarray, viewport: tuple[int, int], min_px: float) -> tuple:
@@ -95,11 +157,11 @@ def _screen_filter(cams: C3RCSet, view_proj: np.ndarray, viewport: tuple[int, in
 
 
 def plan_frame(
-    reflectors: list[ReflectorInput],
+    reflectors: list[Reflector],
     eye: np.ndarray,
     view_proj: np.ndarray,
     viewport: tuple[int, int],
-    sources: list[SourceInput],
+    sources: list[Source],
     *,
     min_footprint_px: float = 0.5,
     multiple_projections: bool = True,
@@ -154,29 +216,35 @@ def plan_frame(
             )
         )
     t2 = time.perf_counter()
-    stats = {
-        "reflector_triangles": int(len(faces)),
-        "cameras": int(cams.count),
-        "skipped": {
+    stats = FrameStats(
+        reflector_triangles=int(len(faces)),
+        cameras=int(cams.count),
+        skipped={
             **{
                 k: v for k, v in all_cams.skipped.items() if k in ("degenerate", "eye_on_plane", "backfacing")
             },
             "off_screen": int(np.count_nonzero(off)),
             "small_footprint": int(np.count_nonzero(small)),
         },
-        "normal_fixes": {k: v for k, v in all_cams.skipped.items() if k in ("zero_normal", "flipped_normal")},
-        "planar_cameras": int(np.count_nonzero(planar)),
-        "multi_cameras": int(np.count_nonzero(multi)),
-        "single_root_cameras": int(cams.count - np.count_nonzero(multi)),
-        "sources": len(sources),
-        "sources_untouched": untouched,
-        "candidate_pairs": int(sum(p.n_pairs for p in pairs)),
-        "candidate_points": int(sum(p.n_candidate_points for p in pairs)),
-        "prefilter_pairs": int(prefilter),
-        "construction_ms": 1000 * (t1 - t0),
-        "culling_ms": 1000 * (t2 - t1),
-    }
-    return FramePlan(cams=cams, planar=planar, multi=multi, sources=pairs, stats=stats)
+        normal_fixes={k: v for k, v in all_cams.skipped.items() if k in ("zero_normal", "flipped_normal")},
+        planar_cameras=int(np.count_nonzero(planar)),
+        multi_cameras=int(np.count_nonzero(multi)),
+        single_root_cameras=int(cams.count - np.count_nonzero(multi)),
+        sources=len(sources),
+        sources_untouched=untouched,
+        candidate_pairs=int(sum(p.n_pairs for p in pairs)),
+        candidate_points=int(sum(p.n_candidate_points for p in pairs)),
+        prefilter_pairs=int(prefilter),
+    )
+    return FramePlan(
+        cams=cams,
+        planar=planar,
+        multi=multi,
+        sources=pairs,
+        stats=stats,
+        construction_ms=1000 * (t1 - t0),
+        culling_ms=1000 * (t2 - t1),
+    )
 
 
 def sample_valid_ratio(

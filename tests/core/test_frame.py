@@ -2,13 +2,13 @@
 
 import numpy as np
 
-from c3rc_reflections.addon.core import shapes
 from c3rc_reflections.addon.core.c3rc import weld_vertex_normals
-from c3rc_reflections.addon.core.frame import ReflectorInput, SourceInput, plan_frame, sample_valid_ratio
+from c3rc_reflections.addon.core.frame import Reflector, Source, plan_frame, sample_valid_ratio
 from c3rc_reflections.addon.core.kdtree import build_kdtree
 from c3rc_reflections.addon.core.projection import project
 from c3rc_reflections.addon.core.sampling import sample_mesh
 from c3rc_reflections.addon.core.views import look_at, perspective
+from c3rc_reflections.addon.dev import shapes
 
 EYE = np.array([0.0, -5.0, 1.0])
 PROJ = perspective(np.radians(40.0), 1.0, 0.1, 100.0)
@@ -16,7 +16,7 @@ PROJ = perspective(np.radians(40.0), 1.0, 0.1, 100.0)
 
 def sphere():
     v, f = shapes.uv_sphere(1.0, 48, 24)
-    return ReflectorInput(v, f, weld_vertex_normals(v, f)[1])
+    return Reflector("sphere", v, f, weld_vertex_normals(v, f)[1])
 
 
 def box_source(center=(1.6, -0.8, 0.3), n=3000):
@@ -25,27 +25,29 @@ def box_source(center=(1.6, -0.8, 0.3), n=3000):
     tree = build_kdtree(pts, leaf_size=32)
     m = np.eye(4)
     m[:3, 3] = center
-    return SourceInput(tree, m), pts[tree.order]
+    return Source("box", tree, m, pts[tree.order]), pts[tree.order]
 
 
 def test_leave_out_paths_fire_where_they_should():
     src, _ = box_source()
     full = plan_frame([sphere()], EYE, PROJ @ look_at(EYE, (0, 0, 0)), (256, 256), [src])
-    s = full.stats
+    s = full.stats.to_dict()
     assert s["skipped"]["backfacing"] > 0.3 * s["reflector_triangles"]  # the far side makes no camera
     assert s["skipped"]["off_screen"] == 0 and s["cameras"] > 0
     assert s["candidate_pairs"] > 0 and s["sources_untouched"] == 0
     aside = plan_frame([sphere()], EYE, PROJ @ look_at(EYE, (2.2, 0, 0)), (256, 256), [src])
-    assert aside.stats["skipped"]["off_screen"] > 0  # half the sphere leaves the frame
+    assert aside.stats.skipped["off_screen"] > 0  # half the sphere leaves the frame
     tiny = plan_frame([sphere()], EYE, PROJ @ look_at(EYE, (0, 0, 0)), (16, 16), [src])
-    assert tiny.stats["skipped"]["small_footprint"] > 0 and tiny.stats["cameras"] < s["cameras"]
+    assert tiny.stats.skipped["small_footprint"] > 0 and tiny.stats.cameras < s["cameras"]
     far_src, _ = box_source(center=(0.0, 40.0, 0.0))  # behind the sphere, seen by no camera
     hidden = plan_frame([sphere()], EYE, PROJ @ look_at(EYE, (0, 0, 0)), (256, 256), [far_src])
-    assert hidden.stats["sources_untouched"] == 1 and hidden.stats["candidate_pairs"] == 0
+    assert hidden.stats.sources_untouched == 1 and hidden.stats.candidate_pairs == 0
     pv, pf = shapes.plane(4.0, 3)
-    flat = plan_frame([ReflectorInput(pv, pf, np.tile([0, 0, 1.0], (len(pv), 1)))], np.array([0, -4, 2.0]),
-                      PROJ @ look_at((0, -4, 2), (0, 0, 0)), (128, 128), [src])  # fmt: skip
-    assert flat.stats["planar_cameras"] == flat.stats["cameras"] > 0 and flat.stats["multi_cameras"] == 0
+    plane = Reflector("plane", pv, pf, np.tile([0, 0, 1.0], (len(pv), 1)))
+    flat = plan_frame(
+        [plane], np.array([0, -4, 2.0]), PROJ @ look_at((0, -4, 2), (0, 0, 0)), (128, 128), [src]
+    )
+    assert flat.stats.planar_cameras == flat.stats.cameras > 0 and flat.stats.multi_cameras == 0
 
 
 def test_sampled_valid_ratio_matches_the_exact_ratio_when_it_samples_everything():

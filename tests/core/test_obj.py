@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from c3rc_reflections.addon.core.obj import read_obj, weld_by_position
+from c3rc_reflections.addon.dev.obj import read_obj, weld_by_position
 
 
 def _write(tmp_path, text: str):

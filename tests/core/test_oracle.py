@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from c3rc_reflections.addon.core.oracle import sphere_reflection_points
+from c3rc_reflections.addon.dev.oracle import sphere_reflection_points
 
 
 def _unit(x):

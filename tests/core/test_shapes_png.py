@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from c3rc_reflections.addon.core import png, shapes
+from c3rc_reflections.addon.cli import png
+from c3rc_reflections.addon.dev import shapes
 
 
 def _edge_counts(faces):

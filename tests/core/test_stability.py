@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from c3rc_reflections.addon.core.stability import (
+from c3rc_reflections.addon.dev.stability import (
     CASES,
     alhazen_table,
     check_bar,

@@ -2,7 +2,7 @@
 
 import pytest
 
-from c3rc_reflections.addon.core.bench_core import bench_culling
+from c3rc_reflections.addon.dev.bench_core import bench_culling
 
 pytestmark = pytest.mark.slow
 

@@ -1,0 +1,68 @@
+"""What the add-on runs on: Blender, Python, numpy and the GPU backend, or why the GPU failed."""
+
+from __future__ import annotations
+
+import platform
+import sys
+
+from ..version import version
+
+
+def collect(init_gpu: bool = True) -> dict:
+    """Gather environment facts as a JSON-ready dict; never raises for a missing GPU or bpy."""
+    import numpy
+
+    report: dict = {
+        "c3rc_reflections": version(),
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "numpy": numpy.__version__,
+    }
+    try:
+        import bpy
+    except ImportError as exc:
+        report["bpy"] = None
+        report["gpu_error"] = f"bpy is not importable ({exc}); run inside Blender or `make test` venvs"
+        return report
+    report["bpy"] = bpy.app.version_string
+    report["background"] = bool(bpy.app.background)
+    if not init_gpu and bpy.app.background:
+        report["gpu"] = None
+        return report
+    from ..gpu.init import GPUUnavailableError, ensure_gpu
+
+    try:
+        info = ensure_gpu()
+    except GPUUnavailableError as exc:
+        report["gpu"] = None
+        report["gpu_error"] = str(exc)
+    else:
+        report["gpu"] = {
+            "backend": info.backend,
+            "vendor": info.vendor,
+            "renderer": info.renderer,
+            "version": info.version,
+            "initialised_by": info.method,
+        }
+    return report
+
+
+def format_lines(report: dict) -> list[str]:
+    """Human-readable lines of a ``collect`` report."""
+    lines = [
+        f"C3RC Reflections {report['c3rc_reflections']}",
+        f"Python {report['python']} on {report['platform']}",
+        f"numpy {report['numpy']}",
+        f"Blender (bpy) {report.get('bpy') or 'not available'}",
+    ]
+    gpu = report.get("gpu")
+    if gpu:
+        lines.append(
+            f"GPU backend {gpu['backend']}: {gpu['renderer']} ({gpu['vendor']}, {gpu['version']}),"
+            f" initialised by {gpu['initialised_by']}"
+        )
+    elif report.get("gpu_error"):
+        lines.append(f"GPU unavailable: {report['gpu_error']}")
+    else:
+        lines.append("GPU not initialised (background mode; `c3rc doctor` initialises it)")
+    return lines

@@ -1,0 +1,209 @@
+"""``c3rc render``: render a scene camera's view headless with C3RC reflections composited."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from .main import CLIError, write_json
+from .png import write_png
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("render", help="render SCENE.blend's camera view with C3RC reflections, headless")
+    p.add_argument("scene", help="the .blend file (opened read-only: it is never saved)")
+    add_selection_args(p)
+    p.add_argument("--out", default="out/render.png", help="PNG to write (default: out/render.png)")
+    p.add_argument("--stats", help="write per-phase times and counts as JSON here")
+    p.add_argument(
+        "--aov", choices=["position"], help="also write an AOV: 'position' (world xyz, NaN elsewhere)"
+    )
+    p.add_argument("--aov-out", help="the .npy file for --aov (float32, shape (H, W, 3), row 0 at the top)")
+    p.add_argument("--reflections-only", action="store_true", help="reflectors over the background only")
+    p.set_defaults(func=run_render)
+
+
+def add_selection_args(p: argparse.ArgumentParser) -> None:
+    """Flags shared with ``c3rc compare``: camera, roles, resolution."""
+    p.add_argument("--camera", help="camera object name (default: the scene camera)")
+    p.add_argument("--reflectors", help="comma-separated reflector object names (default: by role/material)")
+    p.add_argument("--diffuse", help="comma-separated diffuse source names (default: other visible meshes)")
+    p.add_argument("--resolution", default=None, help="WxH in pixels (default: the scene's render size)")
+
+
+def parse_resolution(text: str | None, scene: object) -> tuple[int, int]:
+    if text is None:
+        pct = scene.render.resolution_percentage / 100.0
+        return max(1, int(scene.render.resolution_x * pct)), max(1, int(scene.render.resolution_y * pct))
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise CLIError(f"--resolution must look like 512x512, got {text!r}") from None
+    if not (1 <= w <= 16384 and 1 <= h <= 16384):
+        raise CLIError(f"--resolution {w}x{h} is outside 1..16384 pixels")
+    return w, h
+
+
+def scene_camera(name: str | None) -> object:
+    """The camera object called ``name``, else the scene camera; CLIError says what is wrong."""
+    import bpy
+
+    scene = bpy.context.scene
+    cam = scene.objects.get(name) if name else scene.camera
+    if name and cam is None:
+        raise CLIError(f"no object named {name!r} in scene '{scene.name}'")
+    if cam is None:
+        raise CLIError(f"scene '{scene.name}' has no camera: add one or pass --camera NAME")
+    if cam.type != "CAMERA":
+        raise CLIError(f"'{cam.name}' is a {cam.type.lower()}, not a camera")
+    return cam
+
+
+def _names(text: str | None) -> list[str] | None:
+    return [n.strip() for n in text.split(",") if n.strip()] if text else None
+
+
+def open_scene(path: str) -> None:
+    import bpy
+
+    p = Path(path)
+    if not p.is_file():
+        raise CLIError(f"no such file: {path}")
+    if p.suffix.lower() != ".blend":
+        raise CLIError(f"{path} is not a .blend file")
+    if bpy.data.filepath and Path(bpy.data.filepath).resolve() == p.resolve():
+        return  # already open (blender -b file.blend --command c3rc render file.blend)
+    try:
+        bpy.ops.wm.open_mainfile(filepath=str(p), load_ui=True)
+    except RuntimeError as exc:
+        raise CLIError(f"could not open {path}: {exc}") from None
+
+
+def run_render(args: argparse.Namespace) -> int:
+    if args.aov and not args.aov_out:
+        raise CLIError("--aov position needs --aov-out FILE.npy")
+    open_scene(args.scene)
+    result = render_scene(
+        camera=args.camera,
+        reflectors=_names(args.reflectors),
+        diffuse=_names(args.diffuse),
+        resolution=args.resolution,
+        aov=bool(args.aov),
+        reflections_only=args.reflections_only,
+    )
+    write_png(args.out, result["image"])
+    if args.aov:
+        Path(args.aov_out).parent.mkdir(parents=True, exist_ok=True)
+        np.save(args.aov_out, result["position"])
+    s = result["stats"]
+    if args.stats:
+        write_json(args.stats, s.to_dict())
+    total = s.times_ms["total"]
+    print(f"wrote {args.out}: {s.cameras} cameras, {s.candidate_pairs} candidate pairs, {total:.1f} ms")
+    return 0
+
+
+@contextmanager
+def _clean_viewport(space: object):
+    """Solid shading without overlays for the backdrop, restored afterwards (the UI is never saved)."""
+    overlays = space.overlay.show_overlays
+    shading = space.shading.type
+    try:
+        space.overlay.show_overlays = False
+        space.shading.type = "SOLID"
+        yield
+    finally:
+        space.overlay.show_overlays = overlays
+        space.shading.type = shading
+
+
+def _view3d() -> tuple[object, object] | None:
+    """A 3D viewport of the window's own screen (drawing one that no window shows can crash)."""
+    import bpy
+
+    window = bpy.context.window
+    screens = [window.screen] if window is not None and window.screen is not None else []
+    for screen in screens:
+        for area in screen.areas:
+            if area.type == "VIEW_3D":
+                region = next((r for r in area.regions if r.type == "WINDOW"), None)
+                if region is not None:
+                    return area.spaces.active, region
+    return None
+
+
+def render_scene(
+    camera: str | None = None,
+    reflectors: list[str] | None = None,
+    diffuse: list[str] | None = None,
+    resolution: str | None = None,
+    aov: bool = False,
+    reflections_only: bool = False,
+    renderer: object | None = None,
+    cache: object | None = None,
+) -> dict:
+    """Render the open file's scene camera view; returns the renderer's result dict plus timings."""
+    import bpy
+    import gpu
+
+    from ..blender.scene_cache import SceneCache
+    from ..blender.scene_data import SceneDataError
+    from ..blender.view_inputs import frame_inputs_for_camera
+    from ..gpu.init import GPUUnavailableError, ensure_gpu
+    from ..gpu.renderer import ReflectionRenderer
+
+    try:
+        ensure_gpu()
+    except GPUUnavailableError as exc:
+        raise CLIError(str(exc)) from None
+    scene = bpy.context.scene
+    cam = scene_camera(camera)
+    size = parse_resolution(resolution, scene)
+    t0 = time.perf_counter()
+    try:
+        inputs = frame_inputs_for_camera(scene, cam, size, reflectors, diffuse, cache or SceneCache())
+    except SceneDataError as exc:
+        raise CLIError(str(exc)) from None
+    t_prep = time.perf_counter()
+    backdrop = None
+    view = None if reflections_only else _view3d()
+    if view is not None:
+        space, region = view
+        off = gpu.types.GPUOffScreen(*size)
+        try:
+            with _clean_viewport(space):
+                off.draw_view3d(
+                    scene, bpy.context.view_layer, space, region,
+                    _matrix(inputs.view_matrix), _matrix(inputs.projection_matrix),
+                    do_color_management=True,
+                )  # fmt: skip
+            with off.bind():
+                from ..gpu.targets import read_pixels
+
+                backdrop = read_pixels(gpu.state.active_framebuffer_get(), *size)[::-1]
+        finally:
+            off.free()
+    r = renderer or ReflectionRenderer()
+    result = r.render(inputs, scene_image=backdrop, aov=aov)
+    stats = result["stats"]
+    stats.times_ms["preprocess"] = 1000 * (t_prep - t0)
+    stats.resolution = list(size)
+    stats.points = int(sum(len(s.positions) for s in inputs.sources))
+    stats.reflectors = [x.name for x in inputs.reflectors]
+    stats.diffuse = [x.name for x in inputs.sources]
+    return result
+
+
+def _matrix(m: np.ndarray) -> object:
+    from mathutils import Matrix
+
+    return Matrix(np.asarray(m, np.float64).tolist())
+
+
+def dump(stats: dict) -> str:
+    return json.dumps(stats, indent=2)

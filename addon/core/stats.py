@@ -1,0 +1,44 @@
+"""What one frame did, as typed fields: the plan's counts, the renderer's times, the leave-out paths.
+
+``plan_frame`` fills the counts, the renderer the times and GPU work, the commands the scene facts;
+``to_dict()`` is the JSON of ``c3rc render --stats`` and the panel's source.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+
+@dataclass
+class FrameStats:
+    """Counts, times (ms) and leave-out paths of one frame."""
+
+    reflector_triangles: int = 0
+    cameras: int = 0
+    # Triangles that made no camera, by reason: degenerate, eye_on_plane, backfacing, off_screen,
+    # small_footprint (the environment shows there).
+    skipped: dict[str, int] = field(default_factory=dict)
+    normal_fixes: dict[str, int] = field(default_factory=dict)  # zero_normal, flipped_normal
+    planar_cameras: int = 0
+    multi_cameras: int = 0
+    single_root_cameras: int = 0
+    sources: int = 0
+    sources_untouched: int = 0  # sources no camera sees: their GPU buffers stay untouched
+    candidate_pairs: int = 0  # (camera, leaf) pairs the backward phase kept
+    candidate_points: int = 0  # (camera, point) pairs those stand for
+    prefilter_pairs: int = 0
+    valid_ratio: float | None = None  # sampled fraction of candidate points with a valid projection
+    # construction, culling, upload, cpu_plan, projection_raster, composite, total, shader_compile,
+    # preprocess: whichever the path that drew the frame measured.
+    times_ms: dict[str, float] = field(default_factory=dict)
+    shader_vertices: int = 0
+    points: int = 0  # sampled points of the sources drawn
+    leave_out: dict[str, bool] = field(default_factory=dict)  # which leave-out paths fired
+    uploads_total: int = 0  # point-cloud uploads by this renderer so far
+    resolution: list[int] | None = None
+    reflectors: list[str] = field(default_factory=list)
+    diffuse: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        """A JSON-ready copy."""
+        return asdict(self)

@@ -1,0 +1,419 @@
+"""``c3rc bench``: the paper's Table 1 and Table 2 reproduced on this machine, plus scaling rows.
+
+Every number in docs/BENCHMARKS.md comes from one run of ``make bench`` (``c3rc bench --markdown
+docs/BENCHMARKS.md --json out/bench.json``). Times are medians of ``--repeats`` runs; GPU phases are
+measured with a GPU sync (a pixel read-back), so they include the work, not just its submission.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..cli.main import write_json
+from ..core.c3rc import build_c3rcs, weld_vertex_normals
+from ..core.culling import cull, expand_pairs
+from ..core.kdtree import build_kdtree
+from ..core.projection import project
+from ..core.views import look_at, perspective
+from . import bench_core
+
+PAPER_SIZES = (10_000, 37_000, 100_000, 147_000, 437_000, 543_000)
+# Paper Table 2 (Quadro FX 3400): points -> (scene, total ms, culling ms, projection ms, valid %).
+PAPER_TABLE2 = {
+    543_000: ("Statue0", 650, 304, 346, 21),
+    437_000: ("Dragon0", 588, 273, 315, 20),
+    147_000: ("Bunny0", 264, 136, 128, 19),
+    100_000: ("Dragon1", 250, 134, 116, 20),
+    37_000: ("Bunny1", 121, 63, 58, 19),
+    10_000: ("Dinosaur", 48, 25, 23, 19),
+}
+RESOLUTION = (512, 512)
+FOV = np.radians(40.0)
+
+
+def machine(gpu: bool) -> dict:
+    """What ran the benchmark: CPU, cores, memory, Python, numpy, bpy and the GPU renderer."""
+    info = {
+        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        "cpu": platform.processor() or platform.machine(),
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+    }
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                info["cpu"] = line.split(":", 1)[1].strip()
+                break
+        mem = Path("/proc/meminfo").read_text().split()
+        info["memory_gib"] = round(int(mem[mem.index("MemTotal:") + 1]) / 2**20, 1)
+    except (OSError, ValueError):
+        pass
+    if gpu:
+        import bpy
+
+        from ..gpu.init import ensure_gpu
+
+        g = ensure_gpu()
+        info["bpy"] = bpy.app.version_string
+        info["gpu"] = f"{g.renderer} ({g.version})"
+    return info
+
+
+def _median(values: list[float]) -> float:
+    return float(np.median(values))
+
+
+def bench_projection(scene: dict, pairs: int = 200_000, repeats: int = 3) -> list[dict]:
+    """Projections per second of the numpy core, float32 and float64, on teapot + bunny candidates."""
+    tv, tf = scene["reflector"]
+    _, tn = weld_vertex_normals(tv, tf)
+    pts = scene["points"]
+    tree = build_kdtree(pts)
+    rows = []
+    for dt in (np.float32, np.float64):
+        cams = build_c3rcs(tv.astype(dt), tf, scene["eye"].astype(dt), tn.astype(dt))
+        res = cull(tree, cams.v, cams.d)
+        ci, pi = expand_pairs(res, tree)
+        ci, world = ci[:pairs], pts[tree.order][pi[:pairs]].astype(dt)
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            r = project(cams, ci, world)
+            times.append(time.perf_counter() - t0)
+        rows.append(
+            {
+                "dtype": np.dtype(dt).name,
+                "pairs": int(len(ci)),
+                "ms": round(1000 * _median(times), 1),
+                "pairs_per_s": round(len(ci) / _median(times)),
+                "valid_fraction": round(float(np.mean(r.count > 0)), 3),
+            }
+        )
+    return rows
+
+
+def _frame_inputs(scene: dict, points: np.ndarray, reflector: tuple | None = None) -> object:
+    from ..core.frame import FrameInputs, Reflector, Source
+
+    tv, tf = reflector or scene["reflector"]
+    _, tn = weld_vertex_normals(tv, tf)
+    t0 = time.perf_counter()
+    tree = build_kdtree(points.astype(np.float32))
+    kd_ms = 1000 * (time.perf_counter() - t0)
+    colors = np.tile(np.float32([0.8, 0.7, 0.6, 1.0]), (len(points), 1))
+    src = Source("bunny", tree, np.eye(4), points.astype(np.float32)[tree.order], colors)
+    lo, hi = scene["reflector"][0].min(0), scene["reflector"][0].max(0)
+    view = look_at(scene["eye"], 0.5 * (lo + hi), (0.0, 1.0, 0.0))
+    proj = perspective(FOV, RESOLUTION[0] / RESOLUTION[1], 0.05, 100.0)
+    inputs = FrameInputs(view, proj, RESOLUTION, [Reflector("teapot", tv, tf, tn)], [src])
+    return inputs, kd_ms
+
+
+def _render_times(renderer: object, inputs: object, repeats: int) -> dict:
+    """Median per-phase times of full frames (planning forced every frame, as after a camera move)."""
+    renderer.render(inputs)  # warm-up: shader JIT and uploads
+    runs = []
+    for _ in range(repeats):
+        renderer._plan_key = None  # a moved camera: no candidate reuse
+        runs.append(renderer.render(inputs)["stats"].to_dict())
+    times = {k: round(_median([r["times_ms"][k] for r in runs]), 1) for k in runs[0]["times_ms"]}
+    return {"times": times, "stats": runs[-1]}
+
+
+def _valid_ratio(renderer: object, inputs: object) -> float:
+    """Fraction of candidate (camera, point) pairs with a valid projection (numpy, float32 like the GPU)."""
+    plan, _ = renderer.plan(inputs)
+    src, pairs = inputs.sources[0], plan.sources[0]
+    if pairs.n_pairs == 0:
+        return 0.0
+    cnt = pairs.count
+    cam = np.repeat(pairs.cam, cnt)
+    idx = np.repeat(pairs.start - (np.cumsum(cnt) - cnt), cnt) + np.arange(int(cnt.sum()))
+    cams = build_c3rcs(
+        inputs.reflectors[0].vertices.astype(np.float32), inputs.reflectors[0].faces,
+        inputs.eye.astype(np.float32), inputs.reflectors[0].normals.astype(np.float32),
+    )  # fmt: skip
+    # The plan's cameras are a subset (off-screen/small ones removed); map by reflector triangle.
+    sub = np.searchsorted(cams.tri, plan.cams.tri)
+    valid = np.zeros(len(cam), bool)
+    for s in range(0, len(cam), 1 << 18):  # memory chunks, not a loop over pairs
+        sl = slice(s, s + (1 << 18))
+        valid[sl] = project(cams, sub[cam[sl]], src.positions[idx[sl]]).count > 0
+    return float(valid.mean())
+
+
+def cycles_frame_ms(scene: dict, points_mesh: tuple, repeats: int = 3, samples: int = 1) -> float:
+    """Wall time of a Cycles frame (scene sync included) of the same view, teapot mirror + bunny."""
+    import bpy
+    from mathutils import Matrix
+
+    bpy.ops.wm.read_homefile(use_empty=True)
+    sc = bpy.context.scene
+    mirror = bpy.data.materials.new("mirror")
+    if bpy.app.version < (5, 0, 0):
+        mirror.use_nodes = True
+    bsdf = mirror.node_tree.nodes["Principled BSDF"]
+    bsdf.inputs["Metallic"].default_value = 1.0
+    bsdf.inputs["Roughness"].default_value = 0.0
+    for name, (v, f), mat in (("teapot", scene["reflector"], mirror), ("bunny", points_mesh, None)):
+        me = bpy.data.meshes.new(name)
+        me.from_pydata(np.asarray(v).tolist(), [], np.asarray(f).tolist())
+        me.polygons.foreach_set("use_smooth", [True] * len(me.polygons))
+        if mat:
+            me.materials.append(mat)
+        sc.collection.objects.link(bpy.data.objects.new(name, me))
+    cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam"))
+    lo, hi = scene["reflector"][0].min(0), scene["reflector"][0].max(0)
+    cam.matrix_world = Matrix(np.linalg.inv(look_at(scene["eye"], 0.5 * (lo + hi), (0, 1, 0))).tolist())
+    cam.data.angle = float(FOV)
+    sc.collection.objects.link(cam)
+    sc.camera = cam
+    sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", "SUN"))
+    sc.collection.objects.link(sun)
+    sc.render.engine = "CYCLES"
+    sc.cycles.device = "CPU"
+    sc.cycles.samples = samples
+    sc.cycles.use_denoising = False
+    sc.cycles.use_adaptive_sampling = False
+    sc.render.resolution_x, sc.render.resolution_y = RESOLUTION
+    sc.render.resolution_percentage = 100
+    bpy.ops.render.render()  # warm-up: kernel load
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        bpy.ops.render.render()
+        times.append(time.perf_counter() - t0)
+    return round(1000 * _median(times), 1)
+
+
+def bench_render(data_dir: str | None, sizes: tuple[int, ...], repeats: int, cycles: bool) -> list[dict]:
+    """Table 2: whole C3RC frames at 512x512 for the paper's point counts, teapot reflector."""
+    from ..gpu.renderer import ReflectionRenderer
+
+    rows = []
+    for n in sizes:
+        scene = bench_core.bench_scene(data_dir, points=n)
+        inputs, kd_ms = _frame_inputs(scene, scene["points"])
+        r = ReflectionRenderer(budget_mb=2048)
+        m = _render_times(r, inputs, repeats)
+        t, st = m["times"], m["stats"]
+        paper = PAPER_TABLE2.get(n, ("", None, None, None, None))
+        rows.append(
+            {
+                "scene": f"teapot + {scene['labels'].split(', ')[-1]}",
+                "paper_scene": paper[0],
+                "points": int(n),
+                "reflector_triangles": int(len(scene["reflector"][1])),
+                "cameras": st["cameras"],
+                "kdtree_ms": round(kd_ms, 1),
+                "construction_ms": t["construction"],
+                "culling_ms": t["culling"],
+                "projection_ms": t["projection_raster"],
+                "composite_ms": t["composite"],
+                "total_ms": t["total"],
+                "candidate_pairs": st["candidate_pairs"],
+                "candidate_points": st["candidate_points"],
+                "multi_cameras": st["multi_cameras"],
+                "valid_ratio": round(_valid_ratio(r, inputs), 3),
+                "cycles_1spp_ms": cycles_frame_ms(scene, scene["diffuse"]) if cycles else None,
+                "paper_total_ms": paper[1],
+                "paper_culling_ms": paper[2],
+                "paper_projection_ms": paper[3],
+                "paper_valid_percent": paper[4],
+            }
+        )
+        r.free()
+    return rows
+
+
+def bench_reflector_scaling(data_dir: str | None, segments: tuple[int, ...], repeats: int) -> list[dict]:
+    """Frame time against reflector triangle count: UV-sphere mirrors in place of the teapot, 37k points."""
+    from ..gpu.renderer import ReflectionRenderer
+    from .shapes import uv_sphere
+
+    scene = bench_core.bench_scene(data_dir, points=37_000)
+    lo, hi = scene["reflector"][0].min(0), scene["reflector"][0].max(0)
+    rows = []
+    for seg in segments:
+        sv, sf = uv_sphere(0.5 * float(np.min(hi - lo)), seg, seg // 2, center=tuple(0.5 * (lo + hi)))
+        inputs, _ = _frame_inputs(scene, scene["points"], reflector=(sv, sf))
+        r = ReflectionRenderer(budget_mb=2048)
+        m = _render_times(r, inputs, repeats)
+        t, st = m["times"], m["stats"]
+        rows.append(
+            {
+                "reflector_triangles": int(len(sf)),
+                "cameras": st["cameras"],
+                "candidate_pairs": st["candidate_pairs"],
+                "construction_ms": t["construction"],
+                "culling_ms": t["culling"],
+                "projection_ms": t["projection_raster"],
+                "total_ms": t["total"],
+            }
+        )
+        r.free()
+    return rows
+
+
+def _table(rows: list[dict], cols: list[tuple[str, str]]) -> str:
+    head = "| " + " | ".join(h for h, _ in cols) + " |\n|" + "---:|" * len(cols) + "\n"
+    body = "".join("| " + " | ".join(_fmt(r.get(k)) for _, k in cols) + " |\n" for r in rows)
+    return head + body
+
+
+def _fmt(x: object) -> str:
+    if x is None:
+        return "–"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, float):
+        return f"{x:.3g}" if abs(x) < 1 else f"{x:,.1f}"
+    if isinstance(x, int):
+        return f"{x:,}"
+    return str(x)
+
+
+def markdown(result: dict) -> str:
+    m = result["machine"]
+    out = [
+        "# Benchmarks",
+        "",
+        "Regenerate with `make bench`, which runs",
+        "`c3rc bench --markdown docs/BENCHMARKS.md --json out/bench.json`.",
+        "Medians of repeated runs; GPU phases include a GPU sync. Paper figures: 3.4 GHz Pentium 4 with a",
+        f"Quadro FX 3400 (2006-7), 4,000-triangle teapot. Meshes: {result.get('scene_labels', '')}.",
+        "",
+        "## Machine",
+        "",
+        *[f"- {k}: {v}" for k, v in m.items()],
+        "",
+        "## kd-tree construction (paper Table 1)",
+        "",
+        _table(
+            result["kdtree"],
+            [
+                ("points", "points"),
+                ("ms", "ms"),
+                ("paper ms", "paper_ms"),
+                ("avg depth", "depth_avg"),
+                ("paper depth", "paper_depth"),
+                ("points a leaf", "points_per_leaf"),
+                ("paper points a leaf", "paper_points_per_leaf"),
+                ("faster than paper", "faster_than_paper"),
+            ],
+        ),  # fmt: skip
+        "Average depth counts each leaf once (root = 0). Our leaves hold fewer points than the paper's:",
+        "midpoint splits stop at 64 points or fewer, so a leaf averages about 20.",
+        "",
+        "## Projection in numpy",
+        "",
+        _table(
+            result["projection"],
+            [("dtype", "dtype"), ("pairs", "pairs"), ("ms", "ms"), ("pairs/s", "pairs_per_s")],
+        ),  # fmt: skip
+        "## Culling, teapot + bunny at 37k points (backward phase)",
+        "",
+        _table(
+            result["culling"],
+            [
+                ("leaf size", "leaf_size"),
+                ("cameras", "cameras"),
+                ("cull ms", "cull_ms"),
+                ("leaf pairs", "leaf_pairs"),
+                ("candidate pairs", "candidate_pairs"),
+                ("valid fraction", "valid_fraction"),
+                ("lost", "lost"),
+                ("with exact test: ms", "exact_cull_ms"),
+                ("valid fraction", "exact_valid_fraction"),
+            ],
+        ),  # fmt: skip
+        "Targets: 40 % valid or more at the default leaf size (64) and under 60 ms (the paper: 63 ms, 19 %).",
+        "`lost` counts valid projections missing from the candidates on a brute-force subset (must be 0).",
+        "",
+    ]
+    if result.get("rows"):
+        out += [
+            f"## Whole frames at {RESOLUTION[0]}x{RESOLUTION[1]} (paper Table 2)",
+            "",
+            _table(
+                result["rows"],
+                [
+                    ("points", "points"),
+                    ("paper scene", "paper_scene"),
+                    ("triangles", "reflector_triangles"),
+                    ("cameras", "cameras"),
+                    ("construction ms", "construction_ms"),
+                    ("culling ms", "culling_ms"),
+                    ("projection + raster ms", "projection_ms"),
+                    ("composite ms", "composite_ms"),
+                    ("total ms", "total_ms"),
+                    ("valid ratio", "valid_ratio"),
+                    ("Cycles 1 spp ms", "cycles_1spp_ms"),
+                    ("paper total", "paper_total_ms"),
+                    ("paper culling", "paper_culling_ms"),
+                    ("paper projection", "paper_projection_ms"),
+                    ("paper valid %", "paper_valid_percent"),
+                ],
+            ),  # fmt: skip
+            "Projection + raster runs on Mesa llvmpipe (software OpenGL on the CPU cores above); the total",
+            "is construction + culling + upload + projection + raster + composite. Cycles: CPU, 1 sample, no",
+            "denoiser, scene sync included. The issue's target for teapot + bunny at 37k points is a whole",
+            "frame under 150 ms here (the paper: 121 ms on its GPU).",
+            "",
+            "## Scaling with reflector triangles (UV-sphere mirror, 37k points)",
+            "",
+            _table(
+                result["reflector_scaling"],
+                [
+                    ("triangles", "reflector_triangles"),
+                    ("cameras", "cameras"),
+                    ("candidate pairs", "candidate_pairs"),
+                    ("construction ms", "construction_ms"),
+                    ("culling ms", "culling_ms"),
+                    ("projection + raster ms", "projection_ms"),
+                    ("total ms", "total_ms"),
+                ],
+            ),  # fmt: skip
+        ]
+    return "\n".join(out) + "\n"
+
+
+def main(args: argparse.Namespace) -> int:
+    data = args.data or bench_core.DEFAULT_DATA_DIR
+    sizes = (10_000, 37_000) if args.quick else PAPER_SIZES
+    gpu = not args.no_gpu
+    result: dict = {"machine": machine(gpu)}
+    scene = bench_core.bench_scene(data, points=37_000)
+    result["scene_labels"] = scene["labels"]
+    print("kd-tree ...", flush=True)
+    result["kdtree"] = bench_core.bench_kdtree(sizes, repeats=args.repeats, data_dir=data)
+    print("projection ...", flush=True)
+    result["projection"] = bench_projection(scene, pairs=50_000 if args.quick else 200_000)
+    print("culling ...", flush=True)
+    result["culling"] = bench_core.bench_culling(
+        data, leaf_sizes=(64,) if args.quick else (16, 32, 64, 128, 256), repeats=args.repeats,
+        with_exact=not args.quick,
+    )  # fmt: skip
+    if gpu:
+        print("rendering ...", flush=True)
+        # Table 2 rows: the keys the issue names (scene, points, reflector_triangles, kdtree_ms, ...).
+        result["rows"] = bench_render(data, sizes, args.repeats, cycles=True)
+        print("reflector scaling ...", flush=True)
+        segs = (16, 32) if args.quick else (16, 32, 64, 96, 128)
+        result["reflector_scaling"] = bench_reflector_scaling(data, segs, args.repeats)
+    if args.json:
+        write_json(args.json, result)
+    text = markdown(result)
+    if args.markdown:
+        Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.markdown).write_text(text)
+    print(text)
+    return 0

@@ -1,0 +1,178 @@
+"""The whole comparison for ``c3rc compare``: reference, C3RC frame, metrics, sweep, report."""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import bpy
+
+from ...cli.main import CLIError
+from . import deps, passes, report, sweep
+from .metrics import SEARCH_PX
+from .scene_state import edits
+
+DEFAULT_LONG_SIDE = 256  # default frame: the scene's aspect ratio, longest side this many pixels
+
+METHOD_NOTES = [
+    "- Beauty: Cycles renders the scene's own materials and lights; both images are compared as display "
+    "sRGB (linear values through the plain sRGB transfer, i.e. view transform 'Standard', which is what "
+    "the C3RC composite writes). C3RC points carry the base colour of their material, unlit, so FLIP also "
+    "measures that shading difference, not only geometry.",
+    "- Geometry: Cycles sees world-position-coded emission on the diffuse objects and perfect mirrors "
+    "(Glossy, roughness 0); each mask pixel holds the world point the mirror shows (point-sampled at the "
+    "pixel centre), compared with the C3RC position AOV.",
+    "- Geometric error in px: where in the reference the point C3RC shows at pixel p appears (nearest "
+    f"position within {SEARCH_PX} px, refined to sub-pixel with the local Jacobian); not found there "
+    f"counts as {SEARCH_PX + 1} px.",
+    "- Hole rate: of the mask pixels that reflect an object in the reference, the share where C3RC shows "
+    "none. Spurious rate: of the mask pixels that reflect only the world, the share where C3RC shows a "
+    "point. Pixels whose reflected ray meets a reflector first (one bounce is all C3RC models) are "
+    "counted apart.",
+    "- Cycles at N spp: beauty timed with scene sync and scored against the converged reference (another "
+    "seed). Its geometric error comes from the position-coded pass at N spp, point-sampled like the "
+    "reference: a perfect-mirror path is deterministic, so Cycles' geometry is exact at any N and its 1 spp "
+    "frame is the time to beat for < 1 px.",
+    "- C3RC time: a re-planned frame with the sampled points and kd-trees cached; cold adds sampling and "
+    "the kd-tree build. Environment only: the C3RC compositor without sources.",
+    "- Tessellation rows are scored against a reference re-rendered with the same tessellated reflector.",
+]
+
+
+def resolve_view(
+    camera: str | None, reflectors: list[str] | None, diffuse: list[str] | None, resolution: str | None
+) -> passes.View:
+    from ...blender.scene_data import SceneDataError, scene_roles
+    from ...cli.render import parse_resolution, scene_camera
+
+    scene = bpy.context.scene
+    cam = scene_camera(camera)
+    if resolution is None:
+        w, h = parse_resolution(None, scene)
+        k = DEFAULT_LONG_SIDE / max(w, h)
+        size = (max(1, round(w * k)), max(1, round(h * k)))
+    else:
+        size = parse_resolution(resolution, scene)
+    try:
+        refl, diff = scene_roles(scene, bpy.context.view_layer, reflectors, diffuse)
+    except SceneDataError as exc:
+        raise CLIError(str(exc)) from None
+    if not refl:
+        raise CLIError(
+            "no reflector: give a mesh a metallic, low-roughness material or pass --reflectors NAME"
+        )
+    if not diff:
+        raise CLIError("nothing to reflect: no other visible mesh; add one or pass --diffuse NAME")
+    return passes.View(cam, size, refl, diff)
+
+
+@contextmanager
+def c3rc_properties() -> Iterator[None]:
+    """scene.c3rc for the sweep: registered for the run when the add-on itself is not (console use)."""
+    if hasattr(bpy.types.Scene, "c3rc"):
+        yield
+        return
+    from ...ui import properties
+
+    for cls in properties.CLASSES:
+        bpy.utils.register_class(cls)
+    properties.attach()
+    try:
+        yield
+    finally:
+        properties.detach()
+        for cls in reversed(properties.CLASSES):
+            bpy.utils.unregister_class(cls)
+
+
+def run(
+    scene_path: str,
+    out: Path,
+    camera: str | None = None,
+    reflectors: list[str] | None = None,
+    diffuse: list[str] | None = None,
+    resolution: str | None = None,
+    samples: int = 256,
+    do_sweep: bool = True,
+    eevee: bool = False,
+    quick: bool = False,
+    log: Callable[[str], None] = print,
+) -> dict:
+    """Run the comparison and write the report into ``out``; returns the summary (also metrics.json)."""
+    from ...cli.render import open_scene
+    from ...gpu.init import GPUUnavailableError, ensure_gpu
+
+    if samples < 1:
+        raise CLIError(f"--samples must be at least 1, got {samples}")
+    deps.check_all()
+    open_scene(scene_path)
+    view = resolve_view(camera, reflectors, diffuse, resolution)
+    try:
+        gpu = ensure_gpu()
+    except GPUUnavailableError as exc:
+        raise CLIError(str(exc)) from None
+    render_args = {
+        "camera": view.camera.name,
+        "reflectors": [o.name for o in view.reflectors],
+        "diffuse": [o.name for o in view.diffuse],
+        "resolution": f"{view.size[0]}x{view.size[1]}",
+    }
+    with tempfile.TemporaryDirectory(prefix="c3rc_compare_") as tmp, edits() as state, c3rc_properties():
+        passes.common_settings(state, view)
+        ctx = sweep.Context(view, samples, passes.position_offset(view), Path(tmp), render_args, log)
+        log(f"reference: Cycles {samples} spp at {view.size[0]}x{view.size[1]} ...")
+        ctx.reference = sweep.reference(ctx)
+        sweep.c3rc_frame(ctx)  # warm-up: GPU, shader compilation
+        result, frame_s, cold_s = sweep.c3rc_frame(ctx)
+        scored = sweep.score(ctx.reference, result["image"], result["position"])
+        c3 = sweep.add_row(
+            ctx, "C3RC", "scene settings", sweep._c3rc_params(result, {}), frame_s, cold_s, scored
+        )
+        phases = dict(result["frame_times_ms"])
+        phases["outside_renderer"] = 1000 * frame_s - phases["total"] - phases.get("preprocess", 0.0)
+        c3["times_ms"] = {k: round(v, 2) for k, v in phases.items()}  # 'outside': scene reads, backdrop
+        notes = []
+        if do_sweep:
+            log("sweep:")
+            sweep.env_only(ctx)
+            sweep.c3rc_sweep(ctx, quick)
+            sweep.cycles_sweep(ctx, quick)
+            if eevee:
+                sweep.eevee(ctx)
+            else:
+                notes.append(
+                    "EEVEE (ray tracing + sphere light probe) was skipped (--no-eevee or --quick): "
+                    "pass --eevee (on Mesa llvmpipe it adds about 40 s, most of it shader compilation)."
+                )
+        for r in ctx.rows:
+            if r["method"] == "C3RC" and r.get("cameras") == 0:
+                notes.append(
+                    f"C3RC '{r['label']}' made no camera: every reflector triangle fell below the "
+                    "renderer's min_footprint_px on screen, so it showed the environment only."
+                )
+        ref = ctx.reference
+        geo_img = report.geometry_image(ref.geometry, scored["_px_map"], scored["_shows"])
+        flip_img = report.flip_image(scored["_flip_map"], ref.geometry.mask)
+        images = {
+            "cycles.png": ref.beauty,
+            "c3rc.png": result["image"],
+            "flip.png": flip_img,
+            "geom_error.png": geo_img,
+            "side_by_side.png": report.side_by_side(ref.beauty, result["image"], flip_img, geo_img),
+        }
+    rows = ctx.rows if do_sweep else []
+    summary = {
+        "scene": Path(scene_path).name,
+        "blender": bpy.app.version_string,
+        "gpu": getattr(gpu, "renderer", str(gpu)),
+        "view": {**render_args, "size": list(view.size)},
+        "reference": {"samples": samples, "beauty_s": ref.beauty_s, "geometry_s": ref.geometry_s},
+        "c3rc": {k: v for k, v in c3.items() if k not in ("method", "label")},
+        "goal": sweep.goal(rows) if rows else None,
+        "notes": notes,
+        "method_notes": METHOD_NOTES,
+    }
+    report.write_all(out, summary, images, rows)
+    return summary

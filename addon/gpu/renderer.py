@@ -1,0 +1,420 @@
+"""The C3RC forward phase and compositing on Blender's gpu module (paper sections 3.2 and 6).
+
+One renderer with explicit inputs draws into whatever framebuffer is bound: the viewport draw handler
+and the headless ``c3rc render`` are thin adapters around it. Point clouds are uploaded once per diffuse
+object in object space and reused while only transforms change; per frame only camera data and the
+candidate (camera, leaf) list go to the GPU.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+import gpu
+import numpy as np
+from gpu_extras.batch import batch_for_shader
+from mathutils import Matrix
+
+from ... import gpu_shaders
+from ..core.budget import GPU_BYTES_PER_POINT, BudgetError
+from ..core.frame import FrameInputs, FramePlan, Source, SourcePairs, plan_frame, sample_valid_ratio
+from ..core.stats import FrameStats
+from .targets import RenderTarget, read_pixels, saved_state, texture_rgba32f
+
+POINTS_SHIFT = 12  # tables are 2^shift texels wide (the shader addresses them with shifts and masks)
+PAIRS_SHIFT = 12
+CAMS_SHIFT = 10  # cameras a row; 8 texels a camera: v1 (w = planar flag), v2, v3, d1, d2, d3, 2 unused
+DEPTH_BIAS = 2e-5  # clip-space bias letting a reflector pass the depth test against its own depth
+SLOT_STEP = 8  # leaf sizes are rounded up to this many point slots per instance (see draw_groups)
+
+
+class _Cloud:
+    """GPU copy of one source's points (object space, uploaded once)."""
+
+    def __init__(self, src: Source) -> None:
+        pos = np.c_[src.positions.astype(np.float32), np.ones(len(src.positions), np.float32)]
+        self.points_tex, n1 = texture_rgba32f(pos, 1 << POINTS_SHIFT)
+        self.colors_tex, n2 = texture_rgba32f(src.colors.astype(np.float32), 1 << POINTS_SHIFT)
+        nrm = np.zeros((len(src.positions), 4), np.float32)
+        if src.normals is not None:
+            nrm[:, :3] = src.normals
+        self.normals_tex, n3 = texture_rgba32f(nrm, 1 << POINTS_SHIFT)
+        self.nbytes = n1 + n2 + n3
+        self.max_leaf = int(src.tree.node_count[src.tree.leaves].max())
+        self.batches: dict[tuple[str, int], gpu.types.GPUBatch] = {}
+
+    def batch(self, shader_name: str, slots: int) -> gpu.types.GPUBatch:
+        """A batch of ``slots`` point slots (one vertex each) for leaves of up to that many points."""
+        key = (shader_name, slots)
+        if key not in self.batches:
+            self.batches[key] = batch_for_shader(
+                gpu_shaders.get(shader_name), "POINTS", {"slot": np.arange(slots, dtype=np.int32)}
+            )
+        return self.batches[key]
+
+
+def draw_groups(pairs: SourcePairs, max_leaf: int) -> tuple[np.ndarray, list[tuple[int, int, int, int]]]:
+    """Order of the pairs for drawing, and groups (roots, slots, first pair, pair count).
+
+    Every instance runs ``slots`` vertices, so pairs are grouped by their leaf size rounded up to a
+    multiple of SLOT_STEP: a slot past the leaf's end costs a vertex that does nothing, and this keeps
+    those below SLOT_STEP a pair for a few more draw calls. Multi-root cameras come first and draw
+    three root slots.
+    """
+    multi = np.arange(pairs.n_pairs) < pairs.n_multi
+    slots = -(-np.maximum(pairs.count, 1) // SLOT_STEP) * SLOT_STEP
+    order = np.lexsort((slots, ~multi))
+    key = np.stack([multi[order], slots[order]], 1)
+    starts = np.flatnonzero(np.r_[True, np.any(key[1:] != key[:-1], axis=1)])
+    ends = np.r_[starts[1:], len(order)]
+    groups = [
+        (3 if key[a, 0] else 1, int(key[a, 1]), int(a), int(b - a)) for a, b in zip(starts, ends, strict=True)
+    ]
+    return order, groups
+
+
+def _mat(m: np.ndarray) -> Matrix:
+    return Matrix(np.asarray(m, np.float64).tolist())
+
+
+def _col_major(m: np.ndarray) -> np.ndarray:
+    return np.asarray(m, np.float32).T.ravel()
+
+
+class ReflectionRenderer:
+    """Plans and draws C3RC reflections. Keep one per viewport (or per headless render) and reuse it."""
+
+    def __init__(self, budget_mb: float = 512.0) -> None:
+        self.budget_bytes = int(budget_mb * 2**20)
+        self._clouds: dict[object, _Cloud] = {}
+        self._plan_key: tuple | None = None
+        self._plan: FramePlan | None = None
+        self.uploads = 0  # point-cloud uploads so far (tests count them)
+        self.last_stats: FrameStats | None = None
+
+    # -- GPU memory ---------------------------------------------------------------------------------
+    @property
+    def gpu_bytes(self) -> int:
+        return sum(c.nbytes for c in self._clouds.values())
+
+    def _cloud(self, src: Source, live: set) -> _Cloud:
+        cloud = self._clouds.get(src.key)
+        if cloud is None:
+            need = GPU_BYTES_PER_POINT * len(src.positions)
+            others = sum(c.nbytes for k, c in self._clouds.items() if k in live)
+            if others + need > self.budget_bytes:
+                raise BudgetError(
+                    f"'{src.name}' needs {need / 2**20:.1f} MiB of GPU memory for {len(src.positions)} "
+                    "points; "
+                    f"with the other objects that exceeds the {self.budget_bytes / 2**20:.0f} MiB budget. "
+                    "Lower the point density or raise the budget in the add-on preferences."
+                )
+            cloud = _Cloud(src)
+            self._clouds[src.key] = cloud
+            self.uploads += 1
+        return cloud
+
+    def free(self) -> None:
+        """Drop every GPU buffer (on unregister, file load, or when the overlay turns off)."""
+        self._clouds.clear()
+        self._reflection_target = None
+        self._plan = self._plan_key = None
+
+    # -- CPU phase ----------------------------------------------------------------------------------
+    def plan(self, inputs: FrameInputs) -> tuple[FramePlan, bool]:
+        """The frame plan, reused when nothing that it depends on changed; returns (plan, reused)."""
+        key = (
+            np.asarray(inputs.view_proj, np.float64).tobytes(),
+            inputs.eye.tobytes(),
+            tuple(inputs.viewport),
+            inputs.multiple_projections,
+            inputs.min_footprint_px,
+            tuple((r.name, r.vertices.tobytes(), r.normals.tobytes()) for r in inputs.reflectors),
+            tuple((s.key, np.asarray(s.matrix_world).tobytes()) for s in inputs.sources),
+        )
+        if key == self._plan_key and self._plan is not None:
+            return self._plan, True
+        plan = plan_frame(
+            inputs.reflectors,
+            inputs.eye,
+            inputs.view_proj,
+            inputs.viewport,
+            inputs.sources,
+            min_footprint_px=inputs.min_footprint_px,
+            multiple_projections=inputs.multiple_projections,
+        )
+        plan.stats.valid_ratio = sample_valid_ratio(
+            plan, [s.positions for s in inputs.sources], [s.matrix_world for s in inputs.sources], inputs.eye
+        )
+        self._plan, self._plan_key = plan, key
+        return plan, False
+
+    # -- GPU phase ----------------------------------------------------------------------------------
+    def _depth_scale(self, inputs: FrameInputs) -> float:
+        pts = [r.vertices for r in inputs.reflectors]
+        for s in inputs.sources:
+            lo, hi = s.tree.node_lo[0], s.tree.node_hi[0]
+            box = np.array(
+                [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+            )
+            pts.append(box @ s.matrix_world[:3, :3].T + s.matrix_world[:3, 3])
+        allp = np.concatenate(pts)
+        return 1.0 / max(float(np.linalg.norm(np.ptp(allp, axis=0))), 1e-9)
+
+    def draw_points(self, inputs: FrameInputs, plan: FramePlan, what: str = "color") -> dict:
+        """Draw the reflected points of every source into the bound framebuffer (push-back depth).
+
+        ``what``: "color" (point colours) or "position" (world positions, for the AOV). The caller
+        clears the target; depth test LESS with depth writes is used and restored afterwards.
+        """
+        shader_name = f"reflect_points_{what}"
+        shader = gpu_shaders.get(shader_name)
+        t0 = time.perf_counter()
+        cams = plan.cams
+        cam_rows = np.zeros((max(cams.count, 1), 8, 4), np.float32)
+        if cams.count:
+            cam_rows[:, 0:3, :3] = cams.v
+            cam_rows[:, 3:6, :3] = cams.d
+            cam_rows[:, 0, 3] = plan.planar
+        cams_tex, _ = texture_rgba32f(cam_rows.reshape(-1, 4), 8 << CAMS_SHIFT)
+        live = {s.key for s in inputs.sources}
+        for k in [k for k in self._clouds if k not in live]:
+            del self._clouds[k]  # objects gone from the scene release their GPU memory
+        work = []
+        for src, pairs in zip(inputs.sources, plan.sources, strict=True):
+            if pairs.n_pairs == 0:
+                continue  # no camera sees this object: its buffers stay untouched
+            cloud = self._cloud(src, live)
+            order, groups = draw_groups(pairs, cloud.max_leaf)
+            rows = np.stack([pairs.cam, pairs.start, pairs.count, np.zeros_like(pairs.cam)], 1)[order]
+            pairs_tex, _ = texture_rgba32f(rows.astype(np.float32), 1 << PAIRS_SHIFT)
+            work.append((src, groups, cloud, pairs_tex))
+        t1 = time.perf_counter()
+
+        base = np.zeros(gpu_shaders.FRAME_UBO_FLOATS, np.float32)
+        base[16:32] = _col_major(inputs.view_proj)
+        base[32:35] = inputs.eye
+        base[36:40] = (inputs.splat_px, self._depth_scale(inputs), 8e-6, -1e-4)
+        ints = base[40:44].view(np.int32)
+        ints[:3] = (POINTS_SHIFT, CAMS_SHIFT, PAIRS_SHIFT)
+        if inputs.light_dir is not None:
+            base[44:47] = inputs.light_dir
+            base[48:52] = (*inputs.light_color, 1.0)
+            base[52:55] = inputs.ambient
+        base[47] = float(inputs.cull_backfacing_points)
+        vertices = 0
+        with saved_state():
+            gpu.state.depth_test_set("LESS")
+            gpu.state.depth_mask_set(True)
+            gpu.state.blend_set("NONE")
+            gpu.state.program_point_size_set(True)
+            shader.bind()
+            for src, groups, cloud, pairs_tex in work:
+                base[0:16] = _col_major(src.matrix_world)
+                shader.uniform_sampler("points_tex", cloud.points_tex)
+                shader.uniform_sampler("colors_tex", cloud.colors_tex)
+                shader.uniform_sampler("cams_tex", cams_tex)
+                shader.uniform_sampler("pairs_tex", pairs_tex)
+                shader.uniform_sampler("normals_tex", cloud.normals_tex)
+                # Cameras that may show a point more than once draw three root slots, the others one.
+                for roots, slots, first, n in groups:
+                    ints[3] = roots
+                    ubo = gpu.types.GPUUniformBuf(gpu.types.Buffer("FLOAT", base.size, base))
+                    shader.uniform_block("frame", ubo)
+                    batch = cloud.batch(shader_name, slots)
+                    batch.draw_instanced(shader, instance_start=first * roots, instance_count=n * roots)
+                    vertices += n * roots * slots
+        return {"upload_ms": 1000 * (t1 - t0), "shader_vertices": int(vertices)}
+
+    def _reflector_batches(self, inputs: FrameInputs, shader_name: str) -> list:
+        shader = gpu_shaders.get(shader_name)
+        out = []
+        for r in inputs.reflectors:
+            attrs = {"pos": np.ascontiguousarray(r.vertices, np.float32)}
+            if shader_name == "reflector_composite":
+                attrs["nrm"] = np.ascontiguousarray(r.normals, np.float32)
+            out.append(
+                (r, batch_for_shader(shader, "TRIS", attrs, indices=np.ascontiguousarray(r.faces, np.int32)))
+            )
+        return out
+
+    def composite(self, inputs: FrameInputs, reflection_tex: gpu.types.GPUTexture) -> None:
+        """Draw the reflectors into the bound framebuffer, depth-tested against what it holds."""
+        shader = gpu_shaders.get("reflector_composite")
+        env = inputs.environment
+        env_tex = None
+        if env is not None:
+            h, w = env.shape[:2]
+            env_tex = gpu.types.GPUTexture(
+                (w, h),
+                format="RGBA32F",
+                data=gpu.types.Buffer("FLOAT", env.size, env.astype(np.float32).ravel()),
+            )
+        with saved_state():
+            gpu.state.depth_test_set("LESS_EQUAL")
+            gpu.state.depth_mask_set(False)
+            gpu.state.blend_set("NONE")
+            shader.bind()
+            shader.uniform_float("viewproj", _mat(inputs.view_proj))
+            shader.uniform_float("env_color", (*inputs.background, 1.0 if env_tex is not None else 0.0))
+            shader.uniform_float("eye", (*inputs.eye, 0.0))
+            shader.uniform_float("params", (float(inputs.hole_radius), float(inputs.srgb), 0.0, DEPTH_BIAS))
+            shader.uniform_sampler("reflection_tex", reflection_tex)
+            shader.uniform_sampler("env_tex", env_tex if env_tex is not None else reflection_tex)
+            for r, batch in self._reflector_batches(inputs, "reflector_composite"):
+                shader.uniform_float("tint", r.tint)
+                batch.draw(shader)
+
+    def draw_depth(
+        self, inputs: FrameInputs, meshes: list[tuple[np.ndarray, np.ndarray]], color: bool
+    ) -> None:
+        """Depth (and, if ``color``, white) of ``meshes`` into the bound framebuffer."""
+        shader = gpu_shaders.get("depth_only")
+        with saved_state():
+            gpu.state.depth_test_set("LESS_EQUAL")
+            gpu.state.depth_mask_set(True)
+            gpu.state.color_mask_set(color, color, color, color)
+            shader.bind()
+            shader.uniform_float("viewproj", _mat(inputs.view_proj))
+            shader.uniform_float("color", (1.0, 1.0, 1.0, 1.0))
+            for verts, faces in meshes:
+                batch = batch_for_shader(
+                    shader,
+                    "TRIS",
+                    {"pos": np.ascontiguousarray(verts, np.float32)},
+                    indices=np.ascontiguousarray(faces, np.int32),
+                )
+                batch.draw(shader)
+
+    # -- whole frames -------------------------------------------------------------------------------
+    def draw(self, inputs: FrameInputs) -> dict:
+        """Viewport path: composite reflections into the bound framebuffer, which holds the scene depth."""
+        t0 = time.perf_counter()
+        plan, reused = self.plan(inputs)
+        target = self._target(inputs.viewport)
+        with target.bind():
+            target.clear()
+            gpu_stats = self.draw_points(inputs, plan)
+        self.composite(inputs, target.color)
+        stats = self._stats(plan, reused, gpu_stats, t0)
+        self.last_stats = stats
+        return stats
+
+    def _target(self, size: tuple[int, int]) -> RenderTarget:
+        """The reflection target, kept between frames while the viewport keeps its size."""
+        if getattr(self, "_reflection_target", None) is None or self._reflection_target.size != tuple(size):
+            self._reflection_target = RenderTarget(*size, format="RGBA16F")
+        return self._reflection_target
+
+    @staticmethod
+    def warm_up() -> float:
+        """Compile every shader now (ms spent), so frame timings do not include shader compilation."""
+        t0 = time.perf_counter()
+        for name in gpu_shaders.CREATE_INFOS:
+            gpu_shaders.get(name)
+        return 1000 * (time.perf_counter() - t0)
+
+    def render(self, inputs: FrameInputs, scene_image: np.ndarray | None = None, aov: bool = False) -> dict:
+        """Headless path: returns {"image": (H, W, 4) display RGBA, "position": (H, W, 3) or None,
+        "stats": dict}, rows with row 0 at the TOP. ``scene_image`` (H, W, 4, display values, row 0 at
+        the top) is the backdrop, else the background colour."""
+        compile_ms = self.warm_up()
+        t0 = time.perf_counter()
+        plan, reused = self.plan(inputs)
+        w, h = inputs.viewport
+        occluders = inputs.occluders or [(r.vertices, r.faces) for r in inputs.reflectors]
+        refl = RenderTarget(w, h)
+        final = RenderTarget(w, h)
+        with refl.bind():
+            refl.clear()
+            gpu_stats = self.draw_points(inputs, plan)
+            read_pixels(refl.framebuffer, 1, 1)  # GPU sync, so the projection time is honest
+        t_proj = time.perf_counter()
+        with final.bind():
+            bg = _display(np.asarray(inputs.background), inputs.srgb)
+            final.clear((*bg, 1.0))
+            if scene_image is not None:
+                _draw_image(scene_image)
+            self.draw_depth(inputs, occluders, color=False)
+            self.composite(inputs, refl.color)
+            image = final.read()
+        t_comp = time.perf_counter()
+        position = self._position_aov(inputs, plan, occluders) if aov else None
+        stats = self._stats(plan, reused, gpu_stats, t0)
+        stats.times_ms["projection_raster"] = 1000 * (t_proj - t0) - stats.times_ms["cpu_plan"]
+        stats.times_ms["composite"] = 1000 * (t_comp - t_proj)
+        stats.times_ms["total"] = 1000 * (t_comp - t0)
+        stats.times_ms["shader_compile"] = compile_ms
+        self.last_stats = stats
+        return {"image": image, "position": position, "stats": stats}
+
+    def _position_aov(self, inputs: FrameInputs, plan: FramePlan, occluders: list) -> np.ndarray:
+        w, h = inputs.viewport
+        pos, mask = RenderTarget(w, h), RenderTarget(w, h)
+        with pos.bind():
+            pos.clear()
+            self.draw_points(inputs, plan, what="position")
+            p = pos.read()
+        with mask.bind():
+            mask.clear()
+            self.draw_depth(inputs, occluders, color=False)
+            self.draw_depth(inputs, [(r.vertices, r.faces) for r in inputs.reflectors], color=True)
+            m = mask.read()
+        shown = (p[..., 3] > 0) & (m[..., 3] > 0)
+        return np.where(shown[..., None], p[..., :3], np.nan).astype(np.float32)
+
+    def _stats(self, plan: FramePlan, reused: bool, gpu_stats: dict, t0: float) -> FrameStats:
+        s = replace(plan.stats, skipped=dict(plan.stats.skipped))
+        times = {
+            "construction": 0.0 if reused else plan.construction_ms,
+            "culling": 0.0 if reused else plan.culling_ms,
+            "upload": gpu_stats["upload_ms"],
+        }
+        times["cpu_plan"] = times["construction"] + times["culling"]
+        times["total"] = 1000 * (time.perf_counter() - t0)
+        s.times_ms = times
+        s.shader_vertices = gpu_stats["shader_vertices"]
+        s.leave_out = {
+            "reused_candidates": reused,
+            "backfacing": s.skipped.get("backfacing", 0) > 0,
+            "off_screen": s.skipped["off_screen"] > 0,
+            "environment_fallback": s.skipped["small_footprint"] > 0,
+            "planar_pinhole": s.planar_cameras > 0,
+            "single_root": s.single_root_cameras > 0,
+            "untouched_sources": s.sources_untouched > 0,
+        }
+        s.uploads_total = self.uploads
+        return s
+
+
+def _display(rgb: np.ndarray, srgb: bool) -> np.ndarray:
+    if not srgb:
+        return rgb
+    c = np.maximum(rgb, 0.0)
+    return np.where(c > 0.0031308, 1.055 * c ** (1 / 2.4) - 0.055, 12.92 * c)
+
+
+def _draw_image(image: np.ndarray) -> None:
+    """Blit a (H, W, 4) image (row 0 at the top) over the whole bound framebuffer."""
+    h, w = image.shape[:2]
+    data = np.ascontiguousarray(image[::-1], np.float32)
+    tex = gpu.types.GPUTexture(
+        (w, h), format="RGBA32F", data=gpu.types.Buffer("FLOAT", data.size, data.ravel())
+    )
+    shader = gpu.shader.from_builtin("IMAGE")
+    batch = batch_for_shader(
+        shader,
+        "TRIS",
+        {"pos": [(-1, -1), (1, -1), (1, 1), (-1, 1)], "texCoord": [(0, 0), (1, 0), (1, 1), (0, 1)]},
+        indices=[(0, 1, 2), (0, 2, 3)],
+    )
+    with saved_state():
+        gpu.state.depth_test_set("NONE")
+        gpu.state.depth_mask_set(False)
+        with gpu.matrix.push_pop(), gpu.matrix.push_pop_projection():
+            gpu.matrix.load_identity()
+            gpu.matrix.load_projection_matrix(Matrix.Identity(4))
+            shader.bind()
+            shader.uniform_sampler("image", tex)
+            batch.draw(shader)
