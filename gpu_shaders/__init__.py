@@ -12,6 +12,8 @@ from collections.abc import Callable
 from functools import cache
 from pathlib import Path
 
+from .blocks import C3RC_FRAME
+
 HERE = Path(__file__).resolve().parent
 
 _cache: dict[str, object] = {}
@@ -38,21 +40,12 @@ def _flat_color() -> object:
     return info
 
 
-FRAME_UBO = """
-struct C3RCFrame {
-  mat4 model;
-  mat4 viewproj;
-  vec4 eye;
-  vec4 params;
-  ivec4 iparams;
-  vec4 light_dir;
-  vec4 light_color;
-  vec4 ambient;
-};
-"""
-# Layout of C3RCFrame in float32 words (std140: every member 16-byte aligned): see
-# ReflectionRenderer.draw_points, which fills it.
-FRAME_UBO_FLOATS = 16 + 16 + 4 + 4 + 4 + 4 + 4 + 4
+def _projection_contract(info: object) -> None:
+    """The numpy core's projection tolerances, as macros of the GLSL solver (``core.contract``)."""
+    from ..addon.core.contract import glsl_defines
+
+    for name, value in glsl_defines().items():
+        info.define(name, value)
 
 
 def _reflect_points(fragment: str) -> object:
@@ -63,8 +56,11 @@ def _reflect_points(fragment: str) -> object:
     iface.smooth("VEC4", "v_color")
     iface.smooth("VEC3", "v_world")
     info = gpu.types.GPUShaderCreateInfo()
-    info.typedef_source(FRAME_UBO)
-    info.uniform_buf(0, "C3RCFrame", "frame")
+    _projection_contract(info)
+    info.typedef_source(C3RC_FRAME.glsl())
+    info.uniform_buf(0, C3RC_FRAME.name, "frame")
+    info.push_constant("MAT4", "model")  # the source's object-to-world matrix
+    info.push_constant("INT", "roots")  # root slots a pair draws: 3 where several projections may exist
     info.sampler(0, "FLOAT_2D", "points_tex")
     info.sampler(1, "FLOAT_2D", "colors_tex")
     info.sampler(2, "FLOAT_2D", "cams_tex")

@@ -2,8 +2,8 @@
 // GPU and the numpy reference agree: Blinn's homogeneous cubic, guarded Newton polish on the
 // sweeping-triangle determinant, barycentrics from signed sub-areas.
 
+// C3RC_RMAX, C3RC_T_MIN_REL and C3RC_BARY_TOL come from addon/core/contract.py (create-info defines).
 #define C3RC_SQRT3_2 0.8660254037844386
-#define C3RC_RMAX 1.0e12
 
 struct C3RC {
   vec3 v1, v2, v3;  // base (the reflector triangle)
@@ -95,6 +95,12 @@ int c3rc_solve_cubic(vec4 c, out vec3 roots)
   return n;
 }
 
+// Barycentrics inside the base triangle within the contract's tolerance.
+bool c3rc_inside(vec3 abc)
+{
+  return all(greaterThanEqual(abc, vec3(-C3RC_BARY_TOL))) && all(lessThanEqual(abc, vec3(1.0 + C3RC_BARY_TOL)));
+}
+
 // f(s) = det[e1(s), e2(s), W - s d1] and its derivative, in units of L relative to v1.
 vec2 c3rc_sweep_det(vec3 r2, vec3 r3, vec3 D1, vec3 D2, vec3 d1, vec3 w, float s)
 {
@@ -107,8 +113,8 @@ vec2 c3rc_sweep_det(vec3 r2, vec3 r3, vec3 D1, vec3 D2, vec3 d1, vec3 w, float s
 // whether it exists, with its barycentrics and t. A vertex drawing root slot `want` needs no other, so
 // the search stops there, and one whose cubic has too few real roots returns before any polishing.
 // (Only the wanted projection is written: a dynamically indexed output is slow on software drivers.)
-// t_min_rel: smallest t in units of L.
-bool c3rc_project(C3RC cam, vec3 P, float t_min_rel, float bary_tol, int want, out float t_out, out vec3 bary_out)
+// Valid: t >= C3RC_T_MIN_REL L and barycentrics within C3RC_BARY_TOL (the contract).
+bool c3rc_project(C3RC cam, vec3 P, int want, out float t_out, out vec3 bary_out)
 {
   t_out = 0.0;
   bary_out = vec3(0.0);
@@ -148,8 +154,7 @@ bool c3rc_project(C3RC cam, vec3 P, float t_min_rel, float bary_tol, int want, o
       continue;
     }
     abc /= tot;
-    bool inside = all(greaterThanEqual(abc, vec3(-bary_tol))) && all(lessThanEqual(abc, vec3(1.0 + bary_tol)));
-    if (inside && sk >= t_min_rel) {
+    if (c3rc_inside(abc) && sk >= C3RC_T_MIN_REL) {
       if (count == want) {
         t_out = sk * L;
         bary_out = abc;

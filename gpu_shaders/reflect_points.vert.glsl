@@ -18,7 +18,7 @@ void clip_away()
 }
 
 // Planar mirror: the exact pinhole at the mirrored eye (closed form, no cubic).
-int planar_project(C3RC cam, vec3 P, float bary_tol, out vec3 abc)
+int planar_project(C3RC cam, vec3 P, out vec3 abc)
 {
   vec3 n = cross(cam.v2 - cam.v1, cam.v3 - cam.v1);
   float ln = length(n);
@@ -33,18 +33,17 @@ int planar_project(C3RC cam, vec3 P, float bary_tol, out vec3 abc)
   vec3 X = mirrored + (P - mirrored) * (he / (he + hp));  // where the segment crosses the plane
   abc = vec3(dot(cross(cam.v2 - X, cam.v3 - X), n), dot(cross(cam.v3 - X, cam.v1 - X), n),
              dot(cross(cam.v1 - X, cam.v2 - X), n)) / ln;
-  bool inside = all(greaterThanEqual(abc, vec3(-bary_tol))) && all(lessThanEqual(abc, vec3(1.0 + bary_tol)));
-  return inside ? 1 : 0;
+  return c3rc_inside(abc) ? 1 : 0;
 }
 
 void main()
 {
   int pair = gpu_InstanceIndex, root = 0;
-  if (frame.iparams.w == 3) {  // three root slots a pair: divide by 3 as a float (exact below 2^22)
+  if (roots == 3) {  // three root slots a pair: divide by 3 as a float (exact below 2^22)
     pair = int(floor((float(gpu_InstanceIndex) + 0.5) / 3.0));
     root = gpu_InstanceIndex - 3 * pair;
   }
-  vec4 pr = fetch(pairs_tex, pair, frame.iparams.z);
+  vec4 pr = fetch(pairs_tex, pair, frame.pairs_shift);
   if (slot >= int(pr.z)) {
     clip_away();
     return;
@@ -52,7 +51,7 @@ void main()
   int point = int(pr.y) + slot;
   // A camera is 8 consecutive texels of one row: v1 (w: planar flag), v2, v3, d1, d2, d3, unused.
   int cam_index = int(pr.x);
-  ivec2 cam_at = ivec2((cam_index & ((1 << frame.iparams.y) - 1)) << 3, cam_index >> frame.iparams.y);
+  ivec2 cam_at = ivec2((cam_index & ((1 << frame.cams_shift) - 1)) << 3, cam_index >> frame.cams_shift);
   C3RC cam;
   vec4 t0 = texelFetch(cams_tex, cam_at, 0);
   cam.v1 = t0.xyz;
@@ -61,25 +60,25 @@ void main()
   cam.d1 = texelFetch(cams_tex, cam_at + ivec2(3, 0), 0).xyz;
   cam.d2 = texelFetch(cams_tex, cam_at + ivec2(4, 0), 0).xyz;
   cam.d3 = texelFetch(cams_tex, cam_at + ivec2(5, 0), 0).xyz;
-  vec3 P = (frame.model * vec4(fetch(points_tex, point, frame.iparams.x).xyz, 1.0)).xyz;
+  vec3 P = (model * vec4(fetch(points_tex, point, frame.points_shift).xyz, 1.0)).xyz;
 
   vec3 abc;
   if (t0.w > 0.5) {
-    if (root > 0 || planar_project(cam, P, frame.params.z, abc) == 0) {
+    if (root > 0 || planar_project(cam, P, abc) == 0) {
       clip_away();
       return;
     }
   }
   else {
     float t;
-    if (!c3rc_project(cam, P, frame.params.w, frame.params.z, root, t, abc)) {
+    if (!c3rc_project(cam, P, root, t, abc)) {
       clip_away();
       return;
     }
   }
   vec3 B = abc.x * cam.v1 + abc.y * cam.v2 + abc.z * cam.v3;  // where the point shows on the reflector
-  vec3 n = mat3(frame.model) * fetch(normals_tex, point, frame.iparams.x).xyz;
-  if (frame.light_dir.w > 0.5 && dot(n, P - B) > 0.0) {
+  vec3 n = mat3(model) * fetch(normals_tex, point, frame.points_shift).xyz;
+  if (frame.cull_backfacing == 1 && dot(n, P - B) > 0.0) {
     // The point faces away from the mirror: the surface in front of it hides it in the reflection,
     // and culling it keeps it from showing through sampling gaps of that surface.
     clip_away();
@@ -88,11 +87,11 @@ void main()
   gl_Position = frame.viewproj * vec4(B, 1.0);
   // Push-back (paper sec. 6): depth is the distance from the point to the reflector, so the reflected
   // point nearest the reflector wins wherever two land on one pixel.
-  float depth = clamp(distance(P, B) * frame.params.y, 0.0, 1.0);
+  float depth = clamp(distance(P, B) * frame.depth_scale, 0.0, 1.0);
   gl_Position.z = (2.0 * depth - 1.0) * gl_Position.w;
-  gl_PointSize = frame.params.x;
-  vec4 albedo = fetch(colors_tex, point, frame.iparams.x);
-  if (frame.light_color.w > 0.5) {
+  gl_PointSize = frame.splat_px;
+  vec4 albedo = fetch(colors_tex, point, frame.points_shift);
+  if (frame.shade == 1) {
     // Lambert under one sun plus a uniform world: what Cycles' diffuse gives without shadows.
     float cos_l = max(dot(normalize(n), frame.light_dir.xyz), 0.0);
     albedo.rgb *= frame.ambient.rgb + frame.light_color.rgb * cos_l;

@@ -68,7 +68,6 @@ def _add_dev_placeholders(sub: argparse._SubParsersAction) -> None:
         p = sub.add_parser(
             name, help=f"{what} (a developer tool: not in the installed extension)", add_help=False
         )
-        p.add_argument("rest", nargs=argparse.REMAINDER)
         p.set_defaults(func=_dev_only, dev_what=what)
 
 
@@ -84,7 +83,10 @@ def run(argv: Sequence[str], dev_commands: Sequence[CommandAdder] | None = None)
     """Parse ``argv`` and run the sub-command; returns the exit status instead of exiting."""
     parser = build_parser(dev_commands)
     try:
-        args = parser.parse_args(list(argv))
+        # Placeholders of the developer tools take any arguments (and only say where they run).
+        args, unknown = parser.parse_known_args(list(argv))
+        if unknown and not getattr(args, "dev_what", None):
+            parser.error(f"unrecognized arguments: {' '.join(unknown)}")
     except SystemExit as exc:  # --help, --version and usage errors exit through argparse
         return int(exc.code or 0)
     if not getattr(args, "func", None):

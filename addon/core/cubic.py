@@ -22,19 +22,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .contract import max_root_magnitude
+
 __all__ = ["solve_cubic", "max_root_magnitude"]
 
 _SQRT3_2 = 0.8660254037844386
-
-
-def max_root_magnitude(dtype: np.dtype | type) -> float:
-    """Largest |t| reported as a real root for ``dtype`` (float32: ~1.7e12, float64: ~4.5e21).
-
-    Larger roots are treated as roots at infinity (leading coefficient negligible): they would be
-    meaningless in the working precision and ``t**3`` would overflow float32 in the Newton polish.
-    """
-    fi = np.finfo(dtype)
-    return float(min(1e6 / float(fi.eps), (float(fi.max) / 64.0) ** (1.0 / 3.0)))
 
 
 def _eval(c0: np.ndarray, c1: np.ndarray, c2: np.ndarray, c3: np.ndarray, s: np.ndarray) -> tuple:

@@ -26,6 +26,7 @@ from numpy.typing import ArrayLike
 from ._arrays import as_float_array, as_index_array
 from ._vec import dot as _dot
 from .c3rc import C3RCSet
+from .contract import T_MIN_REL, bary_tol
 from .cubic import solve_cubic
 
 __all__ = ["ProjectionResult", "default_bary_tol", "project", "project_all", "cubic_coefficients"]
@@ -58,8 +59,8 @@ class ProjectionResult:
 
 
 def default_bary_tol(dtype: np.dtype | type) -> float:
-    """Default barycentric tolerance: 64 eps (float64 ~1.4e-14, float32 ~7.6e-6)."""
-    return float(64 * np.finfo(dtype).eps)
+    """Default barycentric tolerance (the contract's, ``contract.bary_tol``)."""
+    return bary_tol(dtype)
 
 
 def cubic_coefficients(cams: C3RCSet, cam_idx: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -311,7 +312,7 @@ def project(
     cam_idx: ArrayLike,
     points: ArrayLike,
     *,
-    t_min_rel: float = -1e-4,
+    t_min_rel: float = T_MIN_REL,
     bary_tol: float | None = None,
 ) -> ProjectionResult:
     """Project K points, point k through camera ``cam_idx[k]``.
@@ -335,7 +336,7 @@ def project_all(
     points: ArrayLike,
     *,
     chunk_pairs: int = 1 << 17,
-    t_min_rel: float = -1e-4,
+    t_min_rel: float = T_MIN_REL,
     bary_tol: float | None = None,
 ) -> ProjectionResult:
     """Project every point through every camera (brute force, for tests and references).

@@ -35,6 +35,7 @@ from ._arrays import as_float_array, as_index_array
 from ._vec import cross as _cross
 from ._vec import dot as _dot
 from .c3rc import C3RCSet, make_c3rcs
+from .contract import T_MIN_REL
 from .cubic import solve_cubic
 from .projection import default_bary_tol, project
 from .sweeping import MultiProjection, multi_projection_intervals
@@ -107,7 +108,7 @@ def box_intersects_hull(
     box_hi: ArrayLike,
     t_max: float | ArrayLike,
     *,
-    t_min_rel: float = -1e-4,
+    t_min_rel: float = T_MIN_REL,
     margin: float | None = None,
 ) -> np.ndarray:
     """(K,) bool: box k meets the convex hull of camera cam_idx[k]'s truncated view volume.
@@ -234,7 +235,7 @@ def box_intersects_view_volume(
     box_hi: ArrayLike,
     t_max: float | ArrayLike,
     *,
-    t_min_rel: float = -1e-4,
+    t_min_rel: float = T_MIN_REL,
     margin: float | None = None,
     multi: MultiProjection | None = None,
 ) -> np.ndarray:

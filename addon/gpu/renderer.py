@@ -17,6 +17,7 @@ from gpu_extras.batch import batch_for_shader
 from mathutils import Matrix
 
 from ... import gpu_shaders
+from ...gpu_shaders.blocks import C3RC_FRAME
 from ..core.budget import GPU_BYTES_PER_POINT, BudgetError
 from ..core.frame import FrameInputs, FramePlan, Source, SourcePairs, plan_frame, sample_valid_ratio
 from ..core.stats import FrameStats
@@ -78,10 +79,6 @@ def _mat(m: np.ndarray) -> Matrix:
     return Matrix(np.asarray(m, np.float64).tolist())
 
 
-def _col_major(m: np.ndarray) -> np.ndarray:
-    return np.asarray(m, np.float32).T.ravel()
-
-
 class ReflectionRenderer:
     """Plans and draws C3RC reflections. Keep one per viewport (or per headless render) and reuse it."""
 
@@ -92,6 +89,7 @@ class ReflectionRenderer:
         self._plan: FramePlan | None = None
         self.uploads = 0  # point-cloud uploads so far (tests count them)
         self.last_stats: FrameStats | None = None
+        self._ubo: gpu.types.GPUUniformBuf | None = None
 
     # -- GPU memory ---------------------------------------------------------------------------------
     @property
@@ -119,6 +117,7 @@ class ReflectionRenderer:
         """Drop every GPU buffer (on unregister, file load, or when the overlay turns off)."""
         self._clouds.clear()
         self._reflection_target = None
+        self._ubo = None
         self._plan = self._plan_key = None
 
     # -- CPU phase ----------------------------------------------------------------------------------
@@ -192,17 +191,22 @@ class ReflectionRenderer:
             work.append((src, groups, cloud, pairs_tex))
         t1 = time.perf_counter()
 
-        base = np.zeros(gpu_shaders.FRAME_UBO_FLOATS, np.float32)
-        base[16:32] = _col_major(inputs.view_proj)
-        base[32:35] = inputs.eye
-        base[36:40] = (inputs.splat_px, self._depth_scale(inputs), 8e-6, -1e-4)
-        ints = base[40:44].view(np.int32)
-        ints[:3] = (POINTS_SHIFT, CAMS_SHIFT, PAIRS_SHIFT)
-        if inputs.light_dir is not None:
-            base[44:47] = inputs.light_dir
-            base[48:52] = (*inputs.light_color, 1.0)
-            base[52:55] = inputs.ambient
-        base[47] = float(inputs.cull_backfacing_points)
+        shade = inputs.light_dir is not None
+        block = C3RC_FRAME.pack(
+            viewproj=inputs.view_proj,
+            eye=(*inputs.eye, 1.0),
+            light_dir=(*inputs.light_dir, 0.0) if shade else (0.0, 0.0, 0.0, 0.0),
+            light_color=(*inputs.light_color, 1.0),
+            ambient=(*inputs.ambient, 1.0),
+            splat_px=inputs.splat_px,
+            depth_scale=self._depth_scale(inputs),
+            points_shift=POINTS_SHIFT,
+            cams_shift=CAMS_SHIFT,
+            pairs_shift=PAIRS_SHIFT,
+            shade=int(shade),
+            cull_backfacing=int(inputs.cull_backfacing_points),
+        )
+        ubo = self._frame_ubo(block)
         vertices = 0
         with saved_state():
             gpu.state.depth_test_set("LESS")
@@ -210,8 +214,9 @@ class ReflectionRenderer:
             gpu.state.blend_set("NONE")
             gpu.state.program_point_size_set(True)
             shader.bind()
+            shader.uniform_block("frame", ubo)
             for src, groups, cloud, pairs_tex in work:
-                base[0:16] = _col_major(src.matrix_world)
+                shader.uniform_float("model", _mat(src.matrix_world))
                 shader.uniform_sampler("points_tex", cloud.points_tex)
                 shader.uniform_sampler("colors_tex", cloud.colors_tex)
                 shader.uniform_sampler("cams_tex", cams_tex)
@@ -219,13 +224,20 @@ class ReflectionRenderer:
                 shader.uniform_sampler("normals_tex", cloud.normals_tex)
                 # Cameras that may show a point more than once draw three root slots, the others one.
                 for roots, slots, first, n in groups:
-                    ints[3] = roots
-                    ubo = gpu.types.GPUUniformBuf(gpu.types.Buffer("FLOAT", base.size, base))
-                    shader.uniform_block("frame", ubo)
+                    shader.uniform_int("roots", roots)
                     batch = cloud.batch(shader_name, slots)
                     batch.draw_instanced(shader, instance_start=first * roots, instance_count=n * roots)
                     vertices += n * roots * slots
         return {"upload_ms": 1000 * (t1 - t0), "shader_vertices": int(vertices)}
+
+    def _frame_ubo(self, block: np.ndarray) -> gpu.types.GPUUniformBuf:
+        """The one frame uniform buffer, updated in place (made once per renderer)."""
+        data = gpu.types.Buffer("FLOAT", block.size, block)
+        if self._ubo is None:
+            self._ubo = gpu.types.GPUUniformBuf(data)
+        else:
+            self._ubo.update(data)
+        return self._ubo
 
     def _reflector_batches(self, inputs: FrameInputs, shader_name: str) -> list:
         shader = gpu_shaders.get(shader_name)

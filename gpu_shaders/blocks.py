@@ -1,0 +1,90 @@
+"""Uniform blocks declared once: the member list gives both the GLSL struct and the std140 packing.
+
+Members are ``float``, ``int``, ``vec4``, ``ivec4`` or ``mat4`` (no ``vec3``, whose std140 alignment
+differs between backends); scalars are grouped four to a 16-byte row, and the block pads itself.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+_SIZES = {"float": 1, "int": 1, "vec4": 4, "ivec4": 4, "mat4": 16}  # in 4-byte words
+
+
+@dataclass(frozen=True)
+class UniformBlock:
+    """A std140 struct: ``members`` is [(glsl type, name, comment)], in order."""
+
+    name: str
+    members: tuple[tuple[str, str, str], ...]
+
+    def offsets(self) -> dict[str, int]:
+        """Word offset of each member; raises if a vector would straddle a 16-byte row."""
+        out, at = {}, 0
+        for kind, name, _ in self.members:
+            n = _SIZES[kind]
+            if n > 1 and at % 4:
+                raise ValueError(
+                    f"{self.name}.{name}: a {kind} must start a 16-byte row; group scalars in fours"
+                )
+            out[name] = at
+            at += n
+        return out
+
+    @property
+    def words(self) -> int:
+        last_kind, last = self.members[-1][0], self.offsets()[self.members[-1][1]]
+        return -(-(last + _SIZES[last_kind]) // 4) * 4  # rounded up to a whole row
+
+    def glsl(self) -> str:
+        """The struct for ``GPUShaderCreateInfo.typedef_source``."""
+        lines = [f"struct {self.name} {{"]
+        for kind, name, comment in self.members:
+            lines.append(f"  {kind} {name};" + (f"  // {comment}" if comment else ""))
+        pad = self.words - sum(_SIZES[k] for k, _, _ in self.members)
+        lines += [f"  float _pad{i};" for i in range(pad)]
+        return "\n".join([*lines, "};", ""])
+
+    def pack(self, **values: object) -> np.ndarray:
+        """float32 words of the block; ints are stored bit-exact, matrices column-major (GLSL's)."""
+        offsets = self.offsets()
+        unknown = set(values) - set(offsets)
+        if unknown:
+            raise KeyError(f"{self.name} has no member {sorted(unknown)}")
+        buf = np.zeros(self.words, np.float32)
+        ints = buf.view(np.int32)
+        for kind, name, _ in self.members:
+            if name not in values:
+                continue
+            at, n = offsets[name], _SIZES[kind]
+            v = np.asarray(values[name])
+            if kind == "mat4":
+                buf[at : at + n] = np.asarray(v, np.float32).reshape(4, 4).T.ravel()
+            elif kind in ("int", "ivec4"):
+                ints[at : at + n] = np.asarray(v, np.int32).ravel()
+            else:
+                buf[at : at + n] = np.asarray(v, np.float32).ravel()
+        return buf
+
+
+# The forward phase's per-frame constants (the source's matrix and the root count per pair are
+# push constants: they change between draws of one frame).
+C3RC_FRAME = UniformBlock(
+    "C3RCFrame",
+    (
+        ("mat4", "viewproj", "world to clip"),
+        ("vec4", "eye", "world eye, w = 1"),
+        ("vec4", "light_dir", "unit direction towards the sun, w = 0"),
+        ("vec4", "light_color", "sun's diffuse factor (strength / pi x colour), a = 1"),
+        ("vec4", "ambient", "uniform world light on the points"),
+        ("float", "splat_px", "point size in pixels"),
+        ("float", "depth_scale", "push-back depth per world unit (1 / scene diagonal)"),
+        ("int", "points_shift", "the tables are 2^shift texels wide"),
+        ("int", "cams_shift", ""),
+        ("int", "pairs_shift", ""),
+        ("int", "shade", "1: Lambert under the sun plus the ambient; 0: the points' own colours"),
+        ("int", "cull_backfacing", "1: drop points whose normal faces away from the mirror"),
+    ),
+)
