@@ -69,8 +69,35 @@ def _reflect_points(fragment: str) -> object:
     info.vertex_in(0, "INT", "slot")
     info.vertex_out(iface)
     info.fragment_out(0, "VEC4", "fragColor")
-    info.vertex_source(source("c3rc_lib.glsl") + source("reflect_points.vert.glsl"))
+    info.vertex_source(
+        source("c3rc_lib.glsl") + source("c3rc_tables.glsl") + source("reflect_points.vert.glsl")
+    )
     info.fragment_source(source(f"reflect_points_{fragment}.frag.glsl"))
+    return info
+
+
+def _probe_projection() -> object:
+    """The forward phase's solver on explicit (camera, point) pairs, one pixel per pair and root slot."""
+    import gpu
+
+    iface = gpu.types.GPUStageInterfaceInfo("c3rc_probe_iface")
+    iface.flat("VEC4", "v_out")
+    info = gpu.types.GPUShaderCreateInfo()
+    _projection_contract(info)
+    info.sampler(0, "FLOAT_2D", "cams_tex")
+    info.sampler(1, "FLOAT_2D", "points_tex")
+    info.push_constant("INT", "root")
+    info.push_constant("INT", "cams_shift")
+    info.push_constant("INT", "points_shift")
+    info.push_constant("INT", "out_shift")
+    info.push_constant("IVEC2", "out_size")
+    info.vertex_in(0, "INT", "pair")
+    info.vertex_out(iface)
+    info.fragment_out(0, "VEC4", "fragColor")
+    info.vertex_source(
+        source("c3rc_lib.glsl") + source("c3rc_tables.glsl") + source("probe_projection.vert.glsl")
+    )
+    info.fragment_source(source("probe_projection.frag.glsl"))
     return info
 
 
@@ -114,6 +141,7 @@ CREATE_INFOS: dict[str, Callable[[], object]] = {
     "flat_color": _flat_color,
     "reflect_points_color": lambda: _reflect_points("color"),
     "reflect_points_position": lambda: _reflect_points("position"),
+    "probe_projection": _probe_projection,
     "reflector_composite": _reflector_composite,
     "depth_only": _depth_only,
 }

@@ -109,6 +109,91 @@ vec2 c3rc_sweep_det(vec3 r2, vec3 r3, vec3 D1, vec3 D2, vec3 d1, vec3 w, float s
   return vec2(dot(n, q), dot(cross(D1, e2) + cross(e1, D2), q) - dot(n, d1));
 }
 
+float c3rc_f(vec3 r2, vec3 r3, vec3 D1, vec3 D2, vec3 d1, vec3 w, float s)
+{
+  return c3rc_sweep_det(r2, r3, D1, D2, d1, w, s).x;
+}
+
+// Near a double root (a fold of the view volume) the closed form is ill-conditioned: float32
+// rounding turns two close real roots into a complex pair, or sends both slots to one root. Where
+// the cubic at one of its critical points c* is below 1e-2 of the size of its terms, the roots left
+// and right of c* are searched in [c* - D, c*] and [c*, c* + D] (D the distance between the critical
+// points) by bracketing the accurate geometric f, Newton steps falling back to bisection; other roots
+// keep the closed form. The same step as addon/core/projection.py's _near_double.
+int c3rc_near_double(vec4 c, vec3 r2, vec3 r3, vec3 D1, vec3 D2, vec3 d1, vec3 w, int n, inout vec3 s)
+{
+  float qa = 3.0 * c.w, qb = 2.0 * c.z, qc = c.y;  // p'(x) = qa x^2 + qb x + qc
+  float disc = qb * qb - 4.0 * qa * qc;
+  if (qa == 0.0 || !(disc > 0.0)) {
+    return n;
+  }
+  float q = -0.5 * (qb + (qb >= 0.0 ? 1.0 : -1.0) * sqrt(disc));
+  if (q == 0.0) {
+    return n;
+  }
+  vec2 cr = vec2(q / qa, qc / q);
+  vec2 ax = abs(cr);
+  vec2 size = ((abs(c.w) * ax + abs(c.z)) * ax + abs(c.y)) * ax + abs(c.x);
+  vec2 pc = abs(((c.w * cr + c.z) * cr + c.y) * cr + c.x);
+  bvec2 sus = lessThanEqual(pc, 1.0e-2 * size);
+  if (!any(sus)) {
+    return n;
+  }
+  vec2 rel = pc / mix(size, vec2(1.0), equal(size, vec2(0.0)));
+  float cstar = rel.x <= rel.y ? cr.x : cr.y;
+  float span = abs(cr.y - cr.x);
+  vec2 lo = vec2(cstar - span, cstar), hi = vec2(cstar, cstar + span);
+  vec2 flo = vec2(c3rc_f(r2, r3, D1, D2, d1, w, lo.x), c3rc_f(r2, r3, D1, D2, d1, w, lo.y));
+  vec2 fhi = vec2(c3rc_f(r2, r3, D1, D2, d1, w, hi.x), c3rc_f(r2, r3, D1, D2, d1, w, hi.y));
+  bvec2 has = lessThanEqual(sign(flo) * sign(fhi), vec2(0.0));
+  // Start from a closed-form root inside the bracket, else from the parabola at c*.
+  float curv = abs(6.0 * c.w * cstar + 2.0 * c.z);
+  float pcs = abs(((c.w * cstar + c.z) * cstar + c.y) * cstar + c.x);
+  float h = min(sqrt(2.0 * pcs / (curv > 0.0 ? curv : 1.0)), 0.5 * span);
+  vec2 x = vec2(cstar - h, cstar + h);
+  for (int k = 0; k < 3; k++) {
+    if (k < n) {
+      bvec2 use = bvec2(s[k] >= lo.x && s[k] <= hi.x, s[k] >= lo.y && s[k] <= hi.y);
+      x = mix(x, vec2(s[k]), vec2(use));
+    }
+  }
+  vec2 fx = vec2(c3rc_f(r2, r3, D1, D2, d1, w, x.x), c3rc_f(r2, r3, D1, D2, d1, w, x.y));
+  vec2 best = x, fbest = abs(fx);
+  for (int it = 0; it < 12; it++) {
+    bvec2 left = equal(sign(fx), sign(flo));
+    lo = mix(lo, x, vec2(left));
+    flo = mix(flo, fx, vec2(left));
+    hi = mix(x, hi, vec2(left));
+    vec2 df = (3.0 * c.w * x + 2.0 * c.z) * x + c.y;
+    vec2 xn = x - fx / mix(df, vec2(1.0), equal(df, vec2(0.0)));
+    bvec2 inside = bvec2(vec2(greaterThanEqual(xn, lo)) * vec2(lessThanEqual(xn, hi)) *
+                         vec2(lessThan(abs(xn), vec2(C3RC_RMAX))));
+    x = mix(0.5 * (lo + hi), xn, vec2(inside));
+    fx = vec2(c3rc_f(r2, r3, D1, D2, d1, w, x.x), c3rc_f(r2, r3, D1, D2, d1, w, x.y));
+    bvec2 better = lessThan(abs(fx), fbest);
+    best = mix(best, x, vec2(better));
+    fbest = mix(fbest, abs(fx), vec2(better));
+  }
+  // The bracketed roots, and the closed-form roots outside the searched range, ascending.
+  vec3 out_s = vec3(3.0e38);
+  int m = 0;
+  float cand[5] = float[5](best.x, best.y, s.x, s.y, s.z);
+  bool ok[5] = bool[5](has.x, has.y, n > 0 && (s.x < cstar - span || s.x > cstar + span),
+                       n > 1 && (s.y < cstar - span || s.y > cstar + span),
+                       n > 2 && (s.z < cstar - span || s.z > cstar + span));
+  for (int k = 0; k < 5; k++) {
+    if (ok[k]) {  // keep the three smallest, ascending
+      out_s.z = min(out_s.z, cand[k]);
+      if (out_s.z < out_s.y) { out_s.yz = out_s.zy; }
+      if (out_s.y < out_s.x) { out_s.xy = out_s.yx; }
+      m++;
+    }
+  }
+  m = min(m, 3);
+  s = vec3(m > 0 ? out_s.x : 0.0, m > 1 ? out_s.y : 0.0, m > 2 ? out_s.z : 0.0);
+  return m;
+}
+
 // Valid projection number `want` (0-based, in ascending t) of world point P through camera cam: returns
 // whether it exists, with its barycentrics and t. A vertex drawing root slot `want` needs no other, so
 // the search stops there, and one whose cubic has too few real roots returns before any polishing.
@@ -127,6 +212,7 @@ bool c3rc_project(C3RC cam, vec3 P, int want, out float t_out, out vec3 bary_out
   vec4 coef = vec4(dot(n0, w), dot(n1, w) - dot(n0, cam.d1), dot(n2, w) - dot(n1, cam.d1), -dot(n2, cam.d1));
   vec3 s;
   int nreal = c3rc_solve_cubic(coef, s);
+  nreal = c3rc_near_double(coef, r2, r3, D1, D2, cam.d1, w, nreal, s);
   int count = 0;
   if (want >= nreal) {
     return false;

@@ -2,13 +2,6 @@
 // Instance i draws pair i / roots_per_pair, root i % roots_per_pair; the vertex attribute `slot`
 // is the point's place inside the pair's kd-tree leaf. Invalid roots and empty slots are clipped.
 
-// Tables are laid out in rows of 2^shift texels: shifts and masks, because integer division is
-// scalarised on software rasterisers and costs more than the fetch itself.
-vec4 fetch(sampler2D tex, int index, int shift)
-{
-  return texelFetch(tex, ivec2(index & ((1 << shift) - 1), index >> shift), 0);
-}
-
 void clip_away()
 {
   gl_Position = vec4(2.0, 2.0, 2.0, 1.0);  // outside the clip volume: the point is discarded
@@ -49,21 +42,12 @@ void main()
     return;
   }
   int point = int(pr.y) + slot;
-  // A camera is 8 consecutive texels of one row: v1 (w: planar flag), v2, v3, d1, d2, d3, unused.
-  int cam_index = int(pr.x);
-  ivec2 cam_at = ivec2((cam_index & ((1 << frame.cams_shift) - 1)) << 3, cam_index >> frame.cams_shift);
-  C3RC cam;
-  vec4 t0 = texelFetch(cams_tex, cam_at, 0);
-  cam.v1 = t0.xyz;
-  cam.v2 = texelFetch(cams_tex, cam_at + ivec2(1, 0), 0).xyz;
-  cam.v3 = texelFetch(cams_tex, cam_at + ivec2(2, 0), 0).xyz;
-  cam.d1 = texelFetch(cams_tex, cam_at + ivec2(3, 0), 0).xyz;
-  cam.d2 = texelFetch(cams_tex, cam_at + ivec2(4, 0), 0).xyz;
-  cam.d3 = texelFetch(cams_tex, cam_at + ivec2(5, 0), 0).xyz;
+  bool planar;
+  C3RC cam = c3rc_load(cams_tex, int(pr.x), frame.cams_shift, planar);
   vec3 P = (model * vec4(fetch(points_tex, point, frame.points_shift).xyz, 1.0)).xyz;
 
   vec3 abc;
-  if (t0.w > 0.5) {
+  if (planar) {
     if (root > 0 || planar_project(cam, P, abc) == 0) {
       clip_away();
       return;

@@ -268,6 +268,45 @@ def check_bar(rows: Sequence[dict]) -> list[str]:
     return bad
 
 
+def near_fold_pairs(
+    rng: np.random.Generator, n: int, sep_lo: float = 1e-4, sep_hi: float = 1e-3
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(camera, point) pairs next to a fold of the view volume: two valid roots sep_lo..sep_hi L apart.
+
+    Built exactly: at a random s* the conditions f(s*) = f'(s*) = 0 on the sweeping determinant are
+    two linear equations in the point, so a double root lies on a line in the sweeping triangle at s*;
+    the point of that line nearest the triangle's centroid, moved off it so that f(s*) = -f''(s*)
+    sep^2 / 8, has two roots sep apart. Returns (v, d, P, ref_count): float64 cameras and points of
+    the pairs whose float64 projection confirms two valid roots in the range, and that count.
+    """
+    v = rng.normal(size=(n, 3, 3))
+    nrm = _face_normal(v)
+    apex = v.mean(1) + nrm * rng.uniform(0.5, 2.0, (n, 1))
+    d = _unit(apex[:, None] + 0.5 * rng.normal(size=v.shape) - v)
+    L = np.max(np.linalg.norm(v - np.roll(v, 1, axis=1), axis=-1), axis=-1)
+    r2, r3 = (v[:, 1] - v[:, 0]) / L[:, None], (v[:, 2] - v[:, 0]) / L[:, None]
+    d1, D1, D2 = d[:, 0], d[:, 1] - d[:, 0], d[:, 2] - d[:, 0]
+    n0, n1, n2 = np.cross(r2, r3), np.cross(r2, D2) + np.cross(D1, r3), np.cross(D1, D2)
+    s = rng.uniform(0.2, 3.0, n)[:, None]
+    ns, nps = n0 + s * n1 + s**2 * n2, n1 + 2 * s * n2  # n(s*) and n'(s*)
+    dot = lambda a, b: np.sum(a * b, -1)  # noqa: E731
+    A = np.stack([ns, nps], 1)
+    b = np.stack([s[:, 0] * dot(ns, d1), s[:, 0] * dot(nps, d1) + dot(ns, d1)], 1)
+    w0 = np.einsum("kij,ki->kj", A, np.linalg.solve(A @ A.transpose(0, 2, 1), b[..., None])[..., 0])
+    m = _unit(np.cross(ns, nps))
+    centroid = (s * d1 + r2 + s * d[:, 1] + r3 + s * d[:, 2]) / 3
+    w = w0 + dot(centroid - w0, m)[:, None] * m
+    fpp = 2 * dot(n2, w - s * d1) - 2 * dot(nps, d1)
+    sep = np.exp(rng.uniform(np.log(sep_lo), np.log(sep_hi), n))
+    w = w + (-fpp * sep**2 / 8 / dot(ns, ns))[:, None] * ns
+    P = v[:, 0] + L[:, None] * w
+    r = project(make_c3rcs(v, d), np.arange(n), P)
+    ts = np.sort(np.where(r.valid, r.t, np.inf), axis=1)
+    gap = (ts[:, 1] - ts[:, 0]) / L
+    keep = (r.count >= 2) & (gap >= 0.5 * sep_lo) & (gap <= 2 * sep_hi)
+    return v[keep], d[keep], P[keep], r.count[keep]
+
+
 def uv_sphere(
     segments: int, rings: int, center: ArrayLike = (0.0, 0.0, 0.0), radius: float = 1.0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -21,11 +21,17 @@ from ...gpu_shaders.blocks import C3RC_FRAME
 from ..core.budget import GPU_BYTES_PER_POINT, BudgetError
 from ..core.frame import FrameInputs, FramePlan, Source, SourcePairs, plan_frame, sample_valid_ratio
 from ..core.stats import FrameStats
-from .targets import RenderTarget, read_pixels, saved_state, texture_rgba32f
+from .targets import (
+    CAMS_SHIFT,
+    PAIRS_SHIFT,
+    POINTS_SHIFT,
+    RenderTarget,
+    camera_texture,
+    read_pixels,
+    saved_state,
+    texture_rgba32f,
+)
 
-POINTS_SHIFT = 12  # tables are 2^shift texels wide (the shader addresses them with shifts and masks)
-PAIRS_SHIFT = 12
-CAMS_SHIFT = 10  # cameras a row; 8 texels a camera: v1 (w = planar flag), v2, v3, d1, d2, d3, 2 unused
 DEPTH_BIAS = 2e-5  # clip-space bias letting a reflector pass the depth test against its own depth
 SLOT_STEP = 8  # leaf sizes are rounded up to this many point slots per instance (see draw_groups)
 
@@ -171,12 +177,7 @@ class ReflectionRenderer:
         shader = gpu_shaders.get(shader_name)
         t0 = time.perf_counter()
         cams = plan.cams
-        cam_rows = np.zeros((max(cams.count, 1), 8, 4), np.float32)
-        if cams.count:
-            cam_rows[:, 0:3, :3] = cams.v
-            cam_rows[:, 3:6, :3] = cams.d
-            cam_rows[:, 0, 3] = plan.planar
-        cams_tex, _ = texture_rgba32f(cam_rows.reshape(-1, 4), 8 << CAMS_SHIFT)
+        cams_tex = camera_texture(cams.v, cams.d, plan.planar)
         live = {s.key for s in inputs.sources}
         for k in [k for k in self._clouds if k not in live]:
             del self._clouds[k]  # objects gone from the scene release their GPU memory

@@ -9,6 +9,10 @@ import gpu
 import numpy as np
 
 MAX_TEXTURE = 16384  # llvmpipe's limit; long tables are laid out in 2-D rows of a fixed width
+# Tables are 2^shift texels wide (the shaders address them with shifts and masks, c3rc_tables.glsl).
+POINTS_SHIFT = 12
+PAIRS_SHIFT = 12
+CAMS_SHIFT = 10  # cameras a row, 8 texels a camera
 
 
 def texture_rgba32f(data: np.ndarray, width: int) -> tuple[gpu.types.GPUTexture, int]:
@@ -21,6 +25,16 @@ def texture_rgba32f(data: np.ndarray, width: int) -> tuple[gpu.types.GPUTexture,
     padded[: len(rows)] = rows
     buf = gpu.types.Buffer("FLOAT", padded.size, padded.ravel())
     return gpu.types.GPUTexture((width, height), format="RGBA32F", data=buf), padded.nbytes
+
+
+def camera_texture(v: np.ndarray, d: np.ndarray, planar: np.ndarray) -> gpu.types.GPUTexture:
+    """The camera table (c3rc_tables.glsl): per camera v1 (w: planar), v2, v3, d1, d2, d3, 2 unused."""
+    rows = np.zeros((max(len(v), 1), 8, 4), np.float32)
+    if len(v):
+        rows[:, 0:3, :3] = v
+        rows[:, 3:6, :3] = d
+        rows[:, 0, 3] = planar
+    return texture_rgba32f(rows.reshape(-1, 4), 8 << CAMS_SHIFT)[0]
 
 
 def read_pixels(framebuffer: gpu.types.GPUFrameBuffer, width: int, height: int) -> np.ndarray:

@@ -1,0 +1,4 @@
+void main()
+{
+  fragColor = v_out;
+}
