@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from c3rc_reflections.addon.core.c3rc import weld_vertex_normals
-from c3rc_reflections.addon.core.frame import FrameInputs, Reflector, Source
+from c3rc_reflections.addon.core.frame import FrameInputs, Occluder, Reflector, Source
 from c3rc_reflections.addon.core.kdtree import build_kdtree
 from c3rc_reflections.addon.core.sampling import sample_mesh
 from c3rc_reflections.addon.core.views import look_at, perspective
@@ -28,8 +28,8 @@ def translation(x, y, z):
 
 def inputs(reflector, sources, eye, target, size=(256, 256), fov_deg=40.0, **kw):
     verts, faces, normals = reflector
-    occ = [(verts, faces)] + [
-        (s_verts @ s.matrix_world[:3, :3].T + s.matrix_world[:3, 3], s_faces)
+    occ = [Occluder(verts, faces)] + [
+        Occluder(s_verts @ s.matrix_world[:3, :3].T + s.matrix_world[:3, 3], s_faces)
         for s, (s_verts, s_faces) in sources
     ]
     return FrameInputs(

@@ -151,6 +151,22 @@ def test_rigid_moves_reuse_the_uploaded_points(renderer):
     assert out["stats"].leave_out["reused_candidates"] is False  # but the frame was planned anew
 
 
+def test_keyed_meshes_and_the_environment_upload_once(renderer):
+    env = np.ones((8, 16, 4), np.float32)
+    inp = sphere_scene(environment=env)
+    inp.reflectors[0].key = ("R", 1)
+    inp.occluders = [S.Occluder(o.vertices, o.faces, ("occ", i)) for i, o in enumerate(inp.occluders)]
+    inp.environment_key = "env"
+    renderer.render(inp)
+    builds, env_tex = renderer.batch_builds, renderer._env[1]
+    assert builds >= 3  # the reflector for compositing and as an occluder, the box
+    renderer.render(inp)
+    assert renderer.batch_builds == builds and renderer._env[1] is env_tex  # nothing changed: no upload
+    inp.reflectors[0].key = ("R", 2)  # e.g. the mirror moved
+    renderer.render(inp)
+    assert renderer.batch_builds > builds
+
+
 def test_gpu_budget_gives_a_clear_error(gpu_info):
     from c3rc_reflections.addon.gpu.renderer import BudgetError, ReflectionRenderer
 

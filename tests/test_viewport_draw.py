@@ -65,6 +65,7 @@ def _draw(context, area, region, space, with_overlay):
 def measure() -> dict:
     """Build the scene, draw the viewport with and without the overlay, describe what changed."""
     import c3rc_reflections
+    from c3rc_reflections.addon.blender import live, runtime
     from c3rc_reflections.addon.gpu.init import ensure_gpu
     from c3rc_reflections.addon.ui import viewport
 
@@ -86,7 +87,14 @@ def measure() -> dict:
     space.overlay.show_overlays = False
     space.region_3d.view_matrix = Matrix(look_at((0.0, -5.0, 2.5), (0.0, 0.4, 0.2)).tolist())
 
+    context.evaluated_depsgraph_get()  # headless, nothing else evaluates the new objects before drawing
     before = _draw(context, area, region, space, with_overlay=False)
+    # The first frame samples nothing inside the draw callback: it queues the sampling on a timer.
+    _draw(context, area, region, space, with_overlay=True)
+    first_frame_points = viewport.cache().total_points()
+    queued = len(runtime.get().jobs)
+    while live.step_jobs() is not None:  # what the timer does between frames
+        pass
     after = _draw(context, area, region, space, with_overlay=True)
     changed = np.any(np.abs(after[..., :3] - before[..., :3]) > 2 / 255, axis=-1)
     blue = (after[..., 2] > after[..., 0] + 0.2) & changed
@@ -96,6 +104,8 @@ def measure() -> dict:
     px = to_pixels((bv + [0.0, 0.6, 0.8]) * [1, 1, -1], proj, (region.width, region.height))
     return {
         "error": viewport.last_error(),
+        "first_frame_points": first_frame_points,
+        "queued": queued,
         "cameras": viewport.last_stats().get("cameras", 0),
         "blue": int(blue.sum()),
         "rows": [int(rows.min()), int(rows.max())] if len(rows) else None,
@@ -111,6 +121,7 @@ def test_draw_handler_draws_the_reflection_into_the_viewport(gpu_info):
     assert done.returncode == 0 and line, done.stdout[-2000:] + done.stderr[-3000:]
     r = json.loads(line[0].split(" ", 1)[1])
     assert r["error"] is None and r["cameras"] > 0
+    assert r["first_frame_points"] == 0 and r["queued"] == 1  # the box is sampled on a timer
     assert r["blue"] > 200  # the box's reflection appeared on the mirror ...
     (r0, r1), (c0, c1) = r["rows"], r["cols"]
     (i0, i1), (j0, j1) = r["image_rows"], r["image_cols"]

@@ -16,6 +16,7 @@ import bpy
 from bpy.app.handlers import persistent
 
 from . import prefs, runtime
+from .scene_cache import SamplingJob
 from .windows import scene_still_shown, tag_redraw
 
 DEBOUNCE_S = 0.4
@@ -121,6 +122,22 @@ def flush() -> None:
         bpy.app.timers.register(step_jobs, first_interval=0.0)
     tag_redraw()
     return None
+
+
+def queue_sampling(job: SamplingJob) -> None:
+    """Sample an object that is not cached yet in chunks on a timer (the viewport's first frames).
+
+    The object stays out of the frames until its points are complete; a second request for the same
+    object and settings while one runs is ignored.
+    """
+    rt = runtime.get()
+    name = job.mesh.name
+    if any(n == name and j.key == job.key for n, j in rt.jobs):
+        return
+    rt.jobs[:] = [(n, j) for n, j in rt.jobs if n != name]  # settings changed: the newer job wins
+    rt.jobs.append((name, job))
+    if not bpy.app.timers.is_registered(step_jobs):
+        bpy.app.timers.register(step_jobs, first_interval=0.0)
 
 
 def step_jobs() -> float | None:

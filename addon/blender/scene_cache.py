@@ -7,6 +7,7 @@ the mesh or its modifiers resamples that object only.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 
 import bpy
@@ -151,10 +152,12 @@ class SceneCache:
         self._held: set[str] = set()
         self.rebuilds = 0
         self.density_tolerance = 1.0
+        self._environment: tuple[object, np.ndarray] | None = None
 
     def clear(self) -> None:
         self._sources.clear()
         self._held.clear()
+        self._environment = None
 
     def __contains__(self, name: str) -> bool:
         return name in self._sources
@@ -230,8 +233,19 @@ class SceneCache:
         """A stepwise resample of ``mesh`` (see SamplingJob); installs into this cache when done."""
         return SamplingJob(self, mesh, density, leaf_size, seed, chunk_points, autocommit)
 
+    def environment(self, key: object, load: Callable[[], np.ndarray]) -> np.ndarray:
+        """The world image for ``key``, loaded once while the key stays the same."""
+        if self._environment is None or self._environment[0] != key:
+            self._environment = (key, load())
+        return self._environment[1]
+
     def source(self, mesh: MeshData, density: float, leaf_size: int, seed: int = 0) -> Source:
         """The Source for ``mesh``: cached unless geometry, density or leaf size changed."""
+        src = self.cached(mesh, density, leaf_size, seed)
+        return src if src is not None else self.job(mesh, density, leaf_size, seed).run()
+
+    def cached(self, mesh: MeshData, density: float, leaf_size: int, seed: int = 0) -> Source | None:
+        """The cached Source for ``mesh`` (with its current matrix), or None if it needs sampling."""
         key = self.key(mesh, density, leaf_size, seed)
         hit = self._sources.get(mesh.name)
         if hit is not None and self._reusable(hit[0], key, mesh.name in self._held):
@@ -243,7 +257,7 @@ class SceneCache:
             if src is not None:
                 src.matrix_world = mesh.matrix_world
                 return src
-        return self.job(mesh, density, leaf_size, seed).run()
+        return None
 
     def forget_missing(self, names: set[str]) -> None:
         """Drop objects that left the scene (deleted, renamed, hidden)."""
@@ -251,10 +265,17 @@ class SceneCache:
             self.forget(name)
 
 
+def world_key(mesh: MeshData) -> tuple:
+    """Equal for equal world-space geometry: the object, its geometry and its matrix."""
+    return (mesh.name, mesh.geometry_key, np.asarray(mesh.matrix_world, np.float64).tobytes())
+
+
 def reflector_of(mesh: MeshData) -> Reflector:
     """World-space reflector with its metallic tint (the base colour of a metal)."""
     tint = tuple(float(c) for c in mesh.base_color[:3]) + (1.0,)
-    return Reflector(mesh.name, mesh.world_vertices(), mesh.faces, mesh.world_normals(), tint)
+    return Reflector(
+        mesh.name, mesh.world_vertices(), mesh.faces, mesh.world_normals(), tint, world_key(mesh)
+    )
 
 
 def read_all(objs: list[bpy.types.Object], depsgraph: bpy.types.Depsgraph) -> list[MeshData]:

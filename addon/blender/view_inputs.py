@@ -7,16 +7,20 @@ from collections.abc import Callable
 import bpy
 import numpy as np
 
-from ..core.frame import FrameInputs
-from .scene_cache import SceneCache, auto_density, reflector_of
+from ..core.frame import FrameInputs, Occluder
+from .scene_cache import CHUNK_POINTS, SamplingJob, SceneCache, auto_density, reflector_of, world_key
 from .scene_data import MeshData, SceneDataError, read_mesh, scene_roles, uses_nodes
 
 
-def world_background(scene: bpy.types.Scene) -> tuple[tuple[float, float, float], np.ndarray | None]:
-    """The world's colour and, when an environment texture feeds its Background node, the image."""
+def world_background(
+    scene: bpy.types.Scene, cache: SceneCache, version: int = 0
+) -> tuple[tuple[float, float, float], np.ndarray | None, object]:
+    """The world's colour and, when an environment texture feeds its Background node, the image and
+    its key. The pixels are read once per key (image, size, strength, ``version``: the live updates'
+    count of image and world edits), not every frame."""
     world = scene.world
     if world is None:
-        return (0.05, 0.05, 0.05), None
+        return (0.05, 0.05, 0.05), None, None
     color = tuple(world.color)
     if world.node_tree is not None and uses_nodes(world):
         for node in world.node_tree.nodes:
@@ -27,12 +31,20 @@ def world_background(scene: bpy.types.Scene) -> tuple[tuple[float, float, float]
                     img = inp.links[0].from_node.image
                     if img is not None and img.size[0] > 0:
                         w, h = img.size
-                        px = np.empty(w * h * 4, np.float32)
-                        img.pixels.foreach_get(px)
-                        return color, px.reshape(h, w, 4) * strength  # row 0 at the bottom
+                        key = (img.name, w, h, strength, bool(img.is_dirty), version)
+
+                        env = cache.environment(key, lambda img=img, k=strength: _pixels(img, k))
+                        return color, env, key
                 color = tuple(float(c) * strength for c in inp.default_value[:3])
                 break
-    return color[:3], None
+    return color[:3], None, None
+
+
+def _pixels(img: bpy.types.Image, strength: float) -> np.ndarray:
+    w, h = img.size
+    px = np.empty(w * h * 4, np.float32)
+    img.pixels.foreach_get(px)
+    return px.reshape(h, w, 4) * strength  # row 0 at the bottom
 
 
 def sun_light(
@@ -66,10 +78,15 @@ def build_inputs(
     reflectors: list[str] | None = None,
     diffuse: list[str] | None = None,
     read: Callable[[bpy.types.Object, bpy.types.Depsgraph], MeshData] = read_mesh,
+    defer: Callable[[SamplingJob], None] | None = None,
+    world_version: int = 0,
 ) -> FrameInputs:
     """FrameInputs for one view; raises SceneDataError for scenes C3RC cannot use.
 
-    ``read`` turns an object into MeshData: ``read_mesh``, or the viewport's ``mesh_cache.read``.
+    ``read`` turns an object into MeshData: ``read_mesh``, or the viewport's ``MeshCache.read``.
+    ``defer``: where an object still needs sampling, hand its job there and leave the object out of
+    this frame (the viewport samples in chunks on a timer, never inside its draw callback); None
+    samples here and now (headless commands).
     """
     depsgraph = bpy.context.evaluated_depsgraph_get()
     refl_objs, diff_objs = scene_roles(scene, view_layer, reflectors, diffuse)
@@ -92,13 +109,20 @@ def build_inputs(
     sources = []
     for m in diff:
         density = dens_setting or auto_density(m, refl, eye, focal, splat)
-        sources.append(cache.source(m, density, leaf))
+        if defer is None:
+            sources.append(cache.source(m, density, leaf))
+            continue
+        src = cache.cached(m, density, leaf)
+        if src is None:
+            defer(cache.job(m, density, leaf, chunk_points=CHUNK_POINTS))
+        else:
+            sources.append(src)
     cache.forget_missing({m.name for m in diff})
-    background, env = world_background(scene)
+    background, env, env_key = world_background(scene, cache, world_version)
     if settings is not None and settings.background == "COLOR":  # the panel's own colour, no HDRI
-        background, env = tuple(float(c) for c in settings.background_color), None
+        background, env, env_key = tuple(float(c) for c in settings.background_color), None, None
     light_dir, light_color = sun_light(scene, view_layer)
-    occluders = [(m.world_vertices(), m.faces) for m in refl + diff]
+    occluders = [Occluder(m.world_vertices(), m.faces, world_key(m)) for m in refl + diff]
     return FrameInputs(
         view_matrix=np.asarray(view_matrix, np.float64),
         projection_matrix=np.asarray(projection_matrix, np.float64),
@@ -108,6 +132,7 @@ def build_inputs(
         occluders=occluders,
         background=background,
         environment=env,
+        environment_key=env_key,
         splat_px=splat,
         light_dir=light_dir,
         cull_backfacing_points=True,

@@ -28,6 +28,7 @@ from .sweeping import multi_projection_intervals
 __all__ = [
     "Reflector",
     "Source",
+    "Occluder",
     "FrameInputs",
     "SourcePairs",
     "FramePlan",
@@ -45,6 +46,16 @@ class Reflector:
     faces: np.ndarray  # (F, 3) int
     normals: np.ndarray  # (V, 3) smooth vertex normals
     tint: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    key: object = None  # equal keys promise equal vertices, faces and normals (GPU batches are reused)
+
+
+@dataclass
+class Occluder:
+    """A world-space mesh that hides what is behind it (depth only)."""
+
+    vertices: np.ndarray  # (V, 3)
+    faces: np.ndarray  # (F, 3) int
+    key: object = None  # as Reflector.key; None: uploaded every frame
 
 
 @dataclass
@@ -73,10 +84,11 @@ class FrameInputs:
     viewport: tuple[int, int]  # (width, height) px
     reflectors: list[Reflector]
     sources: list[Source]
-    occluders: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # world (V, 3), (F, 3)
+    occluders: list[Occluder] = field(default_factory=list)  # default: the reflectors
     background: tuple[float, float, float] = (0.05, 0.05, 0.05)
-    # (H, W, 4) equirectangular world image, linear, row 0 at the bottom
+    # (H, W, 4) equirectangular world image, linear, row 0 at the bottom; equal keys, equal images
     environment: np.ndarray | None = None
+    environment_key: object = None
     splat_px: float = 2.0
     hole_radius: int = 1
     multiple_projections: bool = True

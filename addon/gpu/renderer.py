@@ -19,7 +19,7 @@ from mathutils import Matrix
 from ... import gpu_shaders
 from ...gpu_shaders.blocks import C3RC_FRAME
 from ..core.budget import GPU_BYTES_PER_POINT, BudgetError
-from ..core.frame import FrameInputs, FramePlan, Source, SourcePairs, plan_frame, sample_valid_ratio
+from ..core.frame import FrameInputs, FramePlan, Occluder, Source, SourcePairs, plan_frame, sample_valid_ratio
 from ..core.stats import FrameStats
 from .targets import (
     CAMS_SHIFT,
@@ -96,6 +96,10 @@ class ReflectionRenderer:
         self.uploads = 0  # point-cloud uploads so far (tests count them)
         self.last_stats: FrameStats | None = None
         self._ubo: gpu.types.GPUUniformBuf | None = None
+        self._batches: dict[tuple, gpu.types.GPUBatch] = {}  # reflector and occluder meshes by key
+        self._batches_used: set[tuple] = set()
+        self.batch_builds = 0  # mesh batches built for keyed geometry (tests count them)
+        self._env: tuple[object, gpu.types.GPUTexture] | None = None
 
     # -- GPU memory ---------------------------------------------------------------------------------
     @property
@@ -124,6 +128,8 @@ class ReflectionRenderer:
         self._clouds.clear()
         self._reflection_target = None
         self._ubo = None
+        self._batches.clear()
+        self._env = None
         self._plan = self._plan_key = None
 
     # -- CPU phase ----------------------------------------------------------------------------------
@@ -240,30 +246,59 @@ class ReflectionRenderer:
             self._ubo.update(data)
         return self._ubo
 
-    def _reflector_batches(self, inputs: FrameInputs, shader_name: str) -> list:
-        shader = gpu_shaders.get(shader_name)
-        out = []
-        for r in inputs.reflectors:
-            attrs = {"pos": np.ascontiguousarray(r.vertices, np.float32)}
-            if shader_name == "reflector_composite":
-                attrs["nrm"] = np.ascontiguousarray(r.normals, np.float32)
-            out.append(
-                (r, batch_for_shader(shader, "TRIS", attrs, indices=np.ascontiguousarray(r.faces, np.int32)))
-            )
-        return out
+    def _mesh_batch(
+        self,
+        shader_name: str,
+        key: object,
+        vertices: np.ndarray,
+        faces: np.ndarray,
+        normals: np.ndarray | None,
+    ) -> gpu.types.GPUBatch:
+        """A TRIS batch, kept while frames name the same geometry key (None: built for this draw only)."""
+        if key is not None:
+            hit = self._batches.get((shader_name, key))
+            if hit is not None:
+                self._batches_used.add((shader_name, key))
+                return hit
+        attrs = {"pos": np.ascontiguousarray(vertices, np.float32)}
+        if normals is not None:
+            attrs["nrm"] = np.ascontiguousarray(normals, np.float32)
+        batch = batch_for_shader(
+            gpu_shaders.get(shader_name), "TRIS", attrs, indices=np.ascontiguousarray(faces, np.int32)
+        )
+        if key is not None:
+            self._batches[(shader_name, key)] = batch
+            self._batches_used.add((shader_name, key))
+            self.batch_builds += 1
+        return batch
 
-    def composite(self, inputs: FrameInputs, reflection_tex: gpu.types.GPUTexture) -> None:
-        """Draw the reflectors into the bound framebuffer, depth-tested against what it holds."""
-        shader = gpu_shaders.get("reflector_composite")
+    def _end_frame(self) -> None:
+        # Batches no frame used since the last end are of moved, edited or deleted objects: let them go.
+        for k in [k for k in self._batches if k not in self._batches_used]:
+            del self._batches[k]
+        self._batches_used = set()
+
+    def _environment_texture(self, inputs: FrameInputs) -> gpu.types.GPUTexture | None:
+        """The world image as a texture, uploaded again only when its key changes."""
         env = inputs.environment
-        env_tex = None
-        if env is not None:
+        if env is None:
+            return None
+        key = inputs.environment_key
+        if key is None or self._env is None or self._env[0] != key:
             h, w = env.shape[:2]
-            env_tex = gpu.types.GPUTexture(
+            tex = gpu.types.GPUTexture(
                 (w, h),
                 format="RGBA32F",
                 data=gpu.types.Buffer("FLOAT", env.size, env.astype(np.float32).ravel()),
             )
+            self._env = (key, tex) if key is not None else None
+            return tex
+        return self._env[1]
+
+    def composite(self, inputs: FrameInputs, reflection_tex: gpu.types.GPUTexture) -> None:
+        """Draw the reflectors into the bound framebuffer, depth-tested against what it holds."""
+        shader = gpu_shaders.get("reflector_composite")
+        env_tex = self._environment_texture(inputs)
         with saved_state():
             gpu.state.depth_test_set("LESS_EQUAL")
             gpu.state.depth_mask_set(False)
@@ -275,13 +310,11 @@ class ReflectionRenderer:
             shader.uniform_float("params", (float(inputs.hole_radius), float(inputs.srgb), 0.0, DEPTH_BIAS))
             shader.uniform_sampler("reflection_tex", reflection_tex)
             shader.uniform_sampler("env_tex", env_tex if env_tex is not None else reflection_tex)
-            for r, batch in self._reflector_batches(inputs, "reflector_composite"):
+            for r in inputs.reflectors:
                 shader.uniform_float("tint", r.tint)
-                batch.draw(shader)
+                self._mesh_batch("reflector_composite", r.key, r.vertices, r.faces, r.normals).draw(shader)
 
-    def draw_depth(
-        self, inputs: FrameInputs, meshes: list[tuple[np.ndarray, np.ndarray]], color: bool
-    ) -> None:
+    def draw_depth(self, inputs: FrameInputs, meshes: list[Occluder], color: bool) -> None:
         """Depth (and, if ``color``, white) of ``meshes`` into the bound framebuffer."""
         shader = gpu_shaders.get("depth_only")
         with saved_state():
@@ -291,14 +324,8 @@ class ReflectionRenderer:
             shader.bind()
             shader.uniform_float("viewproj", _mat(inputs.view_proj))
             shader.uniform_float("color", (1.0, 1.0, 1.0, 1.0))
-            for verts, faces in meshes:
-                batch = batch_for_shader(
-                    shader,
-                    "TRIS",
-                    {"pos": np.ascontiguousarray(verts, np.float32)},
-                    indices=np.ascontiguousarray(faces, np.int32),
-                )
-                batch.draw(shader)
+            for m in meshes:
+                self._mesh_batch("depth_only", m.key, m.vertices, m.faces, None).draw(shader)
 
     # -- whole frames -------------------------------------------------------------------------------
     def draw(self, inputs: FrameInputs) -> dict:
@@ -312,6 +339,7 @@ class ReflectionRenderer:
         self.composite(inputs, target.color)
         stats = self._stats(plan, reused, gpu_stats, t0)
         self.last_stats = stats
+        self._end_frame()
         return stats
 
     def _target(self, size: tuple[int, int]) -> RenderTarget:
@@ -336,7 +364,7 @@ class ReflectionRenderer:
         t0 = time.perf_counter()
         plan, reused = self.plan(inputs)
         w, h = inputs.viewport
-        occluders = inputs.occluders or [(r.vertices, r.faces) for r in inputs.reflectors]
+        occluders = inputs.occluders or _reflector_occluders(inputs)
         refl = RenderTarget(w, h)
         final = RenderTarget(w, h)
         with refl.bind():
@@ -360,6 +388,7 @@ class ReflectionRenderer:
         stats.times_ms["total"] = 1000 * (t_comp - t0)
         stats.times_ms["shader_compile"] = compile_ms
         self.last_stats = stats
+        self._end_frame()
         return {"image": image, "position": position, "stats": stats}
 
     def _position_aov(self, inputs: FrameInputs, plan: FramePlan, occluders: list) -> np.ndarray:
@@ -372,7 +401,7 @@ class ReflectionRenderer:
         with mask.bind():
             mask.clear()
             self.draw_depth(inputs, occluders, color=False)
-            self.draw_depth(inputs, [(r.vertices, r.faces) for r in inputs.reflectors], color=True)
+            self.draw_depth(inputs, _reflector_occluders(inputs), color=True)
             m = mask.read()
         shown = (p[..., 3] > 0) & (m[..., 3] > 0)
         return np.where(shown[..., None], p[..., :3], np.nan).astype(np.float32)
@@ -399,6 +428,10 @@ class ReflectionRenderer:
         }
         s.uploads_total = self.uploads
         return s
+
+
+def _reflector_occluders(inputs: FrameInputs) -> list[Occluder]:
+    return [Occluder(r.vertices, r.faces, r.key) for r in inputs.reflectors]
 
 
 def _display(rgb: np.ndarray, srgb: bool) -> np.ndarray:

@@ -16,7 +16,7 @@ import traceback
 import bpy
 import numpy as np
 
-from ..blender import runtime
+from ..blender import live, runtime
 from ..blender.scene_cache import SceneCache
 from ..blender.view_inputs import build_inputs
 from ..blender.windows import scene_still_shown, tag_redraw
@@ -135,6 +135,8 @@ def draw_callback() -> None:
             (region.width, region.height),
             c,
             read=rt.meshes.read,
+            defer=live.queue_sampling,  # never sample inside the draw callback
+            world_version=rt.meshes.shared_version,
         )
         rt.renderer.draw(inputs)
         if settings.debug_rays or settings.debug_leaves or settings.debug_heatmap:
