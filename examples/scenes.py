@@ -86,17 +86,7 @@ def mirror() -> bpy.types.Material:
 def teapot_like() -> None:
     """A teapot-like reflector (round body, handle, spout, knob) with a box beside it."""
     _reset()
-    body_v, body_f = shapes.uv_sphere(1.0, 64, 32)
-    body_v[:, 2] *= 0.75
-    handle_v, handle_f = shapes.torus(0.45, 0.09, 48, 12)
-    handle_v = handle_v[:, [0, 2, 1]] + [-1.05, 0.0, 0.1]
-    spout_v, spout_f = shapes.uv_sphere(0.22, 32, 16)
-    spout_v = spout_v * [2.2, 1.0, 1.0] + [1.15, 0.0, 0.25]
-    knob_v, knob_f = shapes.uv_sphere(0.14, 24, 12, center=(0.0, 0.0, 0.82))
-    parts = [(body_v, body_f), (handle_v, handle_f), (spout_v, spout_f), (knob_v, knob_f)]
-    offs = np.cumsum([0] + [len(v) for v, _ in parts])
-    verts = np.concatenate([v for v, _ in parts])
-    faces = np.concatenate([f + o for (_, f), o in zip(parts, offs, strict=False)])
+    verts, faces = shapes.teapot_like()
     _mesh("Teapot", verts, faces, mirror(), smooth=True)
     bv, bf = shapes.box((0.7, 0.7, 0.7))
     _mesh("Box", bv, bf, _material("Red", (0.8, 0.1, 0.05)), smooth=False, loc=(1.5, -1.3, -0.1))

@@ -80,6 +80,19 @@ def test_twenty_register_cycles_leave_nothing_behind(blank_file):
         assert leftovers() == CLEAN
 
 
+def test_unregister_stops_the_live_update_timers(blank_file):
+    """A chunked resample and a debounce timer running at unregister are stopped and counted."""
+    from c3rc_reflections.addon.blender import live
+
+    for fn in (live.step_jobs, live.flush):
+        c3rc_reflections.register()
+        bpy.app.timers.register(fn, first_interval=60.0)
+        assert registry.registered_state()["timers"] == 1  # the leak check sees this timer
+        c3rc_reflections.unregister()
+        assert not bpy.app.timers.is_registered(fn)
+        assert leftovers() == CLEAN
+
+
 def test_draw_handlers_are_replaced_on_load_and_removed_on_unregister(addon):
     def draw() -> None:
         pass

@@ -163,10 +163,9 @@ def test_panel_lists_objects_shows_stats_and_custom_background(addon, monkeypatc
     assert rows["Points"] == "24,000" and rows["Skipped"] == "backfacing 3"
     for label, value in rows.items():
         assert label in text and value in text
-    assert (
-        ui.stats_lines({"cameras": 1})[-1] != "Valid Ratio"
-        and dict(ui.stats_lines({"cameras": 1}))["Valid Ratio"] == "not measured"
-    )
+    unmeasured = ui.stats_lines({"cameras": 1})
+    assert [label for label, _ in unmeasured].count("Valid Ratio") == 1
+    assert dict(unmeasured)["Valid Ratio"] == "not measured"
 
 
 def every_property(rna):

@@ -18,6 +18,7 @@ from ..core.culling import cull, expand_pairs, t_max_for_box
 from ..core.kdtree import DEFAULT_LEAF_SIZE, build_kdtree
 from ..core.sampling import sample_mesh
 from .obj import read_obj, weld_by_position
+from .shapes import teapot_like
 
 __all__ = ["bench_kdtree", "bench_culling", "procedural_mesh", "DEFAULT_DATA_DIR", "PAPER_TABLE1"]
 
@@ -151,9 +152,9 @@ def bench_scene(data_dir: str | None = DEFAULT_DATA_DIR, points: int = 37_000, s
     bunny = _load(data_dir, "stanford-bunny.obj")
     labels = []
     if teapot is None:
-        tv, tf = procedural_mesh(48, 24)
-        tv = tv * 1.5 + [0.0, 1.5, 0.0]
-        labels.append("procedural reflector")
+        tv, tf = teapot_like()
+        tv = tv[:, [0, 2, 1]] * [1.0, 1.0, -1.0] * 1.5 + [0.0, 1.2, 0.0]  # y up, as the OBJ
+        labels.append("procedural teapot-like reflector")
     else:
         diag = float(np.linalg.norm(np.ptp(teapot[0], axis=0)))
         tv, tf = weld_by_position(teapot[0], teapot[1], 1e-6 * diag)

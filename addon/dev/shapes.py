@@ -98,6 +98,26 @@ def bowl(
     return verts, np.concatenate([cap, body]).astype(np.int64)
 
 
+def teapot_like() -> tuple[np.ndarray, np.ndarray]:
+    """A teapot-like reflector, z up, about 2.6 x 2 x 1.7: round body, handle, spout, knob.
+
+    Four closed parts that touch and overlap, so it has concave corners, seams and self-occlusion
+    as the Utah teapot has; it stands in for it where ../shared/data is absent.
+    """
+    body_v, body_f = uv_sphere(1.0, 64, 32)
+    body_v[:, 2] *= 0.75
+    handle_v, handle_f = torus(0.45, 0.09, 48, 12)
+    handle_v = handle_v[:, [0, 2, 1]] + [-1.05, 0.0, 0.1]
+    spout_v, spout_f = uv_sphere(0.22, 32, 16)
+    spout_v = spout_v * [2.2, 1.0, 1.0] + [1.15, 0.0, 0.25]
+    knob_v, knob_f = uv_sphere(0.14, 24, 12, center=(0.0, 0.0, 0.82))
+    parts = [(body_v, body_f), (handle_v, handle_f), (spout_v, spout_f), (knob_v, knob_f)]
+    offs = np.cumsum([0] + [len(v) for v, _ in parts])
+    verts = np.concatenate([v for v, _ in parts])
+    faces = np.concatenate([f + o for (_, f), o in zip(parts, offs, strict=False)])
+    return verts, faces
+
+
 def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Unnormalised face normals (length = twice the area), (F, 3)."""
     v = np.asarray(vertices)[np.asarray(faces)]

@@ -129,17 +129,21 @@ def candidate_set(tree, res: CullResult, n_points: int) -> np.ndarray:
     return ci * n_points + tree.order[pi]
 
 
-@pytest.mark.parametrize("kind", ["divergent", "convergent", "parallel", "grazing"])
+KINDS = ["divergent", "convergent", "parallel", "grazing"]
+
+
+@pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("leaf_size", [1, 8, 64])
 def test_never_culls_constructed_points(kind, leaf_size):
-    v, d = make_cameras(kind, 60, seed=hash(kind) % 1000)
+    v, d = make_cameras(kind, 60, seed=101 + KINDS.index(kind))  # the same cameras in every process
     t_max = 3.0
     cam, inside = points_inside(v, d, t_max, per_cam=40)
     rng = np.random.default_rng(5)
     pts = np.concatenate([inside, rng.uniform(-4, 4, size=(3000, 3))])
     tree = build_kdtree(pts, leaf_size=leaf_size)
-    for tm in (t_max, None):
-        res = cull(tree, v, d, t_max if tm is not None else np.full(len(v), t_max))
+    # The truncation as a number, per camera, and derived from the tree's root box (None).
+    for tm in (t_max, np.full(len(v), t_max), None):
+        res = cull(tree, v, d, tm)
         keys = candidate_set(tree, res, len(pts))
         need = cam * len(pts) + np.arange(len(inside))
         assert np.all(np.isin(need, keys)), f"{np.count_nonzero(~np.isin(need, keys))} valid pairs culled"

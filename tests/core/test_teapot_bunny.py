@@ -1,4 +1,5 @@
-"""Culling on the real teapot + bunny (read from ../shared/data; skipped cleanly where absent)."""
+"""Culling on the real teapot + bunny (read from ../shared/data, skipped where absent) and on the
+procedural stand-ins that a fresh clone always has (a teapot-like reflector, a bumpy sphere)."""
 
 import pytest
 
@@ -14,3 +15,11 @@ def test_culling_loses_no_valid_projection_on_teapot_and_bunny(shared_data):
     assert row["cameras"] > 2000
     assert row["lost"] == 0  # brute force over every camera: each valid projection is a candidate
     assert row["valid_fraction"] >= 0.4  # the issue's target at the default leaf size
+
+
+def test_culling_loses_no_valid_projection_on_the_stand_ins():
+    (row,) = bench_culling(None, points=6000, leaf_sizes=(64,), repeats=1, check_points=400, with_exact=False)
+    assert row["scene"] == "procedural teapot-like reflector, procedural diffuse"
+    assert row["cameras"] > 1000
+    assert row["lost"] == 0
+    assert row["valid_fraction"] >= 0.4
