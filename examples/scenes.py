@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import bpy
@@ -79,51 +80,64 @@ def _camera(location: tuple, target: tuple, lens: float = 50.0) -> None:
     bpy.context.scene.camera = cam
 
 
-def mirror() -> bpy.types.Material:
+MIRROR = None  # a Part's colour for the mirror material
+
+
+@dataclass(frozen=True)
+class Part:
+    """One mesh object of an example: its mesh, colour (MIRROR: the mirror material), shading, place."""
+
+    name: str
+    mesh: tuple[np.ndarray, np.ndarray]
+    color: tuple[float, float, float] | None
+    smooth: bool = True
+    loc: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+def _mirror() -> bpy.types.Material:
     return _material("Mirror", (0.95, 0.95, 0.95), metallic=1.0, roughness=0.02)
+
+
+def _build_parts(parts: list[Part], camera: tuple[tuple, tuple]) -> None:
+    _reset()
+    for part in parts:
+        mat = _mirror() if part.color is MIRROR else _material(part.name, part.color)
+        _mesh(part.name, *part.mesh, mat, smooth=part.smooth, loc=part.loc)
+    _camera(*camera)
 
 
 def teapot_like() -> None:
     """A teapot-like reflector (round body, handle, spout, knob) with a box beside it."""
-    _reset()
-    verts, faces = shapes.teapot_like()
-    _mesh("Teapot", verts, faces, mirror(), smooth=True)
-    bv, bf = shapes.box((0.7, 0.7, 0.7))
-    _mesh("Box", bv, bf, _material("Red", (0.8, 0.1, 0.05)), smooth=False, loc=(1.5, -1.3, -0.1))
-    tv, tf = shapes.torus(0.35, 0.12)
-    _mesh("Ring", tv, tf, _material("Green", (0.1, 0.6, 0.15)), smooth=True, loc=(-1.0, -1.4, 0.3))
-    _camera((2.5, -5.5, 2.0), (0.0, 0.0, 0.0))
+    _build_parts(
+        [
+            Part("Teapot", shapes.teapot_like(), MIRROR),
+            Part("Box", shapes.box((0.7, 0.7, 0.7)), (0.8, 0.1, 0.05), smooth=False, loc=(1.5, -1.3, -0.1)),
+            Part("Ring", shapes.torus(0.35, 0.12), (0.1, 0.6, 0.15), loc=(-1.0, -1.4, 0.3)),
+        ],
+        camera=((2.5, -5.5, 2.0), (0.0, 0.0, 0.0)),
+    )
 
 
 def concave_bowl() -> None:
     """A concave spherical mirror with a small object near its centre of curvature."""
-    _reset()
-    bv, bf = shapes.bowl(radius=2.0, segments=64, rings=24, opening_deg=60.0)
-    _mesh("Bowl", bv, bf, mirror(), smooth=True)
-    sv, sf = shapes.box((0.3, 0.3, 0.3))
-    _mesh("Cube", sv, sf, _material("Orange", (0.9, 0.4, 0.05)), smooth=False, loc=(0.25, 0.0, 1.7))
-    _camera((0.0, -3.0, 4.5), (0.0, 0.0, 0.6))
+    bowl = shapes.bowl(radius=2.0, segments=64, rings=24, opening_deg=60.0)
+    cube = Part("Cube", shapes.box((0.3, 0.3, 0.3)), (0.9, 0.4, 0.05), smooth=False, loc=(0.25, 0.0, 1.7))
+    _build_parts([Part("Bowl", bowl, MIRROR), cube], camera=((0.0, -3.0, 4.5), (0.0, 0.0, 0.6)))
 
 
 def planar_mirror() -> None:
     """A flat square mirror with a box standing on it."""
-    _reset()
-    pv, pf = shapes.plane(4.0, 4)
-    _mesh("Mirror", pv, pf, mirror(), smooth=False)
-    bv, bf = shapes.box((0.8, 0.8, 0.8))
-    _mesh("Box", bv, bf, _material("Blue", (0.1, 0.2, 0.85)), smooth=False, loc=(0.0, 0.0, 0.8))
-    _camera((0.0, -5.0, 2.5), (0.0, 0.0, 0.3))
+    box = Part("Box", shapes.box((0.8, 0.8, 0.8)), (0.1, 0.2, 0.85), smooth=False, loc=(0.0, 0.0, 0.8))
+    mirror = Part("Mirror", shapes.plane(4.0, 4), MIRROR, smooth=False)
+    _build_parts([mirror, box], camera=((0.0, -5.0, 2.5), (0.0, 0.0, 0.3)))
 
 
 def intersecting_sphere() -> None:
     """An object pushed into a sphere mirror (the paper's figure 2): correct up to the contact."""
-    _reset()
-    sv, sf = shapes.uv_sphere(1.0, 96, 48)
-    _mesh("Sphere", sv, sf, mirror(), smooth=True)
     tv, tf = shapes.torus(0.5, 0.15, 64, 16)
-    tv = tv[:, [0, 2, 1]]
-    _mesh("Ring", tv, tf, _material("Yellow", (0.9, 0.75, 0.1)), smooth=True, loc=(0.9, -0.5, 0.0))
-    _camera((0.0, -4.5, 1.2), (0.0, 0.0, 0.0))
+    ring = Part("Ring", (tv[:, [0, 2, 1]], tf), (0.9, 0.75, 0.1), loc=(0.9, -0.5, 0.0))
+    sphere = Part("Sphere", shapes.uv_sphere(1.0, 96, 48), MIRROR)
+    _build_parts([sphere, ring], camera=((0.0, -4.5, 1.2), (0.0, 0.0, 0.0)))
 
 
 SCENES: dict[str, Callable[[], None]] = {

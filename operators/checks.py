@@ -12,6 +12,7 @@ import numpy as np
 from ..addon.blender.scene_cache import auto_density, point_count
 from ..addon.blender.scene_data import MeshData, SceneDataError, is_reflector, read_mesh
 from ..addon.core.budget import GPU_BYTES_PER_POINT
+from ..addon.core.c3rc import degenerate_triangles
 from ..addon.ui import preferences
 
 ROLE_NAMES = {"REFLECTOR": "reflector", "DIFFUSE": "diffuse source"}
@@ -43,12 +44,8 @@ def mesh_problem(obj: bpy.types.Object) -> str | None:
 def usable_triangles(mesh: MeshData) -> int:
     """Triangles that make a C3RC camera: non-degenerate, with finite positions and normals."""
     p = mesh.vertices[mesh.faces]
-    area2 = np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
-    edge = np.max(np.linalg.norm(p - np.roll(p, 1, axis=1), axis=-1), axis=-1)
     finite = np.isfinite(p).all(axis=(1, 2)) & np.isfinite(mesh.vertex_normals[mesh.faces]).all(axis=(1, 2))
-    with np.errstate(invalid="ignore"):
-        ok = finite & (area2 > 16 * np.finfo(np.float32).eps * edge * edge) & (edge > 0)
-    return int(np.count_nonzero(ok))
+    return int(np.count_nonzero(finite & ~degenerate_triangles(p)))  # the plan's rule (float64)
 
 
 def reflector_problem(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> str | None:

@@ -82,14 +82,8 @@ def _assign(op: bpy.types.Operator, context: bpy.types.Context, role: str) -> li
     return objects
 
 
-class C3RC_OT_set_role(bpy.types.Operator):
-    """Set the C3RC role of the selected mesh objects"""
-
-    bl_idname = "c3rc.set_role"
-    bl_label = "Set C3RC Role"
-    bl_options = {"REGISTER", "UNDO"}
-
-    role: EnumProperty(name="Role", description="The role to give", items=ROLE_ITEMS, default="REFLECTOR")
+class _AssignRole:
+    """Give the selection ``self.role``, all or nothing, and report ``self.done(objects)``."""
 
     @classmethod
     def poll(cls, context: bpy.types.Context) -> bool:
@@ -99,11 +93,24 @@ class C3RC_OT_set_role(bpy.types.Operator):
         objects = _assign(self, context, self.role)
         if objects is None:
             return {"CANCELLED"}
-        self.report({"INFO"}, f"{len(objects)} object(s) set to {self.role.lower()}")
+        self.report({"INFO"}, self.done(objects))
         return {"FINISHED"}
 
 
-class C3RC_OT_add_selection(bpy.types.Operator):
+class C3RC_OT_set_role(_AssignRole, bpy.types.Operator):
+    """Set the C3RC role of the selected mesh objects"""
+
+    bl_idname = "c3rc.set_role"
+    bl_label = "Set C3RC Role"
+    bl_options = {"REGISTER", "UNDO"}
+
+    role: EnumProperty(name="Role", description="The role to give", items=ROLE_ITEMS, default="REFLECTOR")
+
+    def done(self, objects: list) -> str:
+        return f"{len(objects)} object(s) set to {self.role.lower()}"
+
+
+class C3RC_OT_add_selection(_AssignRole, bpy.types.Operator):
     """Add the selected meshes to the reflectors or the diffuse sources"""
 
     bl_idname = "c3rc.add_selection"
@@ -116,17 +123,8 @@ class C3RC_OT_add_selection(bpy.types.Operator):
     def description(cls, context: bpy.types.Context, properties: bpy.types.OperatorProperties) -> str:
         return f"Add the selected meshes to the {dict((i[0], i[1]) for i in TARGET_ROLES)[properties.role]}"
 
-    @classmethod
-    def poll(cls, context: bpy.types.Context) -> bool:
-        return _poll_selection(cls, context)
-
-    def execute(self, context: bpy.types.Context) -> set[str]:
-        objects = _assign(self, context, self.role)
-        if objects is None:
-            return {"CANCELLED"}
-        what = checks.ROLE_NAMES[self.role]
-        self.report({"INFO"}, f"Added {', '.join(repr(o.name) for o in objects)} as {what}(s)")
-        return {"FINISHED"}
+    def done(self, objects: list) -> str:
+        return f"Added {', '.join(repr(o.name) for o in objects)} as {checks.ROLE_NAMES[self.role]}(s)"
 
 
 class C3RC_OT_remove_selection(bpy.types.Operator):

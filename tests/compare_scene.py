@@ -23,12 +23,9 @@ def sphere_and_box(out_dir: Path) -> Path:
     from c3rc_reflections.addon.dev import shapes
 
     s = example_scenes()
-    s._reset()
-    sv, sf = shapes.uv_sphere(1.0, 48, 24)
-    s._mesh("Sphere", sv, sf, s.mirror(), smooth=True)
-    bv, bf = shapes.box((0.5, 0.5, 0.5))
-    s._mesh("Box", bv, bf, s._material("Green", (0.1, 0.8, 0.1)), smooth=False, loc=(1.3, -0.6, 0.3))
-    s._camera((0.0, -4.0, 0.8), (0.3, 0.0, 0.0))
+    sphere = s.Part("Sphere", shapes.uv_sphere(1.0, 48, 24), s.MIRROR)
+    box = s.Part("Box", shapes.box((0.5, 0.5, 0.5)), (0.1, 0.8, 0.1), smooth=False, loc=(1.3, -0.6, 0.3))
+    s._build_parts([sphere, box], camera=((0.0, -4.0, 0.8), (0.3, 0.0, 0.0)))
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "sphere_and_box.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(path))

@@ -4,6 +4,7 @@ deletes, renames, undo, file loads and scene switches leave no stale state and r
 import bpy
 import numpy as np
 import pytest
+from blend_helpers import make_mesh
 
 from c3rc_reflections.addon import registry
 from c3rc_reflections.addon.blender import live, runtime
@@ -14,15 +15,6 @@ from c3rc_reflections.addon.ui import viewport
 
 VIEW = look_at((0.0, -8.0, 4.0), (0.0, 0.0, 0.0))
 PROJ = perspective(np.radians(50.0), 1.0, 0.1, 100.0)
-
-
-def make_mesh(name, verts, faces, location=(0, 0, 0)):
-    mesh = bpy.data.meshes.new(name)
-    mesh.from_pydata(np.asarray(verts).tolist(), [], np.asarray(faces).tolist())
-    obj = bpy.data.objects.new(name, mesh)
-    obj.location = location
-    bpy.context.scene.collection.objects.link(obj)
-    return obj
 
 
 @pytest.fixture

@@ -1,7 +1,7 @@
 """Operators say what is wrong, change nothing when refusing, undo, and resample in cancellable chunks."""
 
+import blend_helpers
 import bpy
-import numpy as np
 import pytest
 
 from c3rc_reflections.addon.dev import shapes
@@ -10,20 +10,7 @@ from c3rc_reflections.operators import resample
 
 
 def make_mesh(name, verts, faces, metallic=0.0, roughness=0.6, location=(0, 0, 0)):
-    mesh = bpy.data.meshes.new(name)
-    mesh.from_pydata(np.asarray(verts).tolist(), [], np.asarray(faces).tolist())
-    mat = bpy.data.materials.new(name)
-    mat.metallic, mat.roughness = metallic, roughness
-    if mat.node_tree is not None:
-        bsdf = mat.node_tree.nodes.get("Principled BSDF")
-        if bsdf is not None:
-            bsdf.inputs["Metallic"].default_value = metallic
-            bsdf.inputs["Roughness"].default_value = roughness
-    mesh.materials.append(mat)
-    obj = bpy.data.objects.new(name, mesh)
-    obj.location = location
-    bpy.context.scene.collection.objects.link(obj)
-    return obj
+    return blend_helpers.make_mesh(name, verts, faces, location, metallic=metallic, roughness=roughness)
 
 
 def mirror_scene():

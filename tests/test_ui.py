@@ -13,6 +13,7 @@ import types
 import bpy
 import numpy as np
 import pytest
+from blend_helpers import make_mesh
 
 from c3rc_reflections.addon.blender import runtime
 from c3rc_reflections.addon.core.kdtree import build_kdtree
@@ -101,15 +102,6 @@ def operators(log):
     return [
         (e["idname"], e["props"].get("role"), e["props"].get("name")) for kind, e in log if kind == "operator"
     ]
-
-
-def make_mesh(name, verts, faces, location=(0, 0, 0)):
-    mesh = bpy.data.meshes.new(name)
-    mesh.from_pydata(np.asarray(verts).tolist(), [], np.asarray(faces).tolist())
-    obj = bpy.data.objects.new(name, mesh)
-    obj.location = location
-    bpy.context.scene.collection.objects.link(obj)
-    return obj
 
 
 def test_panel_is_registered_in_the_sidebar_tab(addon):
@@ -312,7 +304,7 @@ def test_debug_views_draw_in_the_viewport(addon, gpu_info):
     scene.c3rc.debug_rays = scene.c3rc.debug_leaves = scene.c3rc.debug_heatmap = True
     bpy.ops.object.select_all(action="DESELECT")
     mirror.select_set(True)
-    assert "debug_color" in gpu_shaders.CREATE_INFOS
+    assert "debug_color" in gpu_shaders.SPECS
     with view3d_override():
         region = bpy.context.region
         w, h = min(region.width, 320), min(region.height, 240)

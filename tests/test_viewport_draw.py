@@ -12,6 +12,7 @@ import sys
 import bpy
 import numpy as np
 import pytest
+from blend_helpers import make_mesh
 from mathutils import Matrix
 
 from c3rc_reflections.addon.core.views import look_at, to_pixels
@@ -21,22 +22,7 @@ pytestmark = pytest.mark.gpu
 
 
 def _object(name, verts, faces, color, metallic, roughness, location=(0, 0, 0)):
-    mesh = bpy.data.meshes.new(name)
-    mesh.from_pydata(verts.tolist(), [], faces.tolist())
-    mat = bpy.data.materials.new(name)
-    mat.diffuse_color = (*color, 1.0)
-    mat.metallic, mat.roughness = metallic, roughness
-    if mat.node_tree is not None:
-        bsdf = mat.node_tree.nodes.get("Principled BSDF")
-        if bsdf is not None:
-            bsdf.inputs["Base Color"].default_value = (*color, 1.0)
-            bsdf.inputs["Metallic"].default_value = metallic
-            bsdf.inputs["Roughness"].default_value = roughness
-    mesh.materials.append(mat)
-    obj = bpy.data.objects.new(name, mesh)
-    obj.location = location
-    bpy.context.scene.collection.objects.link(obj)
-    return obj
+    return make_mesh(name, verts, faces, location, color=color, metallic=metallic, roughness=roughness)
 
 
 def _draw(context, area, region, space, with_overlay):

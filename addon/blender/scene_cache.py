@@ -222,16 +222,10 @@ class SceneCache:
         return None
 
     def job(
-        self,
-        mesh: MeshData,
-        density: float,
-        leaf_size: int,
-        seed: int = 0,
-        chunk_points: int | None = None,
-        autocommit: bool = True,
+        self, mesh: MeshData, density: float, leaf_size: int, *args: object, **options: object
     ) -> SamplingJob:
-        """A stepwise resample of ``mesh`` (see SamplingJob); installs into this cache when done."""
-        return SamplingJob(self, mesh, density, leaf_size, seed, chunk_points, autocommit)
+        """A stepwise resample of ``mesh`` (SamplingJob's arguments); installs into this cache when done."""
+        return SamplingJob(self, mesh, density, leaf_size, *args, **options)
 
     def environment(self, key: object, load: Callable[[], np.ndarray]) -> np.ndarray:
         """The world image for ``key``, loaded once while the key stays the same."""

@@ -100,6 +100,16 @@ def reflect_directions(eye: ArrayLike, positions: ArrayLike, normals: ArrayLike)
     return r
 
 
+def degenerate_triangles(p: np.ndarray, dtype: DTypeLike = np.float64) -> np.ndarray:
+    """(F,) bool: triangles (F, 3, 3) that make no camera: twice the area <= 4 eps L^2 (eps of
+    ``dtype``, L the longest edge), zero or non-finite L. The one rule for every caller."""
+    eps = np.finfo(dtype).eps
+    area2 = np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=-1)
+    L = np.max(np.linalg.norm(p - np.roll(p, 1, axis=1), axis=-1), axis=-1)
+    with np.errstate(invalid="ignore"):
+        return ~(area2 > 4 * eps * L * L) | ~(L > 0) | ~np.isfinite(L)
+
+
 def weld_vertex_normals(
     vertices: ArrayLike, faces: ArrayLike, tol: float = 1e-6
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -220,10 +230,9 @@ def build_c3rcs(
         nrm = as_float_array(normals, "normals", (vtx.shape[0], 3), dt)
     eps = np.finfo(dt).eps
     p = vtx[f]  # (F, 3, 3)
-    fn_raw = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    fn, area2 = _normalize(fn_raw)
+    fn, _ = _normalize(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
     L = np.max(np.linalg.norm(p - np.roll(p, 1, axis=1), axis=-1), axis=-1)
-    degenerate = ~(area2 > 4 * eps * L * L) | ~(L > 0)
+    degenerate = degenerate_triangles(p, dt)
     side = np.sum(fn * (e - p[:, 0]), axis=-1)
     on_plane = ~degenerate & (np.abs(side) <= 4 * eps * L)
     back = ~degenerate & ~on_plane & (side < 0)

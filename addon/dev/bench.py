@@ -19,6 +19,7 @@ import numpy as np
 from ..cli.main import write_json
 from ..core.c3rc import build_c3rcs, weld_vertex_normals
 from ..core.culling import cull, expand_pairs
+from ..core.frame import sample_valid_ratio
 from ..core.kdtree import build_kdtree
 from ..core.projection import project
 from ..core.views import look_at, perspective
@@ -129,25 +130,15 @@ def _render_times(renderer: object, inputs: object, repeats: int) -> dict:
 
 
 def _valid_ratio(renderer: object, inputs: object) -> float:
-    """Fraction of candidate (camera, point) pairs with a valid projection (numpy, float32 like the GPU)."""
+    """Fraction of candidate (camera, point) pairs with a valid projection (paper Table 2): the
+    panel's statistic (``core.frame.sample_valid_ratio``, float32 like the GPU) with enough samples
+    that its standard error is below 0.2 %."""
     plan, _ = renderer.plan(inputs)
-    src, pairs = inputs.sources[0], plan.sources[0]
-    if pairs.n_pairs == 0:
-        return 0.0
-    cnt = pairs.count
-    cam = np.repeat(pairs.cam, cnt)
-    idx = np.repeat(pairs.start - (np.cumsum(cnt) - cnt), cnt) + np.arange(int(cnt.sum()))
-    cams = build_c3rcs(
-        inputs.reflectors[0].vertices.astype(np.float32), inputs.reflectors[0].faces,
-        inputs.eye.astype(np.float32), inputs.reflectors[0].normals.astype(np.float32),
+    ratio = sample_valid_ratio(
+        plan, [s.positions for s in inputs.sources], [s.matrix_world for s in inputs.sources], inputs.eye,
+        samples=100_000,
     )  # fmt: skip
-    # The plan's cameras are a subset (off-screen/small ones removed); map by reflector triangle.
-    sub = np.searchsorted(cams.tri, plan.cams.tri)
-    valid = np.zeros(len(cam), bool)
-    for s in range(0, len(cam), 1 << 18):  # memory chunks, not a loop over pairs
-        sl = slice(s, s + (1 << 18))
-        valid[sl] = project(cams, sub[cam[sl]], src.positions[idx[sl]]).count > 0
-    return float(valid.mean())
+    return 0.0 if ratio is None else ratio
 
 
 def cycles_frame_ms(scene: dict, points_mesh: tuple, repeats: int = 3, samples: int = 1) -> float:

@@ -19,6 +19,7 @@ from mathutils import Matrix
 from ... import gpu_shaders
 from ...gpu_shaders.blocks import C3RC_FRAME
 from ..core.budget import GPU_BYTES_PER_POINT, BudgetError
+from ..core.color import linear_to_srgb
 from ..core.frame import FrameInputs, FramePlan, Occluder, Source, SourcePairs, plan_frame, sample_valid_ratio
 from ..core.stats import FrameStats
 from .targets import (
@@ -34,6 +35,9 @@ from .targets import (
 
 DEPTH_BIAS = 2e-5  # clip-space bias letting a reflector pass the depth test against its own depth
 SLOT_STEP = 8  # leaf sizes are rounded up to this many point slots per instance (see draw_groups)
+
+
+FRAME_SHADERS = ("reflect_points_color", "reflect_points_position", "reflector_composite", "depth_only")
 
 
 class _Cloud:
@@ -352,7 +356,7 @@ class ReflectionRenderer:
     def warm_up() -> float:
         """Compile every shader now (ms spent), so frame timings do not include shader compilation."""
         t0 = time.perf_counter()
-        for name in gpu_shaders.CREATE_INFOS:
+        for name in FRAME_SHADERS:
             gpu_shaders.get(name)
         return 1000 * (time.perf_counter() - t0)
 
@@ -435,10 +439,7 @@ def _reflector_occluders(inputs: FrameInputs) -> list[Occluder]:
 
 
 def _display(rgb: np.ndarray, srgb: bool) -> np.ndarray:
-    if not srgb:
-        return rgb
-    c = np.maximum(rgb, 0.0)
-    return np.where(c > 0.0031308, 1.055 * c ** (1 / 2.4) - 0.055, 12.92 * c)
+    return linear_to_srgb(rgb) if srgb else rgb
 
 
 def _draw_image(image: np.ndarray) -> None:

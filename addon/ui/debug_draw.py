@@ -16,7 +16,6 @@ import bpy
 import numpy as np
 
 from ... import gpu_shaders
-from ...gpu_shaders import debug as _debug_shaders  # noqa: F401  (registers the debug create-infos)
 from ..blender import runtime
 from ..core.c3rc import build_c3rcs
 

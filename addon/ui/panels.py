@@ -40,6 +40,16 @@ class _Base:
         return _settings(context) is not None
 
 
+class _Section(_Base):
+    """A sub-panel of the main one; bl_idname is the class name (Blender's default)."""
+
+    bl_parent_id = "C3RC_PT_main"
+
+
+class _ClosedSection(_Section):
+    bl_options = {"DEFAULT_CLOSED"}
+
+
 class C3RC_PT_main(_Base, bpy.types.Panel):
     """C3RC reflections: on/off and the last error"""
 
@@ -66,12 +76,10 @@ class C3RC_PT_main(_Base, bpy.types.Panel):
             box.operator("c3rc.reset_error", icon="FILE_REFRESH")
 
 
-class C3RC_PT_objects(_Base, bpy.types.Panel):
+class C3RC_PT_objects(_Section, bpy.types.Panel):
     """Which meshes reflect and which are reflected"""
 
     bl_label = "Objects"
-    bl_idname = "C3RC_PT_objects"
-    bl_parent_id = "C3RC_PT_main"
 
     def draw(self, context: bpy.types.Context) -> None:
         layout = self.layout
@@ -110,12 +118,10 @@ class C3RC_PT_objects(_Base, bpy.types.Panel):
             layout.prop(obj.c3rc, "role", text=f"Role of {obj.name}"[:40])
 
 
-class C3RC_PT_sampling(_Base, bpy.types.Panel):
+class C3RC_PT_sampling(_Section, bpy.types.Panel):
     """How the diffuse sources are sampled and drawn"""
 
     bl_label = "Sampling"
-    bl_idname = "C3RC_PT_sampling"
-    bl_parent_id = "C3RC_PT_main"
 
     def draw(self, context: bpy.types.Context) -> None:
         layout = self.layout
@@ -132,13 +138,10 @@ class C3RC_PT_sampling(_Base, bpy.types.Panel):
         layout.operator("c3rc.resample", icon="FILE_REFRESH")
 
 
-class C3RC_PT_background(_Base, bpy.types.Panel):
+class C3RC_PT_background(_ClosedSection, bpy.types.Panel):
     """What reflected rays that miss every diffuse object show"""
 
     bl_label = "Background"
-    bl_idname = "C3RC_PT_background"
-    bl_parent_id = "C3RC_PT_main"
-    bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context: bpy.types.Context) -> None:
         layout = self.layout
@@ -169,13 +172,10 @@ def stats_lines(stats: dict) -> list[tuple[str, str]]:
     return rows
 
 
-class C3RC_PT_stats(_Base, bpy.types.Panel):
+class C3RC_PT_stats(_ClosedSection, bpy.types.Panel):
     """Live timings and counts of the last frame drawn"""
 
     bl_label = "Statistics"
-    bl_idname = "C3RC_PT_stats"
-    bl_parent_id = "C3RC_PT_main"
-    bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context: bpy.types.Context) -> None:
         layout = self.layout
@@ -190,13 +190,10 @@ class C3RC_PT_stats(_Base, bpy.types.Panel):
             split.label(text=value)
 
 
-class C3RC_PT_debug(_Base, bpy.types.Panel):
+class C3RC_PT_debug(_ClosedSection, bpy.types.Panel):
     """Views into how C3RC builds the reflection"""
 
     bl_label = "Debug Views"
-    bl_idname = "C3RC_PT_debug"
-    bl_parent_id = "C3RC_PT_main"
-    bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context: bpy.types.Context) -> None:
         layout = self.layout

@@ -87,12 +87,17 @@ def test_multiple_roots():
     assert m.sum() >= 1 and np.all(np.abs(s[m] - 1) < 1e-4)
 
 
+def random_coefficients(seed, decades, zero_fraction, dt, n=20000):
+    """(n, 4) coefficients of random sign, magnitudes 10^-decades..10^decades, some exactly zero."""
+    rng = np.random.default_rng(seed)
+    mag = 10 ** rng.uniform(-decades, decades, size=(n, 4))
+    mag[rng.uniform(size=mag.shape) < zero_fraction] = 0
+    return (rng.choice([-1, 1], size=mag.shape) * mag).astype(dt)
+
+
 @pytest.mark.parametrize("dt", [np.float32, np.float64])
 def test_never_nan_extreme_magnitudes(dt):
-    rng = np.random.default_rng(3)
-    mag = 10 ** rng.uniform(-30, 30, size=(20000, 4))
-    mag[rng.uniform(size=mag.shape) < 0.2] = 0
-    c = (rng.choice([-1, 1], size=mag.shape) * mag).astype(dt)
+    c = random_coefficients(3, 30, 0.2, dt)
     s, m = solve_cubic(c[:, 0], c[:, 1], c[:, 2], c[:, 3])
     assert np.all(np.isfinite(s))
     assert np.all(np.abs(s[m]) <= max_root_magnitude(dt))
@@ -101,10 +106,7 @@ def test_never_nan_extreme_magnitudes(dt):
 
 @pytest.mark.parametrize("dt", [np.float32, np.float64])
 def test_reported_roots_are_roots(dt):
-    rng = np.random.default_rng(4)
-    mag = 10 ** rng.uniform(-3, 3, size=(20000, 4))
-    mag[rng.uniform(size=mag.shape) < 0.1] = 0
-    c = (rng.choice([-1, 1], size=mag.shape) * mag).astype(dt)
+    c = random_coefficients(4, 3, 0.1, dt)
     s, m = solve_cubic(c[:, 0], c[:, 1], c[:, 2], c[:, 3])
     # Reported roots are roots: the residual is small relative to the size of the terms.
     cn = c.astype(np.float64) / np.max(np.abs(c.astype(np.float64)), axis=1, keepdims=True).clip(1e-300)

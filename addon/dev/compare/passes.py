@@ -21,6 +21,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 
+from ...core.color import linear_to_srgb
 from .scene_state import SceneEdits
 
 REFLECTOR_MARKER = 0.25  # emitted by a reflector seen by a reflected ray: below any position code (>= 1)
@@ -140,13 +141,7 @@ def position_material(log: SceneEdits, offset: np.ndarray, holdout_camera: bool)
     if not holdout_camera:
         nt.links.new(em.outputs[0], out.inputs["Surface"])
         return mat
-    path = nt.nodes.new("ShaderNodeLightPath")
-    hold = nt.nodes.new("ShaderNodeHoldout")
-    mix = nt.nodes.new("ShaderNodeMixShader")
-    nt.links.new(path.outputs["Is Camera Ray"], mix.inputs[0])
-    nt.links.new(em.outputs[0], mix.inputs[1])
-    nt.links.new(hold.outputs[0], mix.inputs[2])
-    nt.links.new(mix.outputs[0], out.inputs["Surface"])
+    _camera_ray_mix(nt, out, camera=nt.nodes.new("ShaderNodeHoldout"), other=em)
     return mat
 
 
@@ -162,13 +157,20 @@ def mirror_material(log: SceneEdits, marker: bool) -> bpy.types.Material:
         return mat
     em = nt.nodes.new("ShaderNodeEmission")
     em.inputs["Color"].default_value = (REFLECTOR_MARKER, REFLECTOR_MARKER, REFLECTOR_MARKER, 1.0)
+    _camera_ray_mix(nt, out, camera=glossy, other=em)
+    return mat
+
+
+def _camera_ray_mix(
+    nt: bpy.types.NodeTree, out: bpy.types.Node, camera: bpy.types.Node, other: bpy.types.Node
+) -> None:
+    """Surface = ``camera`` for camera rays, ``other`` for every other ray."""
     path = nt.nodes.new("ShaderNodeLightPath")
     mix = nt.nodes.new("ShaderNodeMixShader")
     nt.links.new(path.outputs["Is Camera Ray"], mix.inputs[0])
-    nt.links.new(em.outputs[0], mix.inputs[1])
-    nt.links.new(glossy.outputs[0], mix.inputs[2])
+    nt.links.new(other.outputs[0], mix.inputs[1])
+    nt.links.new(camera.outputs[0], mix.inputs[2])
     nt.links.new(mix.outputs[0], out.inputs["Surface"])
-    return mat
 
 
 def _assign(log: SceneEdits, obj: bpy.types.Object, mat: bpy.types.Material) -> None:
@@ -238,5 +240,4 @@ def decode_geometry(rgba: np.ndarray, offset: np.ndarray, mask: np.ndarray | Non
 
 def srgb(linear: np.ndarray) -> np.ndarray:
     """Linear -> display sRGB in [0, 1], the transfer the C3RC composite uses (view transform 'Standard')."""
-    c = np.clip(linear, 0.0, 1.0)
-    return np.where(c > 0.0031308, 1.055 * c ** (1 / 2.4) - 0.055, 12.92 * c)
+    return linear_to_srgb(linear)

@@ -170,19 +170,11 @@ def markdown_table(rows: list[dict], columns: list[str]) -> str:
     return "\n".join(lines)
 
 
+# The report's table: the sweep's columns up to SSIM, less the two that only the CSV needs.
 TABLE_COLUMNS = [
-    "method",
-    "label",
-    "frame_s",
-    "cold_s",
-    "geom_err_px_median",
-    "geom_err_px_p95",
-    "geom_err_world_median",
-    "hole_rate",
-    "spurious_rate",
-    "flip",
-    "psnr_db",
-    "ssim",
+    c
+    for c in SWEEP_COLUMNS[: SWEEP_COLUMNS.index("ssim") + 1]
+    if c not in ("geom_err_world_p95", "reflector_occluded_shown_rate")
 ]
 
 

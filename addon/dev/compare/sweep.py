@@ -246,20 +246,21 @@ def cycles_sweep(ctx: Context, quick: bool) -> None:
         with edits() as log:
             passes.cycles_settings(log, n, seed=0)
             linear, frame_s = passes.render_linear(ctx.scratch)
-        with edits() as log:
-            passes.cycles_settings(log, n, seed=0, filter_width=0.01)
-            passes.geometry_setup(log, ctx.view, ctx.offset, cycles=True)
-            raw, _ = passes.render_linear(ctx.scratch)
-        geo = passes.decode_geometry(raw, ctx.offset, mask=ref.geometry.mask)
-        add_row(
-            ctx,
-            "Cycles",
-            f"{n} spp",
-            {"spp": n},
-            frame_s,
-            None,
-            score(ref, passes.srgb(linear), geo.position),
+        geometry = _geometry_pass(
+            ctx, lambda log, n=n: passes.cycles_settings(log, n, seed=0, filter_width=0.01)
         )
+        add_row(
+            ctx, "Cycles", f"{n} spp", {"spp": n}, frame_s, None, score(ref, passes.srgb(linear), geometry)
+        )
+
+
+def _geometry_pass(ctx: Context, setup: Callable[[SceneEdits], None], cycles: bool = True) -> np.ndarray:
+    """World positions a renderer shows through the mirrors, after ``setup`` picked and set it up."""
+    with edits() as log:
+        setup(log)
+        passes.geometry_setup(log, ctx.view, ctx.offset, cycles=cycles)
+        raw, _ = passes.render_linear(ctx.scratch)
+    return passes.decode_geometry(raw, ctx.offset, mask=ctx.reference.geometry.mask).position
 
 
 # -- EEVEE ------------------------------------------------------------------------------------------------
@@ -295,20 +296,9 @@ def eevee(ctx: Context, samples: int = 4) -> None:
         eevee_setup(log, ctx, samples)
         _, cold_s = passes.render_linear(ctx.scratch)
         linear, frame_s = passes.render_linear(ctx.scratch)
-    with edits() as log:
-        eevee_setup(log, ctx, samples)
-        passes.geometry_setup(log, ctx.view, ctx.offset, cycles=False)
-        raw, _ = passes.render_linear(ctx.scratch)
-    geo = passes.decode_geometry(raw, ctx.offset, mask=ref.geometry.mask)
-    add_row(
-        ctx,
-        "EEVEE",
-        f"ray tracing + probe, {samples} spp",
-        {"spp": samples},
-        frame_s,
-        cold_s,
-        score(ref, passes.srgb(linear), geo.position),
-    )
+    geometry = _geometry_pass(ctx, lambda log: eevee_setup(log, ctx, samples), cycles=False)
+    label = f"ray tracing + probe, {samples} spp"
+    add_row(ctx, "EEVEE", label, {"spp": samples}, frame_s, cold_s, score(ref, passes.srgb(linear), geometry))
 
 
 # -- the goal --------------------------------------------------------------------------------------------
