@@ -34,7 +34,7 @@ $(STAMP): $(LOCK) pyproject.toml
 test: $(STAMP)
 	$(PY) -m pytest $(PYTEST_ARGS)
 
-EXAMPLES := teapot_like concave_bowl planar_mirror intersecting_sphere
+EXAMPLES := teapot_like concave_bowl planar_mirror intersecting_sphere sphere_over_floor
 
 demo: $(STAMP)
 	$(PY) examples/scenes.py --out out/examples

@@ -140,11 +140,24 @@ def intersecting_sphere() -> None:
     _build_parts([sphere, ring], camera=((0.0, -4.5, 1.2), (0.0, 0.0, 0.0)))
 
 
+def sphere_over_floor() -> None:
+    """A sphere mirror standing on a large floor, a cube near it and a column far out: the mirror
+    minifies the floor towards its rim, where reflected points come from far away."""
+    floor = Part(
+        "Floor", shapes.box((30.0, 30.0, 0.2)), (0.55, 0.5, 0.45), smooth=False, loc=(0.0, 0.0, -0.1)
+    )
+    cube = Part("Cube", shapes.box((0.6, 0.6, 0.6)), (0.8, 0.15, 0.1), smooth=False, loc=(1.6, -1.0, 0.3))
+    column = Part("Column", shapes.box((0.8, 0.8, 3.0)), (0.1, 0.3, 0.8), smooth=False, loc=(-6.0, 5.0, 1.5))
+    sphere = Part("Sphere", shapes.uv_sphere(1.0, 96, 48, center=(0.0, 0.0, 1.0)), MIRROR)
+    _build_parts([sphere, floor, cube, column], camera=((0.0, -5.0, 2.2), (0.0, 0.0, 0.9)))
+
+
 SCENES: dict[str, Callable[[], None]] = {
     "teapot_like": teapot_like,
     "concave_bowl": concave_bowl,
     "planar_mirror": planar_mirror,
     "intersecting_sphere": intersecting_sphere,
+    "sphere_over_floor": sphere_over_floor,
 }
 
 

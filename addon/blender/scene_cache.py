@@ -100,6 +100,7 @@ class SamplingJob:
                     uvs=m.corner_uvs,
                     texture=m.texture,  # both keep row 0 at v = 0 (the bottom), as Blender stores pixels
                     vertex_normals=m.vertex_normals,
+                    corner_normals=m.corner_normals,
                 )
             )
             self.done_steps += 1

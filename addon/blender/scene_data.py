@@ -27,7 +27,7 @@ class MeshData:
     name: str
     vertices: np.ndarray  # (V, 3) float64
     faces: np.ndarray  # (F, 3) int64, loop triangles
-    vertex_normals: np.ndarray  # (V, 3) float64, unit, smooth (what Blender shades with)
+    vertex_normals: np.ndarray  # (V, 3) float64, unit, smooth (the reflector's construction rays)
     matrix_world: np.ndarray  # (4, 4) float64
     face_colors: np.ndarray  # (F, 4) linear RGBA: the base colour of each triangle's material
     corner_colors: np.ndarray | None = None  # (F, 3, 4) linear RGBA from the active colour attribute
@@ -37,6 +37,9 @@ class MeshData:
     roughness: float = 0.5
     base_color: tuple[float, float, float, float] = (0.8, 0.8, 0.8, 1.0)
     geometry_key: tuple = field(default=())  # changes when geometry or modifiers change, not on moves
+    # (F, 3, 3) float64 normals at each triangle's corners as Blender shades them (flat faces, sharp
+    # edges, custom normals): what sampled points carry. None: interpolate the vertex normals.
+    corner_normals: np.ndarray | None = None
 
     def world_vertices(self) -> np.ndarray:
         m = self.matrix_world
@@ -126,6 +129,8 @@ def read_mesh(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> MeshData
         mesh.loop_triangles.foreach_get("material_index", mat_index)
         normals = np.empty(nv * 3, np.float32)
         mesh.vertex_normals.foreach_get("vector", normals)
+        corner = np.empty(len(mesh.loops) * 3, np.float32)
+        mesh.corner_normals.foreach_get("vector", corner)  # Blender 4.1+: split normals, always current
 
         slots = [s.material for s in obj.material_slots] or [None]
         params = [material_params(m) for m in slots]
@@ -155,6 +160,7 @@ def read_mesh(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> MeshData
             roughness=roughness,
             base_color=tuple(base),
             geometry_key=key,
+            corner_normals=corner.reshape(-1, 3)[loops].reshape(nt, 3, 3).astype(np.float64),
         )
     finally:
         evaluated.to_mesh_clear()

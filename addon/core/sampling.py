@@ -50,6 +50,7 @@ def sample_mesh(
     uvs: ArrayLike | None = None,
     texture: ArrayLike | None = None,
     vertex_normals: ArrayLike | None = None,
+    corner_normals: ArrayLike | None = None,
 ) -> PointSet:
     """Sample points uniformly by area on a triangle mesh.
 
@@ -72,6 +73,8 @@ def sample_mesh(
         texture: (H, W, 3|4) float image, linear values, rows ordered bottom to top as in Blender's
             ``Image.pixels`` (row 0 is v = 0). Sampled bilinearly at texel centres, wrapping (repeat).
         vertex_normals: (V, 3) normals to interpolate; face normals are used when absent.
+        corner_normals: (F, 3, 3) normals at each face's corners (Blender's split normals: flat faces,
+            sharp edges and custom normals as shaded); used instead of ``vertex_normals`` when given.
 
     Colour priority: texture > corner colours > vertex colours > face colours > white. Colours are taken
     as linear RGBA as given (convert sRGB data first); RGB inputs get alpha 1.
@@ -128,9 +131,11 @@ def sample_mesh(
             raise ValueError("texture given without uvs (per-corner UVs of shape (F, 3, 2))")
     if uvs is not None:
         uv = as_float_array(uvs, "uvs", (nf, 3, 2), dtype=np.float64)
-    vnorm = None
+    vnorm = cnorm = None
     if vertex_normals is not None:
         vnorm = as_float_array(vertex_normals, "vertex_normals", (len(verts), 3), dtype=np.float64)
+    if corner_normals is not None:
+        cnorm = as_float_array(corner_normals, "corner_normals", (nf, 3, 3), dtype=np.float64)
 
     rng = np.random.default_rng(seed)
     # Inverse-CDF face choice over positive-area faces only: a zero-area face has an empty interval.
@@ -145,8 +150,9 @@ def sample_mesh(
 
     pos = bary[:, 0:1] * p0[face] + bary[:, 1:2] * p1[face] + bary[:, 2:3] * p2[face]
     fn = cross[face] / double_area[face, None]
-    if vnorm is not None:
-        nrm = np.einsum("nk,nkj->nj", bary, vnorm[tris[face]])
+    if cnorm is not None or vnorm is not None:
+        corners = cnorm[face] if cnorm is not None else vnorm[tris[face]]
+        nrm = np.einsum("nk,nkj->nj", bary, corners)
         length = np.linalg.norm(nrm, axis=1, keepdims=True)
         # Opposing vertex normals can cancel: fall back to the face normal there.
         nrm = np.where(length > 1e-12, nrm / np.where(length > 0, length, 1.0), fn)
