@@ -97,11 +97,11 @@ def run(argv: Sequence[str], dev_commands: Sequence[CommandAdder] | None = None)
         return 2
 
 
-def write_json(path: str | Path, data: object) -> None:
-    """Write ``data`` as indented JSON, creating parent folders."""
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(data, indent=2) + "\n")
+def write_json(path: str | Path, data: object, flag: str = "--json") -> None:
+    """Write ``data`` as indented JSON, creating parent folders; atomic, CLIError when it cannot."""
+    from .outputs import write_one
+
+    write_one(path, flag, json.dumps(data, indent=2) + "\n")
 
 
 def blender_command(argv: list[str]) -> int:

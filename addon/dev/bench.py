@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..cli.main import write_json
+from ..cli.outputs import OutputSet
 from ..core.c3rc import build_c3rcs, weld_vertex_normals
 from ..core.culling import cull, expand_pairs
 from ..core.kdtree import build_kdtree
@@ -390,6 +390,9 @@ def main(args: argparse.Namespace) -> int:
     data = args.data or bench_core.DEFAULT_DATA_DIR
     sizes = (10_000, 37_000) if args.quick else PAPER_SIZES
     gpu = not args.no_gpu
+    outs = OutputSet()  # checked before minutes of benchmarks, written together after them
+    outs.add(args.json, "--json")
+    outs.add(args.markdown, "--markdown")
     result: dict = {"machine": machine(gpu)}
     scene = bench_core.bench_scene(data, points=37_000)
     result["scene_labels"] = scene["labels"]
@@ -409,11 +412,11 @@ def main(args: argparse.Namespace) -> int:
         print("reflector scaling ...", flush=True)
         segs = (16, 32) if args.quick else (16, 32, 64, 96, 128)
         result["reflector_scaling"] = bench_reflector_scaling(data, segs, args.repeats)
-    if args.json:
-        write_json(args.json, result)
     text = markdown(result)
-    if args.markdown:
-        Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.markdown).write_text(text)
+    with outs:
+        if args.json:
+            outs.write_json(args.json, result)
+        if args.markdown:
+            outs.write_text(args.markdown, text)
     print(text)
     return 0

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from ..cli.main import write_json
+from ..cli.outputs import OutputSet
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -43,19 +42,23 @@ def run_stability(args: argparse.Namespace) -> int:
         from ..cli.main import CLIError
 
         raise CLIError("--pairs must be at least 1")
+    outs = OutputSet()  # checked before the run, written together after it
+    outs.add(args.json, "--json")
+    outs.add(args.markdown, "--markdown")
+    outs.add(args.alhazen_json if not args.no_alhazen else None, "--alhazen-json")
     rows = stability.run_stability(n_pairs=args.pairs, seed=args.seed)
     table = None if args.no_alhazen else stability.alhazen_table()
     failures = stability.check_bar(rows)
-    if args.json:
-        write_json(args.json, rows)  # a list: one row per case and dtype
-    if args.alhazen_json and table is not None:
-        write_json(args.alhazen_json, table)
     report = stability.format_report(rows, table)
+    with outs:
+        if args.json:
+            outs.write_json(args.json, rows)  # a list: one row per case and dtype
+        if args.alhazen_json and table is not None:
+            outs.write_json(args.alhazen_json, table)
+        if args.markdown:
+            outs.write_text(args.markdown, report)
     for line in failures:
         print(f"bar missed: {line}")
-    if args.markdown:
-        Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.markdown).write_text(report)
     print(report)
     return 1 if failures else 0
 

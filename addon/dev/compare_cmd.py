@@ -46,10 +46,12 @@ def _names(text: str | None) -> list[str] | None:
 
 
 def run_compare(args: argparse.Namespace) -> int:
+    from ..cli.outputs import check_folder
     from .compare import pipeline
 
     if not Path(args.scene).is_file():
         raise CLIError(f"no such file: {args.scene}")
+    check_folder(args.out, "--out", [args.scene])  # before minutes of rendering
     s = pipeline.run(
         args.scene,
         Path(args.out),

@@ -187,8 +187,13 @@ TABLE_COLUMNS = [
 
 
 def write_all(out: Path, summary: dict, images: dict[str, np.ndarray], rows: list[dict]) -> list[Path]:
-    """Write every output file; returns their paths."""
-    out.mkdir(parents=True, exist_ok=True)
+    """Write every output file into a staging folder, then move them all into ``out``; returns their paths."""
+    from ...cli.outputs import stage_folder
+
+    return stage_folder(out, lambda stage: _write_all(stage, summary, images, rows))
+
+
+def _write_all(out: Path, summary: dict, images: dict[str, np.ndarray], rows: list[dict]) -> list[Path]:
     written = []
     for name, img in images.items():
         write_png(out / name, img)
