@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 import bpy
 from bpy.props import (
     BoolProperty,
@@ -186,3 +189,25 @@ def detach() -> None:
     for owner, attr, _group in POINTERS:
         if hasattr(owner, attr):
             delattr(owner, attr)
+
+
+@contextmanager
+def registered() -> Iterator[None]:
+    """Scene and object settings readable for a console command (``c3rc render``, ``c3rc compare``).
+
+    The values saved in a .blend (roles, density, ...) are ID properties: they come back as soon as these
+    classes are registered, so the command reads what the viewport would. When the add-on itself is
+    registered (``blender -b --command c3rc``) nothing is done.
+    """
+    if hasattr(bpy.types.Scene, "c3rc") and hasattr(bpy.types.Object, "c3rc"):
+        yield
+        return
+    for cls in CLASSES:
+        bpy.utils.register_class(cls)
+    attach()
+    try:
+        yield
+    finally:
+        detach()
+        for cls in reversed(CLASSES):
+            bpy.utils.unregister_class(cls)

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import tempfile
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from pathlib import Path
 
 import bpy
 
 from ...cli.main import CLIError
+from ...ui import properties
 from . import deps, passes, report, sweep
 from .metrics import SEARCH_PX
 from .scene_state import edits
@@ -68,25 +68,6 @@ def resolve_view(
     return passes.View(cam, size, refl, diff)
 
 
-@contextmanager
-def c3rc_properties() -> Iterator[None]:
-    """scene.c3rc for the sweep: registered for the run when the add-on itself is not (console use)."""
-    if hasattr(bpy.types.Scene, "c3rc"):
-        yield
-        return
-    from ...ui import properties
-
-    for cls in properties.CLASSES:
-        bpy.utils.register_class(cls)
-    properties.attach()
-    try:
-        yield
-    finally:
-        properties.detach()
-        for cls in reversed(properties.CLASSES):
-            bpy.utils.unregister_class(cls)
-
-
 def run(
     scene_path: str,
     out: Path,
@@ -101,12 +82,31 @@ def run(
     log: Callable[[str], None] = print,
 ) -> dict:
     """Run the comparison and write the report into ``out``; returns the summary (also metrics.json)."""
-    from ...cli.render import open_scene
-    from ...gpu.init import GPUUnavailableError, ensure_gpu
-
     if samples < 1:
         raise CLIError(f"--samples must be at least 1, got {samples}")
     deps.check_all()
+    with properties.registered():  # the roles and settings saved in the file count, as in the viewport
+        return _run(
+            scene_path, out, camera, reflectors, diffuse, resolution, samples, do_sweep, eevee, quick, log
+        )
+
+
+def _run(
+    scene_path: str,
+    out: Path,
+    camera: str | None,
+    reflectors: list[str] | None,
+    diffuse: list[str] | None,
+    resolution: str | None,
+    samples: int,
+    do_sweep: bool,
+    eevee: bool,
+    quick: bool,
+    log: Callable[[str], None],
+) -> dict:
+    from ...cli.render import open_scene
+    from ...gpu.init import GPUUnavailableError, ensure_gpu
+
     open_scene(scene_path)
     view = resolve_view(camera, reflectors, diffuse, resolution)
     try:
@@ -119,7 +119,7 @@ def run(
         "diffuse": [o.name for o in view.diffuse],
         "resolution": f"{view.size[0]}x{view.size[1]}",
     }
-    with tempfile.TemporaryDirectory(prefix="c3rc_compare_") as tmp, edits() as state, c3rc_properties():
+    with tempfile.TemporaryDirectory(prefix="c3rc_compare_") as tmp, edits() as state:
         passes.common_settings(state, view)
         ctx = sweep.Context(view, samples, passes.position_offset(view), Path(tmp), render_args, log)
         log(f"reference: Cycles {samples} spp at {view.size[0]}x{view.size[1]} ...")
