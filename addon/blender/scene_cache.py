@@ -254,7 +254,10 @@ class SceneCache:
 def reflector_of(mesh: MeshData) -> Reflector:
     """World-space reflector with its metallic tint (the base colour of a metal)."""
     tint = tuple(float(c) for c in mesh.base_color[:3]) + (1.0,)
-    return Reflector(mesh.name, mesh.world_vertices(), mesh.faces, mesh.world_normals(), tint)
+    faces = mesh.faces
+    if np.linalg.det(mesh.matrix_world[:3, :3]) < 0:  # a mirroring scale reverses the winding in world space
+        faces = faces[:, [0, 2, 1]]
+    return Reflector(mesh.name, mesh.world_vertices(), faces, mesh.world_normals(), tint, mesh.two_sided)
 
 
 def read_all(objs: list[bpy.types.Object], depsgraph: bpy.types.Depsgraph) -> list[MeshData]:

@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
+from ..core.orient import orient
+
 METALLIC_MIN = 0.5  # AUTO role: a material at least this metallic ...
 ROUGHNESS_MAX = 0.3  # ... and at most this rough is a mirror
 
@@ -37,6 +39,8 @@ class MeshData:
     roughness: float = 0.5
     base_color: tuple[float, float, float, float] = (0.8, 0.8, 0.8, 1.0)
     geometry_key: tuple = field(default=())  # changes when geometry or modifiers change, not on moves
+    two_sided: bool = False  # open or inconsistently wound (see core.orient)
+    closed: bool = False  # watertight
 
     def world_vertices(self) -> np.ndarray:
         m = self.matrix_world
@@ -103,8 +107,31 @@ def is_reflector(obj: bpy.types.Object) -> bool:
     return metallic >= METALLIC_MIN and roughness <= ROUGHNESS_MAX
 
 
-def read_mesh(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> MeshData:
-    """Triangulate the evaluated mesh of ``obj`` and read positions, normals, colours and UVs."""
+def check_finite(name: str, vertices: np.ndarray, matrix: np.ndarray) -> None:
+    """SceneDataError naming the object when a vertex or its transform is NaN or infinite."""
+    bad = int(np.count_nonzero(~np.isfinite(vertices).all(axis=1)))
+    if bad:
+        raise SceneDataError(
+            f"'{name}' has {bad} vertices that are not finite numbers (NaN or inf): delete or fix them "
+            "(e.g. Mesh > Clean Up, or undo the edit that made them), or set its C3RC role to Ignore"
+        )
+    if not np.isfinite(matrix).all():
+        raise SceneDataError(
+            f"'{name}' has a transform that is not finite (NaN or inf): reset its location, rotation and "
+            "scale (Object > Clear), or set its C3RC role to Ignore"
+        )
+
+
+def read_mesh(
+    obj: bpy.types.Object,
+    depsgraph: bpy.types.Depsgraph,
+    matrix_world: object | None = None,
+    name: str | None = None,
+) -> MeshData:
+    """Triangulate the evaluated mesh of ``obj`` and read positions, normals, colours and UVs.
+
+    ``matrix_world`` and ``name`` override the object's own for a depsgraph instance of it.
+    """
     if obj.type != "MESH":
         raise SceneDataError(
             f"'{obj.name}' is a {obj.type.lower()}, not a mesh: give C3RC roles to meshes only"
@@ -141,12 +168,18 @@ def read_mesh(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> MeshData
             uvs = uv.reshape(-1, 2)[loops].reshape(nt, 3, 2).astype(np.float64)
         texture = base_color_image(slots[0])
         key = (nv, nt, hash(co.tobytes()), hash(tris.tobytes()))
+        vertices = co.reshape(nv, 3).astype(np.float64)
+        matrix = np.array(obj.matrix_world if matrix_world is None else matrix_world, np.float64)
+        check_finite(obj.name, vertices, matrix)
+        faces, vnormals, two_sided, closed = orient(
+            vertices, tris.reshape(nt, 3).astype(np.int64), normals.reshape(nv, 3).astype(np.float64)
+        )
         return MeshData(
-            name=obj.name,
-            vertices=co.reshape(nv, 3).astype(np.float64),
-            faces=tris.reshape(nt, 3).astype(np.int64),
-            vertex_normals=normals.reshape(nv, 3).astype(np.float64),
-            matrix_world=np.array(obj.matrix_world, np.float64),
+            name=obj.name if name is None else name,
+            vertices=vertices,
+            faces=faces,
+            vertex_normals=vnormals,
+            matrix_world=matrix,
             face_colors=face_colors,
             corner_colors=corner_colors,
             corner_uvs=uvs if texture is not None else None,
@@ -155,6 +188,8 @@ def read_mesh(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> MeshData
             roughness=roughness,
             base_color=tuple(base),
             geometry_key=key,
+            two_sided=two_sided,
+            closed=closed,
         )
     finally:
         evaluated.to_mesh_clear()
@@ -200,6 +235,16 @@ def scene_roles(
     refl = named(reflectors, "reflectors") if reflectors else [o for o in visible if is_reflector(o)]
     if diffuse:
         diff = named(diffuse, "diffuse sources")
+        both = sorted({o.name for o in refl} & {o.name for o in diff})
+        if both:
+            how = (
+                "in --reflectors and --diffuse"
+                if reflectors
+                else "a reflector (role or material) and in --diffuse"
+            )
+            raise SceneDataError(
+                f"{', '.join(map(repr, both))} is {how}: an object cannot reflect itself; give it one role"
+            )
     else:
         chosen = {o.name for o in refl}
         diff = [o for o in visible if o.name not in chosen and not is_reflector(o)]

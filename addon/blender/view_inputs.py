@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 
 import bpy
 import numpy as np
 
-from ..core.frame import FrameInputs
-from .scene_cache import SceneCache, auto_density, reflector_of
-from .scene_data import MeshData, SceneDataError, read_mesh, scene_roles, uses_nodes
+from ..core.budget import check_budget
+from ..core.frame import FrameInputs, Source
+from ..core.orient import winding_number
+from . import prefs
+from .scene_cache import SceneCache, auto_density, point_count, reflector_of
+from .scene_data import MeshData, SceneDataError, is_reflector, read_mesh, scene_roles, uses_nodes
 
 
 def world_background(scene: bpy.types.Scene) -> tuple[tuple[float, float, float], np.ndarray | None]:
@@ -82,6 +86,9 @@ def build_inputs(
         raise SceneDataError("nothing to reflect: no other visible mesh; add one or pass --diffuse NAME")
     refl = [read(o, depsgraph) for o in refl_objs]
     diff: list[MeshData] = [read(o, depsgraph) for o in diff_objs]
+    instances = instanced_sources(depsgraph, diffuse)
+    for obj in {o.name: o for o, _m, _n in instances if o.name not in {m.name for m in diff}}.values():
+        diff.append(read(obj, depsgraph))  # an instanced mesh that is not in the scene itself
     settings = getattr(scene, "c3rc", None)
     leaf = int(settings.leaf_size) if settings else 64
     splat = float(settings.splat_size) if settings else 2.0
@@ -89,11 +96,17 @@ def build_inputs(
     inv = np.linalg.inv(view_matrix)
     eye = inv[:3, 3]
     focal = _focal_px(projection_matrix, viewport)
-    sources = []
+    densities = {m.name: dens_setting or auto_density(m, refl, eye, focal, splat) for m in diff}
+    # Before any sampling: a file or density over the budget is refused at once, not after minutes.
+    check_budget(_points_needed(diff, densities, leaf, cache), prefs.current().gpu_budget_mb)
+    by_name: dict[str, Source] = {}
     for m in diff:
-        density = dens_setting or auto_density(m, refl, eye, focal, splat)
-        sources.append(cache.source(m, density, leaf))
-    cache.forget_missing({m.name for m in diff})
+        by_name[m.name] = cache.source(m, densities[m.name], leaf)
+    cache.forget_missing(set(by_name))
+    direct = {o.name for o in diff_objs}
+    sources = [by_name[n] for n in by_name if n in direct]
+    # Instances share their mesh's points and kd-tree (same Source.key: one GPU copy), with their matrix.
+    sources += [replace(by_name[o.name], name=n, matrix_world=mw) for o, mw, n in instances]
     background, env = world_background(scene)
     if settings is not None and settings.background == "COLOR":  # the panel's own colour, no HDRI
         background, env = tuple(float(c) for c in settings.background_color), None
@@ -117,6 +130,54 @@ def build_inputs(
     )
 
 
+def _points_needed(diff: list[MeshData], densities: dict[str, float], leaf: int, cache: SceneCache) -> dict:
+    """Points each diffuse mesh will hold: what is cached when it is reused, else what sampling makes."""
+    need = {}
+    for m in diff:
+        entry = cache.entry(m.name)
+        fresh = entry is not None and entry[0] == cache.key(m, densities[m.name], leaf)
+        need[m.name] = len(entry[1].positions) if fresh else point_count(m, densities[m.name])
+    return need
+
+
+def instanced_sources(
+    depsgraph: bpy.types.Depsgraph, diffuse: list[str] | None
+) -> list[tuple[bpy.types.Object, np.ndarray, str]]:
+    """(instanced mesh object, instance matrix, instance name) for every depsgraph instance to reflect.
+
+    Collection instances and geometry-node instances of objects count as diffuse sources unless the
+    instanced object is a reflector or ignored; with ``--diffuse`` only the named instancers or objects.
+    Instances of a node tree's own geometry (no object behind them) are not read.
+    """
+    found = []
+    count: dict[str, int] = {}
+    for inst in depsgraph.object_instances:
+        if not inst.is_instance or inst.object.type != "MESH":
+            continue
+        obj = inst.object.original
+        parent = inst.parent.original if inst.parent is not None else None
+        if obj == parent or obj.name not in bpy.data.objects:
+            continue
+        if diffuse is not None and obj.name not in diffuse and (parent is None or parent.name not in diffuse):
+            continue
+        if getattr(getattr(obj, "c3rc", None), "role", "AUTO") == "IGNORE" or is_reflector(obj):
+            continue
+        k = count[obj.name] = count.get(obj.name, 0) + 1
+        label = f"{obj.name} (instance {k} in {parent.name if parent is not None else '?'})"
+        found.append((obj, np.array(inst.matrix_world, np.float64), label))
+    return found
+
+
+def check_eye_outside(eye: np.ndarray, reflectors: list[MeshData], camera: str) -> None:
+    """SceneDataError when the eye is inside a closed reflector (its mirror side faces away from it)."""
+    for m in reflectors:
+        if m.closed and not m.two_sided and abs(winding_number(m.world_vertices(), m.faces, eye)) > 0.5:
+            raise SceneDataError(
+                f"the camera '{camera}' is inside the closed reflector '{m.name}', which mirrors outwards "
+                "only: move the camera outside it, or pass --reflectors without it"
+            )
+
+
 def frame_inputs_for_camera(
     scene: bpy.types.Scene,
     camera: bpy.types.Object,
@@ -129,4 +190,11 @@ def frame_inputs_for_camera(
     depsgraph = bpy.context.evaluated_depsgraph_get()
     view = np.array(camera.matrix_world.inverted(), np.float64)
     proj = np.array(camera.calc_matrix_camera(depsgraph, x=size[0], y=size[1]), np.float64)
+    refl_objs, _diff = scene_roles(scene, bpy.context.view_layer, reflectors, diffuse)
+    if camera.data.type == "PERSP":
+        check_eye_outside(view_inverse_eye(view), [read_mesh(o, depsgraph) for o in refl_objs], camera.name)
     return build_inputs(scene, bpy.context.view_layer, view, proj, size, cache, reflectors, diffuse)
+
+
+def view_inverse_eye(view: np.ndarray) -> np.ndarray:
+    return np.linalg.inv(view)[:3, 3]

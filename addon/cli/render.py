@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .main import CLIError, write_json
+from .main import CLIError
+from .outputs import OutputSet
 from .png import write_png
 
 
@@ -61,6 +62,11 @@ def scene_camera(name: str | None) -> object:
         raise CLIError(f"scene '{scene.name}' has no camera: add one or pass --camera NAME")
     if cam.type != "CAMERA":
         raise CLIError(f"'{cam.name}' is a {cam.type.lower()}, not a camera")
+    if cam.data.type not in {"PERSP", "ORTHO"}:
+        raise CLIError(
+            f"camera '{cam.name}' is {cam.data.type.lower()}: C3RC renders perspective and orthographic "
+            "cameras only; set its Type to Perspective or pass --camera NAME"
+        )
     return cam
 
 
@@ -87,25 +93,38 @@ def open_scene(path: str) -> None:
 def run_render(args: argparse.Namespace) -> int:
     if args.aov and not args.aov_out:
         raise CLIError("--aov position needs --aov-out FILE.npy")
-    open_scene(args.scene)
-    result = render_scene(
-        camera=args.camera,
-        reflectors=_names(args.reflectors),
-        diffuse=_names(args.diffuse),
-        resolution=args.resolution,
-        aov=bool(args.aov),
-        reflections_only=args.reflections_only,
-    )
-    write_png(args.out, result["image"])
-    if args.aov:
-        Path(args.aov_out).parent.mkdir(parents=True, exist_ok=True)
-        np.save(args.aov_out, result["position"])
+    # Every output is checked before the scene is opened, and written only once all of them are ready.
+    outs = OutputSet(inputs=[args.scene])
+    outs.add(args.out, "--out")
+    outs.add(args.stats, "--stats")
+    outs.add(args.aov_out if args.aov else None, "--aov-out")
+    from ..ui import properties
+
+    with properties.registered():  # roles and settings saved in the file count, as in the viewport
+        open_scene(args.scene)
+        result = render_scene(
+            camera=args.camera,
+            reflectors=_names(args.reflectors),
+            diffuse=_names(args.diffuse),
+            resolution=args.resolution,
+            aov=bool(args.aov),
+            reflections_only=args.reflections_only,
+        )
     s = result["stats"]
-    if args.stats:
-        write_json(args.stats, s.to_dict())
+    with outs:
+        outs.write(args.out, lambda p: write_png(p, result["image"]))
+        if args.aov:
+            outs.write(args.aov_out, lambda p: _save_npy(p, result["position"]))
+        if args.stats:
+            outs.write_json(args.stats, s.to_dict())
     total = s.times_ms["total"]
     print(f"wrote {args.out}: {s.cameras} cameras, {s.candidate_pairs} candidate pairs, {total:.1f} ms")
     return 0
+
+
+def _save_npy(path: Path, array: np.ndarray) -> None:
+    with open(path, "wb") as f:  # a file object: np.save would append .npy to the temporary's name
+        np.save(f, array)
 
 
 @contextmanager
@@ -151,9 +170,11 @@ def render_scene(
     import bpy
     import gpu
 
+    from ..blender import prefs
     from ..blender.scene_cache import SceneCache
     from ..blender.scene_data import SceneDataError
     from ..blender.view_inputs import frame_inputs_for_camera
+    from ..core.budget import BudgetError
     from ..gpu.init import GPUUnavailableError, ensure_gpu
     from ..gpu.renderer import ReflectionRenderer
 
@@ -167,14 +188,14 @@ def render_scene(
     t0 = time.perf_counter()
     try:
         inputs = frame_inputs_for_camera(scene, cam, size, reflectors, diffuse, cache or SceneCache())
-    except SceneDataError as exc:
+    except (SceneDataError, BudgetError) as exc:
         raise CLIError(str(exc)) from None
     t_prep = time.perf_counter()
     backdrop = None
     view = None if reflections_only else _view3d()
     if view is not None:
         space, region = view
-        off = gpu.types.GPUOffScreen(*size)
+        off = _offscreen(size)
         try:
             with _clean_viewport(space):
                 off.draw_view3d(
@@ -188,8 +209,15 @@ def render_scene(
                 backdrop = read_pixels(gpu.state.active_framebuffer_get(), *size)[::-1]
         finally:
             off.free()
-    r = renderer or ReflectionRenderer()
-    result = r.render(inputs, scene_image=backdrop, aov=aov)
+    r = renderer or ReflectionRenderer(budget_mb=prefs.current().gpu_budget_mb)
+    try:
+        result = r.render(inputs, scene_image=backdrop, aov=aov)
+    except BudgetError as exc:
+        raise CLIError(str(exc)) from None
+    except (SystemError, RuntimeError) as exc:  # a render target the GPU cannot make
+        raise CLIError(
+            f"the GPU could not render {size[0]}x{size[1]} pixels ({exc}): lower --resolution"
+        ) from None
     stats = result["stats"]
     stats.times_ms["preprocess"] = 1000 * (t_prep - t0)
     stats.resolution = list(size)
@@ -197,6 +225,18 @@ def render_scene(
     stats.reflectors = [x.name for x in inputs.reflectors]
     stats.diffuse = [x.name for x in inputs.sources]
     return result
+
+
+def _offscreen(size: tuple[int, int]) -> object:
+    """A GPUOffScreen of ``size``, or CLIError when the GPU cannot make one that large."""
+    import gpu
+
+    try:
+        return gpu.types.GPUOffScreen(*size)
+    except (SystemError, RuntimeError, ValueError) as exc:
+        raise CLIError(
+            f"the GPU cannot make a {size[0]}x{size[1]} image ({exc}): lower --resolution"
+        ) from None
 
 
 def _matrix(m: np.ndarray) -> object:

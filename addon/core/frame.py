@@ -20,6 +20,7 @@ import numpy as np
 from .c3rc import C3RCSet, build_c3rcs, make_c3rcs
 from .culling import cull, to_object_space
 from .kdtree import KDTree
+from .orient import face_eye
 from .planar import planar_cameras, project_planar
 from .projection import project
 from .stats import FrameStats
@@ -45,6 +46,8 @@ class Reflector:
     faces: np.ndarray  # (F, 3) int
     normals: np.ndarray  # (V, 3) smooth vertex normals
     tint: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    # Open or inconsistently wound: each triangle mirrors on the eye's side, as Cycles shades it.
+    two_sided: bool = False
 
 
 @dataclass
@@ -179,7 +182,10 @@ def plan_frame(
     vertices = np.concatenate([np.asarray(r.vertices, np.float64) for r in reflectors])
     normals = np.concatenate([np.asarray(r.normals, np.float64) for r in reflectors])
     faces = np.concatenate(
-        [np.asarray(r.faces, np.int64) + o for r, o in zip(reflectors, offs, strict=False)]
+        [
+            (face_eye(r.vertices, r.faces, eye) if r.two_sided else np.asarray(r.faces, np.int64)) + o
+            for r, o in zip(reflectors, offs, strict=False)
+        ]
     )
     vp = np.asarray(view_proj, np.float64)
     all_cams = build_c3rcs(vertices, faces, np.asarray(eye, np.float64), normals, dtype=np.float64)
@@ -280,14 +286,20 @@ def sample_valid_ratio(
         m = np.asarray(matrices[s], np.float64)
         pts_all.append(np.asarray(positions[s], np.float64)[point] @ m[:3, :3].T + m[:3, 3])
     cam, pts = np.concatenate(cam_all), np.concatenate(pts_all)
-    # Only the sampled pairs' cameras, in float32: one camera per pair.
-    c32 = make_c3rcs(plan.cams.v[cam].astype(np.float32), plan.cams.d[cam].astype(np.float32))
+    # Only the sampled pairs' cameras, in float32: one camera per pair, moved (with its point) to its first
+    # base vertex, since a scene far from the origin would round its base edges to zero in float32.
+    origin = plan.cams.v[cam, 0]
+    v32 = (plan.cams.v[cam] - origin[:, None]).astype(np.float32)
+    usable = np.linalg.norm(np.cross(v32[:, 1] - v32[:, 0], v32[:, 2] - v32[:, 0]), axis=1) > 0
+    if not np.any(usable):
+        return None
+    cam, pts, origin, v32 = cam[usable], pts[usable], origin[usable], v32[usable]
+    c32 = make_c3rcs(v32, plan.cams.d[cam].astype(np.float32))
     own = np.arange(len(cam))
-    valid = project(c32, own, pts.astype(np.float32)).count > 0
+    valid = project(c32, own, (pts - origin).astype(np.float32)).count > 0
     planar = plan.planar[cam]
-    if np.any(planar):
-        _, pv, _ = project_planar(
-            c32, own[planar], pts[planar].astype(np.float32), np.asarray(eye, np.float32)
-        )
+    if np.any(planar):  # one eye for all: the planar test runs in the plan's float64
+        c64 = make_c3rcs(plan.cams.v[cam[planar]], plan.cams.d[cam[planar]])
+        _, pv, _ = project_planar(c64, np.arange(int(planar.sum())), pts[planar], np.asarray(eye, np.float64))
         valid[planar] = pv
     return float(valid.mean())
