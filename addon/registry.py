@@ -78,7 +78,10 @@ def _at_exit() -> None:
 
 
 def register(operator_classes: list[type]) -> None:
+    """Register everything; a second call while registered does nothing (it must not roll back the first)."""
     global _cli_handle
+    if _registered_classes:
+        return
     if not bpy.app.binary_path:  # bpy imported as a module, not running inside the Blender executable
         atexit.unregister(_at_exit)
         atexit.register(_at_exit)

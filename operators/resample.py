@@ -13,6 +13,7 @@ from bpy.props import BoolProperty
 
 from ..addon.blender.scene_cache import CHUNK_POINTS, SamplingJob
 from ..addon.blender.scene_data import SceneDataError, read_mesh, scene_roles
+from ..addon.core.budget import BudgetError, check_budget
 from ..addon.ui import preferences, viewport
 from . import checks
 
@@ -50,6 +51,8 @@ class ResampleJob:
             )
             for m in diff
         ]
+        # Nothing is sampled over the GPU memory budget (the viewport would refuse it afterwards anyway).
+        check_budget({j.mesh.name: j.count for j in self.jobs}, preferences.current(context).gpu_budget_mb)
         self.total = sum(j.steps for j in self.jobs)
         self.points = sum(j.count for j in self.jobs)
         self.cancelled = False
@@ -133,7 +136,7 @@ class C3RC_OT_resample(bpy.types.Operator):
     def _make_job(self, context: bpy.types.Context) -> ResampleJob | None:
         try:
             return ResampleJob(context, self.selected_only)
-        except SceneDataError as exc:
+        except (SceneDataError, BudgetError) as exc:
             self.report({"ERROR"}, str(exc))
             return None
 
