@@ -82,11 +82,11 @@ def build_inputs(
             "no reflector: give a mesh a metallic, low-roughness material, set its C3RC role to Reflector, "
             "or pass --reflectors NAME"
         )
-    if not diff_objs:
+    instances = instanced_sources(depsgraph, diffuse)
+    if not diff_objs and not instances:
         raise SceneDataError("nothing to reflect: no other visible mesh; add one or pass --diffuse NAME")
     refl = [read(o, depsgraph) for o in refl_objs]
     diff: list[MeshData] = [read(o, depsgraph) for o in diff_objs]
-    instances = instanced_sources(depsgraph, diffuse)
     for obj in {o.name: o for o, _m, _n in instances if o.name not in {m.name for m in diff}}.values():
         diff.append(read(obj, depsgraph))  # an instanced mesh that is not in the scene itself
     settings = getattr(scene, "c3rc", None)

@@ -47,11 +47,22 @@ def check_writable(path: str | Path, flag: str = "output", inputs: list[str | Pa
         folder = folder.parent
     if not folder.is_dir():
         raise CLIError(f"{flag} {path}: {folder} is not a folder")
-    if not os.access(folder, os.W_OK | os.X_OK):
+    if not _can_create_in(folder):
         raise CLIError(f"{flag} {path}: the folder {folder} is not writable; choose another place")
     if out.exists() and not os.access(out, os.W_OK):
         raise CLIError(f"{flag} {path} is read-only; choose another name or make it writable")
     return out
+
+
+def _can_create_in(folder: Path) -> bool:
+    """Try it: permission bits do not tell for root, read-only mounts or special file systems."""
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".c3rc-probe.", dir=folder)
+    except OSError:
+        return False
+    os.close(fd)
+    os.unlink(probe)
+    return True
 
 
 def check_folder(path: str | Path, flag: str = "--out", inputs: list[str | Path] = ()) -> Path:
@@ -60,7 +71,7 @@ def check_folder(path: str | Path, flag: str = "--out", inputs: list[str | Path]
     if out.exists() and not out.is_dir():
         raise CLIError(f"{flag} {path} is a file, not a folder: give a folder for the report")
     if out.is_dir():
-        if not os.access(out, os.W_OK | os.X_OK):
+        if not _can_create_in(out):
             raise CLIError(f"{flag} {path}: the folder is not writable; choose another place")
         return out
     check_writable(out, flag, inputs)  # the nearest existing ancestor must be writable

@@ -63,9 +63,10 @@ def scene_camera(name: str | None) -> object:
     if cam.type != "CAMERA":
         raise CLIError(f"'{cam.name}' is a {cam.type.lower()}, not a camera")
     if cam.data.type not in {"PERSP", "ORTHO"}:
+        kind = "panoramic" if cam.data.type == "PANO" else cam.data.type.lower()
         raise CLIError(
-            f"camera '{cam.name}' is {cam.data.type.lower()}: C3RC renders perspective and orthographic "
-            "cameras only; set its Type to Perspective or pass --camera NAME"
+            f"camera '{cam.name}' is {kind}: C3RC renders perspective and orthographic cameras only; "
+            "set its Type to Perspective or pass --camera NAME"
         )
     return cam
 
