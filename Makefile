@@ -1,6 +1,7 @@
 # Every set-up step lives here, so a fresh clone needs only `make demo` and `make test`.
 #   make test                  tests on Blender 5.3 (bpy 5.3.1, Python 3.13) in .venv
 #   make test BLENDER=4.5      the same on the oldest supported release (bpy 4.5 LTS, Python 3.11)
+#   make test-vulkan           the GPU tests again on Vulkan (Mesa lavapipe: apt-get install mesa-vulkan-drivers)
 #   make demo                  the main job on the built-in example, written under out/
 #   make zip                   dist/c3rc_reflections-<version>.zip, built and validated by Blender's tool
 #   make lint | format | bench | stability | clean
@@ -19,8 +20,12 @@ LOCK := requirements/blender-$(BLENDER).txt
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.c3rc-installed
 PYTEST_ARGS ?=
+# The GPU backend is chosen explicitly: `make test` runs on OpenGL (a Vulkan ICD file that does not exist
+# hides any Vulkan driver), `make test-vulkan` on lavapipe; the tests check they got the one asked for.
+NO_VULKAN_ICD := /nonexistent/c3rc-no-vulkan-icd.json
+LAVAPIPE_ICD ?= $(firstword $(wildcard /usr/share/vulkan/icd.d/lvp_icd.*.json))
 
-.PHONY: venv test demo zip lint format bench stability doctor clean
+.PHONY: venv test test-vulkan demo zip lint format bench stability doctor clean
 
 venv: $(STAMP)
 
@@ -32,7 +37,14 @@ $(STAMP): $(LOCK) pyproject.toml
 	@touch $@
 
 test: $(STAMP)
-	$(PY) -m pytest $(PYTEST_ARGS)
+	VK_ICD_FILENAMES=$(NO_VULKAN_ICD) C3RC_EXPECT_BACKEND=OPENGL $(PY) -m pytest $(PYTEST_ARGS)
+
+test-vulkan: $(STAMP)
+	@if [ "$(BLENDER)" != 5.3 ]; then echo "test-vulkan: Blender $(BLENDER) draws with OpenGL only; use BLENDER=5.3"; exit 1; fi
+	@if [ -z "$(LAVAPIPE_ICD)" ] || [ ! -f "$(LAVAPIPE_ICD)" ]; then \
+	  echo "test-vulkan: no lavapipe ICD in /usr/share/vulkan/icd.d: apt-get install mesa-vulkan-drivers"; \
+	  echo "             (or pass LAVAPIPE_ICD=/path/to/lvp_icd.x86_64.json)"; exit 1; fi
+	VK_ICD_FILENAMES=$(LAVAPIPE_ICD) C3RC_EXPECT_BACKEND=VULKAN $(PY) -m pytest -m gpu $(PYTEST_ARGS)
 
 EXAMPLES := teapot_like concave_bowl planar_mirror intersecting_sphere
 

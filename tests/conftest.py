@@ -1,6 +1,7 @@
 """Shared fixtures: a reset .blend, the add-on registered, and a GPU context on Mesa llvmpipe.
 
-In CI (CI=true) a GPU that cannot start fails the run loudly: GPU tests are never skipped there.
+In CI (CI=true) a GPU that cannot start fails the run loudly: GPU tests are never skipped there. With
+C3RC_EXPECT_BACKEND set (the Makefile sets it), a GPU test on another backend fails.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 SHARED_DATA = ROOT.parent / "shared" / "data"
 IN_CI = os.environ.get("CI", "").lower() == "true"
+# OPENGL or VULKAN: the backend the run selected (VK_ICD_FILENAMES) and every GPU test must get.
+EXPECT_BACKEND = os.environ.get("C3RC_EXPECT_BACKEND", "").upper()
 
 
 @pytest.fixture(scope="session")
@@ -24,11 +27,25 @@ def gpu_info() -> object:
     from c3rc_reflections.addon.gpu.init import GPUUnavailableError, ensure_gpu
 
     try:
-        return ensure_gpu()
+        info = ensure_gpu()
     except GPUUnavailableError as exc:
-        if IN_CI:
-            pytest.fail(f"CI=true and the GPU could not start: {exc}", pytrace=False)
+        if IN_CI or EXPECT_BACKEND:
+            pytest.fail(f"the GPU could not start (CI or C3RC_EXPECT_BACKEND set): {exc}", pytrace=False)
         pytest.skip(f"no GPU context here: {exc}")
+    if EXPECT_BACKEND and info.backend != EXPECT_BACKEND:
+        pytest.fail(
+            f"C3RC_EXPECT_BACKEND={EXPECT_BACKEND} but Blender started {info.backend} ({info.renderer}); "
+            "check VK_ICD_FILENAMES (see the Makefile's test and test-vulkan targets)",
+            pytrace=False,
+        )
+    return info
+
+
+@pytest.fixture(autouse=True)
+def _gpu_backend_checked(request: pytest.FixtureRequest) -> None:
+    """Every gpu-marked test runs on the backend asked for (C3RC_EXPECT_BACKEND), or fails."""
+    if request.node.get_closest_marker("gpu") is not None:
+        request.getfixturevalue("gpu_info")
 
 
 @pytest.fixture

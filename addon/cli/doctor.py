@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import platform
 import sys
 
@@ -26,6 +27,7 @@ def collect(init_gpu: bool = True) -> dict:
         return report
     report["bpy"] = bpy.app.version_string
     report["background"] = bool(bpy.app.background)
+    report["vk_icd_filenames"] = os.environ.get("VK_ICD_FILENAMES")
     if not init_gpu and bpy.app.background:
         report["gpu"] = None
         return report
@@ -65,4 +67,17 @@ def format_lines(report: dict) -> list[str]:
         lines.append(f"GPU unavailable: {report['gpu_error']}")
     else:
         lines.append("GPU not initialised (background mode; `c3rc doctor` initialises it)")
+    if report.get("bpy"):
+        lines += BACKEND_NOTES
+        if report.get("vk_icd_filenames"):
+            lines.append(f"  VK_ICD_FILENAMES={report['vk_icd_filenames']}")
     return lines
+
+
+BACKEND_NOTES = [
+    "Backend choice: Blender 5.x draws with Vulkan wherever a Vulkan driver is found (Mesa's lavapipe:",
+    "  Debian package mesa-vulkan-drivers), else OpenGL; VK_ICD_FILENAMES picks the driver (a missing",
+    "  file forces OpenGL). Blender 4.5 draws with OpenGL.",
+    "Start-up noise: the 'EGL Error (0x3009): EGL_BAD_MATCH' lines and the Vulkan warning Blender prints",
+    "  when it starts come from Blender itself, on every command, and are harmless when this GPU line is.",
+]
