@@ -19,7 +19,11 @@ def test_manifest_identity():
     assert m["type"] == "add-on"
     assert m["blender_version_min"] == "4.5.0"
     assert set(m["license"]) <= GPL_COMPATIBLE and m["license"]
-    assert "permissions" not in m
+    # The console command writes files outside Blender's own: declared, with a short reason (Blender's
+    # validator: at most 64 characters, no trailing punctuation; `make zip` runs it).
+    assert set(m["permissions"]) == {"files"}
+    reason = m["permissions"]["files"]
+    assert len(reason) <= 64 and reason[-1].isalnum()
     assert len(m["tagline"]) <= 64 and m["tagline"][-1].isalnum()
 
 
