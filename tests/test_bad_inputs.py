@@ -151,6 +151,7 @@ REFUSED = [
     ("resolution_word", ["--resolution", "big"], "base", "--resolution must look like"),
     ("resolution_zero", ["--resolution", "0x32"], "base", "outside 1..16384"),
     ("resolution_huge", ["--resolution", "99999x32"], "base", "outside 1..16384"),
+    ("targets_too_large", ["--resolution", "16384x16384"], "base", "of GPU memory for its render targets"),
     ("missing_file", [], "missing", "no such file"),
     ("not_blend", [], "text", "is not a .blend file"),
     ("unknown_reflector", ["--reflectors", "Nope"], "base", "no object named 'Nope'"),
@@ -369,3 +370,47 @@ def test_nan_vertices_in_operators_give_a_message(files, addon, capsys) -> None:
     with pytest.raises(RuntimeError, match="'Box' has 1 vertices that are not finite"):
         bpy.ops.c3rc.resample()
     assert box.c3rc.role == "AUTO"  # nothing changed
+
+
+def test_instances_share_one_sampling(files, blank_file) -> None:
+    """Two instances of one mesh: sampled once, drawn twice with their own matrices, one GPU copy."""
+    import bpy
+
+    from c3rc_reflections.addon.blender.scene_cache import SceneCache
+    from c3rc_reflections.addon.blender.view_inputs import frame_inputs_for_camera
+    from c3rc_reflections.addon.ui import properties
+
+    with properties.registered():
+        bpy.ops.wm.open_mainfile(filepath=str(files["instance"]))
+        second = bpy.data.objects["PropsInstance"].copy()
+        second.location = (1.0, 0.5, 0.8)
+        bpy.context.scene.collection.objects.link(second)
+        scene, cache = bpy.context.scene, SceneCache()
+        inputs = frame_inputs_for_camera(scene, scene.camera, (32, 32), None, None, cache)
+    assert len(inputs.sources) == 2 and cache.rebuilds == 1
+    a, b = inputs.sources
+    assert a.key == b.key and a.tree is b.tree
+    assert np.allclose(b.matrix_world[:3, 3] - a.matrix_world[:3, 3], [1.0, 0.5, 0.0])
+
+
+def test_raising_the_density_is_checked_before_sampling(files, blank_file, monkeypatch) -> None:
+    """The viewport's path (build_inputs): a density over the budget is refused with nothing sampled."""
+    import bpy
+
+    from c3rc_reflections.addon.blender import prefs
+    from c3rc_reflections.addon.blender.scene_cache import SceneCache
+    from c3rc_reflections.addon.blender.view_inputs import frame_inputs_for_camera
+    from c3rc_reflections.addon.core.budget import BudgetError
+    from c3rc_reflections.addon.ui import properties
+
+    monkeypatch.setattr(prefs, "current", lambda context=None: prefs.Prefs(gpu_budget_mb=8.0))
+    with properties.registered():
+        bpy.ops.wm.open_mainfile(filepath=str(files["base"]))
+        scene, cache = bpy.context.scene, SceneCache()
+        frame_inputs_for_camera(scene, scene.camera, (32, 32), None, None, cache)
+        assert cache.rebuilds == 1
+        scene.c3rc.density = 1e6  # 2 M points on the box: 92 MiB
+        t0 = time.perf_counter()
+        with pytest.raises(BudgetError, match="'Box' 2,000,000 points.*over the 8 MiB budget"):
+            frame_inputs_for_camera(scene, scene.camera, (32, 32), None, None, cache)
+        assert time.perf_counter() - t0 < 2 and cache.rebuilds == 1  # nothing was sampled

@@ -1,6 +1,7 @@
 """The ``c3rc`` command line, as a console script and as Blender's ``--command`` sub-command."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -39,6 +40,12 @@ def test_doctor_reports_blender_numpy_and_gpu(gpu_info):
     assert report["bpy"] == bpy.app.version_string
     assert report["numpy"] == numpy.__version__
     assert report["gpu"]["renderer"] == gpu_info.renderer
+    assert report["gpu"]["backend"] == gpu_info.backend  # the child got the backend this run selected
+    if os.environ.get("C3RC_EXPECT_BACKEND"):
+        assert report["gpu"]["backend"] == os.environ["C3RC_EXPECT_BACKEND"]
+    text = run("doctor").stdout
+    assert f"GPU backend {gpu_info.backend}:" in text
+    assert "EGL_BAD_MATCH" in text and "VK_ICD_FILENAMES" in text  # Blender's start-up noise, explained
 
 
 def test_doctor_explains_a_missing_bpy():

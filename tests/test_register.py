@@ -80,6 +80,18 @@ def test_twenty_register_cycles_leave_nothing_behind(blank_file):
         assert leftovers() == CLEAN
 
 
+def test_register_twice_is_harmless(blank_file):
+    c3rc_reflections.register()
+    try:
+        first = leftovers()
+        c3rc_reflections.register()  # used to fail half-way and roll back the first registration too
+        assert leftovers() == first
+        assert first["types"] == list(OUR_TYPES) and first["state"]["draw_handlers"] == 1
+    finally:
+        c3rc_reflections.unregister()
+    assert leftovers() == CLEAN
+
+
 def test_draw_handlers_are_replaced_on_load_and_removed_on_unregister(addon):
     def draw() -> None:
         pass

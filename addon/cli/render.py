@@ -186,6 +186,7 @@ def render_scene(
     scene = bpy.context.scene
     cam = scene_camera(camera)
     size = parse_resolution(resolution, scene)
+    check_target_size(size)
     t0 = time.perf_counter()
     try:
         inputs = frame_inputs_for_camera(scene, cam, size, reflectors, diffuse, cache or SceneCache())
@@ -226,6 +227,25 @@ def render_scene(
     stats.reflectors = [x.name for x in inputs.reflectors]
     stats.diffuse = [x.name for x in inputs.sources]
     return result
+
+
+TARGET_BYTES_PER_PIXEL = 64  # backdrop, reflection, output and AOV targets with their depth buffers
+MAX_TARGET_BYTES = 2 * 2**30
+
+
+def check_target_size(size: tuple[int, int]) -> None:
+    """CLIError before any work when the frame's render targets cannot exist on this GPU."""
+    import gpu
+
+    limit = int(gpu.capabilities.max_texture_size_get())
+    if max(size) > limit:
+        raise CLIError(f"--resolution {size[0]}x{size[1]}: this GPU's largest image side is {limit} pixels")
+    need = size[0] * size[1] * TARGET_BYTES_PER_PIXEL
+    if need > MAX_TARGET_BYTES:
+        raise CLIError(
+            f"--resolution {size[0]}x{size[1]} needs about {need / 2**30:.1f} GiB of GPU memory for its "
+            f"render targets (at most {MAX_TARGET_BYTES / 2**30:.0f} GiB): lower --resolution"
+        )
 
 
 def _offscreen(size: tuple[int, int]) -> object:
