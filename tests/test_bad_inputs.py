@@ -38,13 +38,13 @@ def _build(folder: Path) -> dict[str, Path]:
         files[name] = folder / f"{name}.blend"
         bpy.ops.wm.save_as_mainfile(filepath=str(files[name]), copy=True)
 
-    def flip(name: str) -> None:
+    def flip(name: str, every: int = 1) -> None:
         import bmesh
 
         mesh = bpy.data.objects[name].data
         bm = bmesh.new()
         bm.from_mesh(mesh)
-        bmesh.ops.reverse_faces(bm, faces=bm.faces)
+        bmesh.ops.reverse_faces(bm, faces=[f for i, f in enumerate(bm.faces) if i % every == 0])
         bm.to_mesh(mesh)
         bm.free()
         mesh.update()
@@ -76,6 +76,9 @@ def _build(folder: Path) -> dict[str, Path]:
 
         scenes.intersecting_sphere()
         save("sphere")
+        flip("Sphere", every=3)  # inconsistent: Blender's vertex normals then average both ways
+        save("sphere_partly_flipped")
+        flip("Sphere", every=3)
         flip("Sphere")
         save("sphere_flipped")
         cam = bpy.data.objects["Camera"]
@@ -298,7 +301,10 @@ def test_saved_roles_count_in_compare_views(files, blank_file) -> None:
     assert [o.name for o in view.reflectors] == ["Mirror"] and [o.name for o in view.diffuse] == ["Box"]
 
 
-@pytest.mark.parametrize("good, flipped", [("base", "flipped_plane"), ("sphere", "sphere_flipped")])
+@pytest.mark.parametrize(
+    "good, flipped",
+    [("base", "flipped_plane"), ("sphere", "sphere_flipped"), ("sphere", "sphere_partly_flipped")],
+)
 def test_flipped_normals_reflect_like_the_correct_mesh(files, tmp_path, good, flipped) -> None:
     a, b = tmp_path / "a.png", tmp_path / "b.png"
     pa, pb = tmp_path / "a.npy", tmp_path / "b.npy"

@@ -4,10 +4,11 @@ Cycles shades with the normal turned to face the ray, so a mesh whose normals we
 mirrors the same scene. C3RC builds cameras on the side the face normal points to and culls the rest;
 this module makes that side the one Cycles uses:
 
-* a closed, consistently wound mesh turned inside out (negative signed volume) is wound back, so its
-  outside is the mirror again and its far side stays culled;
-* an open mesh, or a closed one with inconsistent winding, is two-sided: each frame turns every
-  triangle towards the eye (``face_eye``), as Cycles does per hit.
+* a closed mesh is wound consistently (flips spread along shared edges) and outwards (positive signed
+  volume per piece), so its outside is the mirror whatever its normals were, and its far side stays
+  culled;
+* an open mesh is two-sided: each frame turns every triangle towards the eye (``face_eye``), as Cycles
+  does per hit.
 """
 
 from __future__ import annotations
@@ -57,17 +58,92 @@ def winding_number(vertices: np.ndarray, faces: np.ndarray, point: np.ndarray) -
     return float(2.0 * np.arctan2(det, den).sum() / (4.0 * np.pi))  # van Oosterom-Strackee solid angles
 
 
+def consistent_flips(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(flip, component) making a closed mesh's winding consistent, or None when it is not closed.
+
+    ``flip`` (F,) bool reverses those triangles; ``component`` (F,) labels the connected pieces. Two
+    triangles sharing an edge agree when they walk it in opposite directions; the flips spread from one
+    seed per piece along shared edges, a numpy sweep per ring of neighbours (run once per geometry).
+    None also when a piece cannot be oriented (a Moebius strip or Klein bottle).
+    """
+    f = np.asarray(faces, np.int64)
+    n = len(f)
+    e = _edges(f)
+    forward = e[:, 0] < e[:, 1]
+    key = np.sort(e, axis=1)
+    order = np.lexsort((key[:, 1], key[:, 0]))
+    ks = key[order]
+    new_edge = np.r_[True, np.any(ks[1:] != ks[:-1], axis=1)]
+    counts = np.diff(np.r_[np.flatnonzero(new_edge), len(ks)])
+    if not len(counts) or np.any(counts != 2):
+        return None
+    start = np.flatnonzero(new_edge)
+    a, b = order[start], order[start + 1]  # the two corners (3 * face + k) that share each edge
+    differ = forward[a] == forward[b]  # same direction: the two triangles need opposite flips
+    nbr = np.empty(3 * n, np.int64)  # the face across each corner's edge, and whether it must differ
+    rel = np.empty(3 * n, bool)
+    nbr[a], nbr[b] = b // 3, a // 3
+    rel[a] = rel[b] = differ
+    nbr, rel = nbr.reshape(n, 3), rel.reshape(n, 3)
+    flip = np.zeros(n, bool)
+    comp = np.full(n, -1, np.int64)
+    label = 0
+    while np.any(comp < 0):
+        frontier = np.array([int(np.argmax(comp < 0))])
+        comp[frontier] = label
+        while len(frontier):  # one ring of neighbours per step: numpy over the ring, not per face
+            cand = nbr[frontier].ravel()
+            val = (flip[frontier][:, None] ^ rel[frontier]).ravel()
+            unknown = comp[cand] < 0
+            cand, first = np.unique(cand[unknown], return_index=True)
+            flip[cand] = val[unknown][first]
+            comp[cand] = label
+            frontier = cand
+        label += 1
+    if np.any((flip[a // 3] ^ flip[b // 3]) != differ):
+        return None  # not orientable
+    return flip, comp
+
+
 def orient(
     vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, bool, bool]:
-    """(faces, normals, two_sided, closed) with a closed inside-out mesh wound outwards again."""
+    """(faces, normals, two_sided, closed): a closed mesh wound consistently and outwards; else two-sided.
+
+    Vertex normals are negated where a whole piece was turned inside out; where only some triangles were
+    reversed, C3RC construction turns each corner's normal to its face's side anyway.
+    """
     f = np.asarray(faces, np.int64)
     if len(f) == 0:
         return f, normals, False, False
-    if not is_consistent(f):
-        return f, normals, True, is_closed(f)
-    if signed_volume(vertices, f) < 0:
-        return f[:, [0, 2, 1]], -np.asarray(normals), False, True
+    found = consistent_flips(f)
+    if found is None:
+        return f, normals, True, False
+    flip, comp = found
+    f = np.where(flip[:, None], f[:, [0, 2, 1]], f)
+    v = np.asarray(vertices, np.float64)
+    p = v[f] - v.mean(axis=0)  # about the centroid: no cancellation far from the origin
+    cross = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    vol = np.bincount(comp, np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])))
+    inside_out = vol[comp] < 0
+    f = np.where(inside_out[:, None], f[:, [0, 2, 1]], f)
+    cross = np.where(inside_out[:, None], -cross, cross)
+    normals = np.asarray(normals)
+    partly = np.bincount(comp, flip) % np.bincount(comp) != 0  # pieces with some triangles reversed
+    if np.any(partly):
+        # Blender averaged vertex normals over faces pointing both ways: rebuild them from the oriented
+        # faces (area-weighted, as Blender does), the normals the artist meant.
+        acc = np.zeros((len(v), 3))
+        np.add.at(acc, f.ravel(), np.repeat(cross, 3, axis=0))
+        length = np.linalg.norm(acc, axis=1, keepdims=True)
+        rebuilt = acc / np.where(length > 0, length, 1.0)
+        on_partly = np.zeros(len(v), bool)
+        on_partly[f[partly[comp]].ravel()] = True
+        normals = np.where(on_partly[:, None], rebuilt, normals)
+    elif np.any(inside_out):
+        turned = np.zeros(len(normals), bool)
+        turned[f[inside_out].ravel()] = True
+        normals = np.where(turned[:, None], -normals, normals)
     return f, normals, False, True
 
 
