@@ -70,10 +70,13 @@ def build_inputs(
     reflectors: list[str] | None = None,
     diffuse: list[str] | None = None,
     read: Callable[[bpy.types.Object, bpy.types.Depsgraph], MeshData] = read_mesh,
+    camera_name: str | None = None,
 ) -> FrameInputs:
     """FrameInputs for one view; raises SceneDataError for scenes C3RC cannot use.
 
     ``read`` turns an object into MeshData: ``read_mesh``, or the viewport's ``mesh_cache.read``.
+    ``camera_name``: a camera's view (render, compare), refused when the camera is inside a closed
+    reflector; the viewport flies through mirrors and just sees none from inside.
     """
     depsgraph = bpy.context.evaluated_depsgraph_get()
     refl_objs, diff_objs = scene_roles(scene, view_layer, reflectors, diffuse)
@@ -95,6 +98,8 @@ def build_inputs(
     dens_setting = float(settings.density) if settings else 0.0
     inv = np.linalg.inv(view_matrix)
     eye = inv[:3, 3]
+    if camera_name is not None and abs(projection_matrix[3, 3]) < 0.5:  # perspective: the eye is a point
+        check_eye_outside(eye, refl, camera_name)
     focal = _focal_px(projection_matrix, viewport)
     densities = {m.name: dens_setting or auto_density(m, refl, eye, focal, splat) for m in diff}
     # Before any sampling: a file or density over the budget is refused at once, not after minutes.
@@ -190,11 +195,6 @@ def frame_inputs_for_camera(
     depsgraph = bpy.context.evaluated_depsgraph_get()
     view = np.array(camera.matrix_world.inverted(), np.float64)
     proj = np.array(camera.calc_matrix_camera(depsgraph, x=size[0], y=size[1]), np.float64)
-    refl_objs, _diff = scene_roles(scene, bpy.context.view_layer, reflectors, diffuse)
-    if camera.data.type == "PERSP":
-        check_eye_outside(view_inverse_eye(view), [read_mesh(o, depsgraph) for o in refl_objs], camera.name)
-    return build_inputs(scene, bpy.context.view_layer, view, proj, size, cache, reflectors, diffuse)
-
-
-def view_inverse_eye(view: np.ndarray) -> np.ndarray:
-    return np.linalg.inv(view)[:3, 3]
+    return build_inputs(
+        scene, bpy.context.view_layer, view, proj, size, cache, reflectors, diffuse, camera_name=camera.name
+    )

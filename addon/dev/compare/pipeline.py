@@ -63,7 +63,7 @@ def resolve_view(
         raise CLIError(
             "no reflector: give a mesh a metallic, low-roughness material or pass --reflectors NAME"
         )
-    if not diff:
+    if not diff:  # (instances alone are not compared: the reference passes recolour scene objects only)
         raise CLIError("nothing to reflect: no other visible mesh; add one or pass --diffuse NAME")
     return passes.View(cam, size, refl, diff)
 
@@ -146,11 +146,13 @@ def _run(
                     "EEVEE (ray tracing + sphere light probe) was skipped (--no-eevee or --quick): "
                     "pass --eevee (on Mesa llvmpipe it adds about 40 s, most of it shader compilation)."
                 )
+        skipped = result["stats"].skipped  # why the scene-settings frame left triangles out
+        why = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in skipped.items() if v) or "none"
         for r in ctx.rows:
             if r["method"] == "C3RC" and r.get("cameras") == 0:
                 notes.append(
-                    f"C3RC '{r['label']}' made no camera: every reflector triangle fell below the "
-                    "renderer's min_footprint_px on screen, so it showed the environment only."
+                    f"C3RC '{r['label']}' made no camera, so it showed the environment only (reflector "
+                    f"triangles left out in the scene-settings frame: {why})."
                 )
         ref = ctx.reference
         geo_img = report.geometry_image(ref.geometry, scored["_px_map"], scored["_shows"])
