@@ -84,7 +84,11 @@ def run(argv: Sequence[str], dev_commands: Sequence[CommandAdder] | None = None)
     """Parse ``argv`` and run the sub-command; returns the exit status instead of exiting."""
     parser = build_parser(dev_commands)
     try:
-        args = parser.parse_args(list(argv))
+        # Known args only: a developer tool's placeholder must explain itself whatever flags follow
+        # (argparse's REMAINDER does not take a leading option such as `bench --quick`).
+        args, extra = parser.parse_known_args(list(argv))
+        if extra and getattr(args, "func", None) is not _dev_only:
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as exc:  # --help, --version and usage errors exit through argparse
         return int(exc.code or 0)
     if not getattr(args, "func", None):
