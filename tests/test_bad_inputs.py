@@ -111,8 +111,41 @@ def _build(folder: Path) -> dict[str, Path]:
         inst.location = (0.0, 0.0, 0.8)
         bpy.context.scene.collection.objects.link(inst)
         save("instance")
+
+        scenes.planar_mirror()  # the box hidden, shown by geometry nodes: one instance on one point
+        box = bpy.data.objects["Box"]
+        box.hide_set(True)
+        box.hide_render = True
+        box.location = (0.0, 0.0, 0.0)
+        holder = scenes._mesh(
+            "Scatter",
+            np.zeros((0, 3)),
+            np.zeros((0, 3), int),
+            scenes._material("Matte", (0.5, 0.5, 0.5)),
+            False,
+        )
+        holder.location = (0.0, 0.0, 0.8)
+        mod = holder.modifiers.new("Scatter", "NODES")
+        mod.node_group = _instance_nodes(bpy, box)
+        save("gn_instance")
     bpy.ops.wm.read_homefile(app_template="")
     return files
+
+
+def _instance_nodes(bpy: object, obj: object) -> object:
+    """A node tree putting one instance of ``obj`` (as an object instance) on one point at the origin."""
+    ng = bpy.data.node_groups.new("Scatter", "GeometryNodeTree")
+    ng.interface.new_socket(name="Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    out = ng.nodes.new("NodeGroupOutput")
+    points = ng.nodes.new("GeometryNodePoints")
+    info = ng.nodes.new("GeometryNodeObjectInfo")
+    info.inputs["Object"].default_value = obj
+    info.inputs["As Instance"].default_value = True
+    place = ng.nodes.new("GeometryNodeInstanceOnPoints")
+    ng.links.new(points.outputs[0], place.inputs["Points"])
+    ng.links.new(info.outputs["Geometry"], place.inputs["Instance"])
+    ng.links.new(place.outputs["Instances"], out.inputs[0])
+    return ng
 
 
 @pytest.fixture(scope="module")
@@ -323,9 +356,10 @@ def test_flipped_normals_reflect_like_the_correct_mesh(files, tmp_path, good, fl
     assert np.percentile(img, 99) <= 8
 
 
-def test_collection_instances_are_reflected(files, tmp_path) -> None:
-    s = _stats(files["instance"], tmp_path, "--aov", "position", "--aov-out", str(tmp_path / "p.npy"))
-    assert s["diffuse"] == ["Box (instance 1 in PropsInstance)"]
+@pytest.mark.parametrize("scene, parent", [("instance", "PropsInstance"), ("gn_instance", "Scatter")])
+def test_instances_are_reflected(files, tmp_path, scene, parent) -> None:
+    s = _stats(files[scene], tmp_path, "--aov", "position", "--aov-out", str(tmp_path / "p.npy"))
+    assert s["diffuse"] == [f"Box (instance 1 in {parent})"]
     p = np.load(tmp_path / "p.npy")
     shown = np.isfinite(p[..., 0])
     assert shown.sum() > 10

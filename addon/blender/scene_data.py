@@ -248,4 +248,13 @@ def scene_roles(
     else:
         chosen = {o.name for o in refl}
         diff = [o for o in visible if o.name not in chosen and not is_reflector(o)]
+        diff = [o for o in diff if not _instances_only(o)]  # its instances are read on their own
     return refl, diff
+
+
+def _instances_only(obj: bpy.types.Object) -> bool:
+    """A geometry-nodes object whose result is instances only (no faces of its own)."""
+    if not any(m.type == "NODES" and m.show_viewport for m in obj.modifiers):
+        return False
+    evaluated = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    return len(evaluated.data.polygons) == 0
