@@ -367,11 +367,24 @@ def test_instances_are_reflected(files, tmp_path, scene, parent) -> None:
     assert np.all(np.abs(p[shown] - [0, 0, 0.8]).max(axis=1) <= 0.4 + 1e-3)
 
 
-def test_far_from_the_origin_renders_without_a_traceback(files, tmp_path, capsys) -> None:
-    code = _render(files["far"], "--out", str(tmp_path / "far.png"), "--stats", str(tmp_path / "s.json"))
-    err = capsys.readouterr().err
-    assert code == 0, err
-    assert "Traceback" not in err
+def test_far_from_the_origin_renders_like_near_it(files, tmp_path, capsys) -> None:
+    """Everything moved by 1e7: no traceback (the valid-ratio statistic) and the same reflection (the frame
+    is drawn relative to the eye; in scene coordinates float32 kept about 1 in 7 of the reflected pixels)."""
+    masks = []
+    for name in ("base", "far"):
+        aov = tmp_path / f"{name}.npy"
+        argv = ["render", str(files[name]), "--resolution", "64x64", "--out", str(tmp_path / f"{name}.png")]
+        code = cli.run(
+            [*argv, "--aov", "position", "--aov-out", str(aov), "--stats", str(tmp_path / "s.json")]
+        )
+        err = capsys.readouterr().err
+        assert code == 0 and "Traceback" not in err, err
+        masks.append(np.isfinite(np.load(aov)[..., 0]))
+        if name == "far":
+            p = np.load(aov)[masks[-1]]
+            assert np.all(np.abs(p[:, 0] - 1e7) <= 0.4 + 2.0)  # the box's x, within float32's 1-unit steps
+    near, far = masks
+    assert near.sum() > 100 and (near ^ far).sum() <= 0.02 * near.sum()
 
 
 def test_stability_json_into_a_read_only_folder_is_refused_at_once(tmp_path, capsys) -> None:

@@ -112,18 +112,33 @@ def build_inputs(
     sources = [by_name[n] for n in by_name if n in direct]
     # Instances share their mesh's points and kd-tree (same Source.key: one GPU copy), with their matrix.
     sources += [replace(by_name[o.name], name=n, matrix_world=mw) for o, mw, n in instances]
+    shown = [m for m in diff if m.name in direct]
+    meshes = {m.name: m for m in diff}
+    shown += [replace(meshes[o.name], matrix_world=mw) for o, mw, _n in instances]
     background, env = world_background(scene)
     if settings is not None and settings.background == "COLOR":  # the panel's own colour, no HDRI
         background, env = tuple(float(c) for c in settings.background_color), None
     light_dir, light_color = sun_light(scene, view_layer)
-    occluders = [(m.world_vertices(), m.faces) for m in refl + diff]
+    occluders = [(m.world_vertices(), m.faces) for m in refl + shown]
+    reflectors = [reflector_of(m) for m in refl]
+    view = np.asarray(view_matrix, np.float64)
+    offset = None
+    if np.abs(eye).max() > FAR_FROM_ORIGIN:  # float32 keeps ~7 digits: draw relative to the eye
+        offset = eye.copy()
+        move, back = np.eye(4), np.eye(4)
+        move[:3, 3], back[:3, 3] = -offset, offset
+        view = view @ back
+        reflectors = [replace(r, vertices=r.vertices - offset) for r in reflectors]
+        sources = [replace(src, matrix_world=move @ src.matrix_world) for src in sources]
+        occluders = [(v - offset, f) for v, f in occluders]
     return FrameInputs(
-        view_matrix=np.asarray(view_matrix, np.float64),
+        view_matrix=view,
         projection_matrix=np.asarray(projection_matrix, np.float64),
         viewport=tuple(int(x) for x in viewport),
-        reflectors=[reflector_of(m) for m in refl],
+        reflectors=reflectors,
         sources=sources,
         occluders=occluders,
+        world_offset=offset,
         background=background,
         environment=env,
         splat_px=splat,
@@ -133,6 +148,9 @@ def build_inputs(
         ambient=tuple(background) if light_dir is not None else (0.0, 0.0, 0.0),
         multiple_projections=bool(settings.multiple_projections) if settings else True,
     )
+
+
+FAR_FROM_ORIGIN = 1e4  # scene units; beyond, the eye's own coordinates eat float32 precision
 
 
 def _points_needed(diff: list[MeshData], densities: dict[str, float], leaf: int, cache: SceneCache) -> dict:

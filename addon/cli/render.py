@@ -199,10 +199,15 @@ def render_scene(
         space, region = view
         off = _offscreen(size)
         try:
+            view = np.asarray(inputs.view_matrix, np.float64)
+            if inputs.world_offset is not None:  # the backdrop is drawn in scene coordinates
+                back = np.eye(4)
+                back[:3, 3] = -inputs.world_offset
+                view = view @ back
             with _clean_viewport(space):
                 off.draw_view3d(
                     scene, bpy.context.view_layer, space, region,
-                    _matrix(inputs.view_matrix), _matrix(inputs.projection_matrix),
+                    _matrix(view), _matrix(inputs.projection_matrix),
                     do_color_management=True,
                 )  # fmt: skip
             with off.bind():
@@ -220,6 +225,10 @@ def render_scene(
         raise CLIError(
             f"the GPU could not render {size[0]}x{size[1]} pixels ({exc}): lower --resolution"
         ) from None
+    if result.get("position") is not None and inputs.world_offset is not None:
+        result["position"] = (result["position"] + inputs.world_offset).astype(
+            np.float32
+        )  # scene coordinates
     stats = result["stats"]
     stats.times_ms["preprocess"] = 1000 * (t_prep - t0)
     stats.resolution = list(size)

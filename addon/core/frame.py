@@ -93,6 +93,9 @@ class FrameInputs:
     cull_backfacing_points: bool = False
     light_color: tuple[float, float, float] = (0.0, 0.0, 0.0)
     ambient: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # Where the frame's world origin lies in the scene: a view far from the scene's origin is drawn
+    # relative to its eye (float32 on the GPU), so a position in this frame is scene position - offset.
+    world_offset: np.ndarray | None = None
 
     @property
     def eye(self) -> np.ndarray:
