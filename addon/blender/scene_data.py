@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
+from ..core.orient import orient
+
 METALLIC_MIN = 0.5  # AUTO role: a material at least this metallic ...
 ROUGHNESS_MAX = 0.3  # ... and at most this rough is a mirror
 
@@ -40,6 +42,8 @@ class MeshData:
     # (F, 3, 3) float64 normals at each triangle's corners as Blender shades them (flat faces, sharp
     # edges, custom normals): what sampled points carry. None: interpolate the vertex normals.
     corner_normals: np.ndarray | None = None
+    two_sided: bool = False  # open or inconsistently wound (see core.orient)
+    closed: bool = False  # watertight
 
     def world_vertices(self) -> np.ndarray:
         m = self.matrix_world
@@ -106,8 +110,31 @@ def is_reflector(obj: bpy.types.Object) -> bool:
     return metallic >= METALLIC_MIN and roughness <= ROUGHNESS_MAX
 
 
-def read_mesh(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> MeshData:
-    """Triangulate the evaluated mesh of ``obj`` and read positions, normals, colours and UVs."""
+def check_finite(name: str, vertices: np.ndarray, matrix: np.ndarray) -> None:
+    """SceneDataError naming the object when a vertex or its transform is NaN or infinite."""
+    bad = int(np.count_nonzero(~np.isfinite(vertices).all(axis=1)))
+    if bad:
+        raise SceneDataError(
+            f"'{name}' has {bad} vertices that are not finite numbers (NaN or inf): delete or fix them "
+            "(e.g. Mesh > Clean Up, or undo the edit that made them), or set its C3RC role to Ignore"
+        )
+    if not np.isfinite(matrix).all():
+        raise SceneDataError(
+            f"'{name}' has a transform that is not finite (NaN or inf): reset its location, rotation and "
+            "scale (Object > Clear), or set its C3RC role to Ignore"
+        )
+
+
+def read_mesh(
+    obj: bpy.types.Object,
+    depsgraph: bpy.types.Depsgraph,
+    matrix_world: object | None = None,
+    name: str | None = None,
+) -> MeshData:
+    """Triangulate the evaluated mesh of ``obj`` and read positions, normals, colours and UVs.
+
+    ``matrix_world`` and ``name`` override the object's own for a depsgraph instance of it.
+    """
     if obj.type != "MESH":
         raise SceneDataError(
             f"'{obj.name}' is a {obj.type.lower()}, not a mesh: give C3RC roles to meshes only"
@@ -146,12 +173,30 @@ def read_mesh(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> MeshData
             uvs = uv.reshape(-1, 2)[loops].reshape(nt, 3, 2).astype(np.float64)
         texture = base_color_image(slots[0])
         key = (nv, nt, hash(co.tobytes()), hash(tris.tobytes()))
+        vertices = co.reshape(nv, 3).astype(np.float64)
+        matrix = np.array(obj.matrix_world if matrix_world is None else matrix_world, np.float64)
+        check_finite(obj.name, vertices, matrix)
+        faces, vnormals, two_sided, closed = orient(
+            vertices, tris.reshape(nt, 3).astype(np.int64), normals.reshape(nv, 3).astype(np.float64)
+        )
+        # Triangles that orient() re-wound swap their last two corners: per-corner data follows.
+        swapped = faces[:, 1] != tris.reshape(nt, 3)[:, 1]
+        corner_colors, uvs, corner_normals = (
+            None if a is None else np.where(swapped[:, None, None], a[:, [0, 2, 1]], a)
+            for a in (corner_colors, uvs, corner.reshape(-1, 3)[loops].reshape(nt, 3, 3).astype(np.float64))
+        )
+        if closed:  # shading normals on the outward side of their (now outward) face, as Cycles turns them
+            p = vertices[faces]
+            outward = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])[:, None, :]
+            corner_normals = np.where(
+                np.sum(corner_normals * outward, -1, keepdims=True) < 0, -corner_normals, corner_normals
+            )
         return MeshData(
-            name=obj.name,
-            vertices=co.reshape(nv, 3).astype(np.float64),
-            faces=tris.reshape(nt, 3).astype(np.int64),
-            vertex_normals=normals.reshape(nv, 3).astype(np.float64),
-            matrix_world=np.array(obj.matrix_world, np.float64),
+            name=obj.name if name is None else name,
+            vertices=vertices,
+            faces=faces,
+            vertex_normals=vnormals,
+            matrix_world=matrix,
             face_colors=face_colors,
             corner_colors=corner_colors,
             corner_uvs=uvs if texture is not None else None,
@@ -160,7 +205,9 @@ def read_mesh(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> MeshData
             roughness=roughness,
             base_color=tuple(base),
             geometry_key=key,
-            corner_normals=corner.reshape(-1, 3)[loops].reshape(nt, 3, 3).astype(np.float64),
+            two_sided=two_sided,
+            closed=closed,
+            corner_normals=corner_normals,
         )
     finally:
         evaluated.to_mesh_clear()
@@ -206,7 +253,26 @@ def scene_roles(
     refl = named(reflectors, "reflectors") if reflectors else [o for o in visible if is_reflector(o)]
     if diffuse:
         diff = named(diffuse, "diffuse sources")
+        both = sorted({o.name for o in refl} & {o.name for o in diff})
+        if both:
+            how = (
+                "in --reflectors and --diffuse"
+                if reflectors
+                else "a reflector (role or material) and in --diffuse"
+            )
+            raise SceneDataError(
+                f"{', '.join(map(repr, both))} is {how}: an object cannot reflect itself; give it one role"
+            )
     else:
         chosen = {o.name for o in refl}
         diff = [o for o in visible if o.name not in chosen and not is_reflector(o)]
+        diff = [o for o in diff if not _instances_only(o)]  # its instances are read on their own
     return refl, diff
+
+
+def _instances_only(obj: bpy.types.Object) -> bool:
+    """A geometry-nodes object whose result is instances only (no faces of its own)."""
+    if not any(m.type == "NODES" and m.show_viewport for m in obj.modifiers):
+        return False
+    evaluated = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    return len(evaluated.data.polygons) == 0

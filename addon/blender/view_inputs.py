@@ -3,13 +3,25 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 
 import bpy
 import numpy as np
 
-from ..core.frame import FrameInputs, Occluder
-from .scene_cache import CHUNK_POINTS, SamplingJob, SceneCache, auto_density, reflector_of, world_key
-from .scene_data import MeshData, SceneDataError, read_mesh, scene_roles, uses_nodes
+from ..core.budget import check_budget
+from ..core.frame import FrameInputs, Occluder, Source
+from ..core.orient import winding_number
+from . import prefs
+from .scene_cache import (
+    CHUNK_POINTS,
+    SamplingJob,
+    SceneCache,
+    auto_density,
+    point_count,
+    reflector_of,
+    world_key,
+)
+from .scene_data import MeshData, SceneDataError, is_reflector, read_mesh, scene_roles, uses_nodes
 
 
 def world_background(
@@ -80,6 +92,7 @@ def build_inputs(
     read: Callable[[bpy.types.Object, bpy.types.Depsgraph], MeshData] = read_mesh,
     defer: Callable[[SamplingJob], None] | None = None,
     world_version: int = 0,
+    camera_name: str | None = None,
 ) -> FrameInputs:
     """FrameInputs for one view; raises SceneDataError for scenes C3RC cannot use.
 
@@ -87,6 +100,8 @@ def build_inputs(
     ``defer``: where an object still needs sampling, hand its job there and leave the object out of
     this frame (the viewport samples in chunks on a timer, never inside its draw callback); None
     samples here and now (headless commands).
+    ``camera_name``: a camera's view (render, compare), refused when the camera is inside a closed
+    reflector; the viewport flies through mirrors and just sees none from inside.
     """
     depsgraph = bpy.context.evaluated_depsgraph_get()
     refl_objs, diff_objs = scene_roles(scene, view_layer, reflectors, diffuse)
@@ -95,41 +110,70 @@ def build_inputs(
             "no reflector: give a mesh a metallic, low-roughness material, set its C3RC role to Reflector, "
             "or pass --reflectors NAME"
         )
-    if not diff_objs:
+    instances = instanced_sources(depsgraph, diffuse)
+    if not diff_objs and not instances:
         raise SceneDataError("nothing to reflect: no other visible mesh; add one or pass --diffuse NAME")
     refl = [read(o, depsgraph) for o in refl_objs]
     diff: list[MeshData] = [read(o, depsgraph) for o in diff_objs]
+    for obj in {o.name: o for o, _m, _n in instances if o.name not in {m.name for m in diff}}.values():
+        diff.append(read(obj, depsgraph))  # an instanced mesh that is not in the scene itself
     settings = getattr(scene, "c3rc", None)
     leaf = int(settings.leaf_size) if settings else 64
     splat = float(settings.splat_size) if settings else 2.0
     dens_setting = float(settings.density) if settings else 0.0
     inv = np.linalg.inv(view_matrix)
     eye = inv[:3, 3]
+    if camera_name is not None and abs(projection_matrix[3, 3]) < 0.5:  # perspective: the eye is a point
+        check_eye_outside(eye, refl, camera_name)
     focal = _focal_px(projection_matrix, viewport)
-    sources = []
+    densities = {m.name: dens_setting or auto_density(m, refl, eye, focal, splat) for m in diff}
+    # Before any sampling: a file or density over the budget is refused at once, not after minutes.
+    check_budget(_points_needed(diff, densities, leaf, cache), prefs.current().gpu_budget_mb)
+    by_name: dict[str, Source] = {}
     for m in diff:
-        density = dens_setting or auto_density(m, refl, eye, focal, splat)
         if defer is None:
-            sources.append(cache.source(m, density, leaf))
+            by_name[m.name] = cache.source(m, densities[m.name], leaf)
             continue
-        src = cache.cached(m, density, leaf)
+        src = cache.cached(m, densities[m.name], leaf)
         if src is None:
-            defer(cache.job(m, density, leaf, chunk_points=CHUNK_POINTS))
+            defer(cache.job(m, densities[m.name], leaf, chunk_points=CHUNK_POINTS))
         else:
-            sources.append(src)
+            by_name[m.name] = src
     cache.forget_missing({m.name for m in diff})
+    direct = {o.name for o in diff_objs}
+    sources = [by_name[n] for n in by_name if n in direct]
+    # Instances share their mesh's points and kd-tree (same Source.key: one GPU copy), with their matrix.
+    sources += [
+        replace(by_name[o.name], name=n, matrix_world=mw) for o, mw, n in instances if o.name in by_name
+    ]
+    shown = [m for m in diff if m.name in direct]
+    meshes = {m.name: m for m in diff}
+    shown += [replace(meshes[o.name], matrix_world=mw) for o, mw, _n in instances]
     background, env, env_key = world_background(scene, cache, world_version)
     if settings is not None and settings.background == "COLOR":  # the panel's own colour, no HDRI
         background, env, env_key = tuple(float(c) for c in settings.background_color), None, None
     light_dir, light_color = sun_light(scene, view_layer)
-    occluders = [Occluder(m.world_vertices(), m.faces, world_key(m)) for m in refl + diff]
+    occluders = [Occluder(m.world_vertices(), m.faces, world_key(m)) for m in refl + shown]
+    reflectors = [reflector_of(m) for m in refl]
+    view = np.asarray(view_matrix, np.float64)
+    offset = None
+    if np.abs(eye).max() > FAR_FROM_ORIGIN:  # float32 keeps ~7 digits: draw relative to the eye
+        offset = eye.copy()
+        move, back = np.eye(4), np.eye(4)
+        move[:3, 3], back[:3, 3] = -offset, offset
+        view = view @ back
+        moved = offset.tobytes()  # the GPU batches of moved geometry are new ones
+        reflectors = [replace(r, vertices=r.vertices - offset, key=(r.key, moved)) for r in reflectors]
+        sources = [replace(src, matrix_world=move @ src.matrix_world) for src in sources]
+        occluders = [Occluder(o.vertices - offset, o.faces, (o.key, moved)) for o in occluders]
     return FrameInputs(
-        view_matrix=np.asarray(view_matrix, np.float64),
+        view_matrix=view,
         projection_matrix=np.asarray(projection_matrix, np.float64),
         viewport=tuple(int(x) for x in viewport),
-        reflectors=[reflector_of(m) for m in refl],
+        reflectors=reflectors,
         sources=sources,
         occluders=occluders,
+        world_offset=offset,
         background=background,
         environment=env,
         environment_key=env_key,
@@ -140,6 +184,57 @@ def build_inputs(
         ambient=tuple(background) if light_dir is not None else (0.0, 0.0, 0.0),
         multiple_projections=bool(settings.multiple_projections) if settings else True,
     )
+
+
+FAR_FROM_ORIGIN = 1e4  # scene units; beyond, the eye's own coordinates eat float32 precision
+
+
+def _points_needed(diff: list[MeshData], densities: dict[str, float], leaf: int, cache: SceneCache) -> dict:
+    """Points each diffuse mesh will hold: what is cached when it is reused, else what sampling makes."""
+    need = {}
+    for m in diff:
+        entry = cache.entry(m.name)
+        fresh = entry is not None and entry[0] == cache.key(m, densities[m.name], leaf)
+        need[m.name] = len(entry[1].positions) if fresh else point_count(m, densities[m.name])
+    return need
+
+
+def instanced_sources(
+    depsgraph: bpy.types.Depsgraph, diffuse: list[str] | None
+) -> list[tuple[bpy.types.Object, np.ndarray, str]]:
+    """(instanced mesh object, instance matrix, instance name) for every depsgraph instance to reflect.
+
+    Collection instances and geometry-node instances of objects count as diffuse sources unless the
+    instanced object is a reflector or ignored; with ``--diffuse`` only the named instancers or objects.
+    Instances of a node tree's own geometry (no object behind them) are not read.
+    """
+    found = []
+    count: dict[str, int] = {}
+    for inst in depsgraph.object_instances:
+        if not inst.is_instance or inst.object.type != "MESH":
+            continue
+        obj = inst.object.original
+        parent = inst.parent.original if inst.parent is not None else None
+        if obj == parent or obj.name not in bpy.data.objects:
+            continue
+        if diffuse is not None and obj.name not in diffuse and (parent is None or parent.name not in diffuse):
+            continue
+        if getattr(getattr(obj, "c3rc", None), "role", "AUTO") == "IGNORE" or is_reflector(obj):
+            continue
+        k = count[obj.name] = count.get(obj.name, 0) + 1
+        label = f"{obj.name} (instance {k} in {parent.name if parent is not None else '?'})"
+        found.append((obj, np.array(inst.matrix_world, np.float64), label))
+    return found
+
+
+def check_eye_outside(eye: np.ndarray, reflectors: list[MeshData], camera: str) -> None:
+    """SceneDataError when the eye is inside a closed reflector (its mirror side faces away from it)."""
+    for m in reflectors:
+        if m.closed and not m.two_sided and abs(winding_number(m.world_vertices(), m.faces, eye)) > 0.5:
+            raise SceneDataError(
+                f"the camera '{camera}' is inside the closed reflector '{m.name}', which mirrors outwards "
+                "only: move the camera outside it, or pass --reflectors without it"
+            )
 
 
 def frame_inputs_for_camera(
@@ -154,4 +249,6 @@ def frame_inputs_for_camera(
     depsgraph = bpy.context.evaluated_depsgraph_get()
     view = np.array(camera.matrix_world.inverted(), np.float64)
     proj = np.array(camera.calc_matrix_camera(depsgraph, x=size[0], y=size[1]), np.float64)
-    return build_inputs(scene, bpy.context.view_layer, view, proj, size, cache, reflectors, diffuse)
+    return build_inputs(
+        scene, bpy.context.view_layer, view, proj, size, cache, reflectors, diffuse, camera_name=camera.name
+    )

@@ -83,10 +83,11 @@ def run(argv: Sequence[str], dev_commands: Sequence[CommandAdder] | None = None)
     """Parse ``argv`` and run the sub-command; returns the exit status instead of exiting."""
     parser = build_parser(dev_commands)
     try:
-        # Placeholders of the developer tools take any arguments (and only say where they run).
-        args, unknown = parser.parse_known_args(list(argv))
-        if unknown and not getattr(args, "dev_what", None):
-            parser.error(f"unrecognized arguments: {' '.join(unknown)}")
+        # Known args only: a developer tool's placeholder must explain itself whatever flags follow
+        # (argparse's REMAINDER does not take a leading option such as `bench --quick`).
+        args, extra = parser.parse_known_args(list(argv))
+        if extra and getattr(args, "func", None) is not _dev_only:
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as exc:  # --help, --version and usage errors exit through argparse
         return int(exc.code or 0)
     if not getattr(args, "func", None):
@@ -99,11 +100,11 @@ def run(argv: Sequence[str], dev_commands: Sequence[CommandAdder] | None = None)
         return 2
 
 
-def write_json(path: str | Path, data: object) -> None:
-    """Write ``data`` as indented JSON, creating parent folders."""
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(data, indent=2) + "\n")
+def write_json(path: str | Path, data: object, flag: str = "--json") -> None:
+    """Write ``data`` as indented JSON, creating parent folders; atomic, CLIError when it cannot."""
+    from .outputs import write_one
+
+    write_one(path, flag, json.dumps(data, indent=2) + "\n")
 
 
 def blender_command(argv: list[str]) -> int:
