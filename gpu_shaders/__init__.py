@@ -33,8 +33,8 @@ def source(name: str) -> str:
 class ShaderSpec:
     """What one shader declares: sources, vertex inputs, push constants, samplers, varyings."""
 
-    vertex: str  # vertex source file; ``vertex_lib`` files come before it
-    fragment: str
+    vertex: str  # vertex source file (a compute shader's source); ``vertex_lib`` files come before it
+    fragment: str = ""  # empty for a compute shader
     vertex_in: tuple[tuple[str, str], ...] = ()  # (type, name), locations in order
     push: tuple[tuple[str, str], ...] = ()  # (type, name)
     samplers: tuple[str, ...] = ()  # FLOAT_2D samplers, slots in order
@@ -43,6 +43,12 @@ class ShaderSpec:
     vertex_lib: tuple[str, ...] = ()
     frame_block: bool = False  # the forward phase's C3RCFrame uniform block
     contract: bool = False  # the projection contract's macros (core.contract)
+    images: tuple[tuple[str, str, str, str], ...] = ()  # compute: (format, type, name, READ/WRITE/RW)
+    local_size: tuple[int, int, int] | None = None  # set: a compute shader
+
+    @property
+    def is_compute(self) -> bool:
+        return self.local_size is not None
 
     def create_info(self, name: str) -> object:
         import gpu
@@ -62,6 +68,13 @@ class ShaderSpec:
             info.push_constant(kind, constant)
         for slot, sampler in enumerate(self.samplers):
             info.sampler(slot, "FLOAT_2D", sampler)
+        qualifiers = {"READ": {"READ"}, "WRITE": {"WRITE"}, "RW": {"READ", "WRITE"}}
+        for slot, (fmt, kind, image, access) in enumerate(self.images):
+            info.image(slot, fmt, kind, image, qualifiers=qualifiers[access])
+        if self.is_compute:
+            info.local_group_size(*self.local_size)
+            info.compute_source("".join(source(f) for f in (*self.vertex_lib, self.vertex)))
+            return info
         if self.smooth or self.flat:
             iface = gpu.types.GPUStageInterfaceInfo(f"c3rc_{name}_iface")
             for kind, varying in self.smooth:
@@ -86,7 +99,7 @@ def _reflect_points(fragment: str) -> ShaderSpec:
         push=(("MAT4", "model"), ("INT", "roots")),
         samplers=("points_tex", "colors_tex", "cams_tex", "pairs_tex", "normals_tex"),
         smooth=(("VEC4", "v_color"), ("VEC3", "v_world")),
-        vertex_lib=SOLVER,
+        vertex_lib=(*SOLVER, "c3rc_shading.glsl"),
         frame_block=True,
         contract=True,
     )
@@ -139,6 +152,55 @@ SPECS: dict[str, ShaderSpec] = {
         "depth_only.frag.glsl",
         vertex_in=(("VEC3", "pos"),),
         push=(("MAT4", "viewproj"), ("VEC4", "color")),
+    ),
+    # The compute forward phase (gpu/compute_forward.py): splats, their weighted sums, the resolve.
+    "forward_splats": ShaderSpec(
+        "forward_splats.comp.glsl",
+        push=(
+            ("MAT4", "model"),
+            ("INT", "total"),
+            ("INT", "pair_count"),
+            ("INT", "record_capacity"),
+            ("INT", "record_shift"),
+            ("FLOAT", "spacing"),
+        ),  # fmt: skip
+        samplers=("points_tex", "colors_tex", "normals_tex", "cams_tex", "pairs_tex", "prefix_tex"),
+        images=(
+            ("R32UI", "UINT_2D_ATOMIC", "depth_img", "RW"),
+            ("RGBA32F", "FLOAT_2D", "rec_geo", "WRITE"),
+            ("RGBA32F", "FLOAT_2D", "rec_ell", "WRITE"),
+            ("RGBA32F", "FLOAT_2D", "rec_col", "WRITE"),
+            ("RGBA32F", "FLOAT_2D", "rec_pos", "WRITE"),
+            ("R32UI", "UINT_2D_ATOMIC", "counter_img", "RW"),
+        ),  # fmt: skip
+        vertex_lib=(*SOLVER, "c3rc_shading.glsl"),
+        frame_block=True,
+        contract=True,
+        local_size=(64, 1, 1),
+    ),
+    "forward_accumulate": ShaderSpec(
+        "forward_accumulate.comp.glsl",
+        push=(("INT", "total"), ("INT", "record_shift"), ("INT", "width"), ("INT", "height")),
+        images=(
+            ("RGBA32F", "FLOAT_2D", "rec_geo", "READ"),
+            ("RGBA32F", "FLOAT_2D", "rec_ell", "READ"),
+            ("RGBA32F", "FLOAT_2D", "rec_col", "READ"),
+            ("RGBA32F", "FLOAT_2D", "rec_pos", "READ"),
+            ("R32UI", "UINT_2D", "depth_img", "READ"),
+            ("R32UI", "UINT_2D_ATOMIC", "accum_img", "RW"),
+            ("R32UI", "UINT_2D", "counter_img", "READ"),
+        ),
+        local_size=(64, 1, 1),
+    ),
+    "forward_resolve": ShaderSpec(
+        "forward_resolve.comp.glsl",
+        push=(("INT", "width"), ("INT", "height")),
+        images=(
+            ("R32UI", "UINT_2D", "accum_img", "READ"),
+            ("RGBA32F", "FLOAT_2D", "color_out", "WRITE"),
+            ("RGBA32F", "FLOAT_2D", "position_out", "WRITE"),
+        ),  # fmt: skip
+        local_size=(8, 8, 1),
     ),
     # The debug views: world-space positions with a colour per vertex, for LINES and TRIS.
     "debug_color": ShaderSpec(

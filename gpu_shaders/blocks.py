@@ -86,5 +86,11 @@ C3RC_FRAME = UniformBlock(
         ("int", "pairs_shift", ""),
         ("int", "shade", "1: Lambert under the sun plus the ambient; 0: the points' own colours"),
         ("int", "cull_backfacing", "1: drop points whose normal faces away from the mirror"),
+        ("int", "width", "viewport in pixels"),
+        ("int", "height", ""),
+        ("float", "r_min_px", "compute path: splat radius clamp, pixels"),
+        ("float", "r_max_px", ""),
+        ("float", "footprint_k", "compute path: splat radius in sample spacings"),
+        ("float", "pos_scale", "compute path: world offset to [-0.5, 0.5] for the position sums"),
     ),
 )

@@ -194,15 +194,15 @@ int c3rc_near_double(vec4 c, vec3 r2, vec3 r3, vec3 D1, vec3 D2, vec3 d1, vec3 w
   return m;
 }
 
-// Valid projection number `want` (0-based, in ascending t) of world point P through camera cam: returns
-// whether it exists, with its barycentrics and t. A vertex drawing root slot `want` needs no other, so
-// the search stops there, and one whose cubic has too few real roots returns before any polishing.
-// (Only the wanted projection is written: a dynamically indexed output is slow on software drivers.)
+// The valid projections of world point P through camera cam, in ascending t, up to `limit` of them:
+// returns how many, with their t and barycentrics (slots past the count are zero). The compute path
+// takes all three from one solve; a vertex drawing root slot `want` stops at want + 1. (The slots are
+// written through if-chains: a dynamically indexed output is slow on software drivers.)
 // Valid: t >= C3RC_T_MIN_REL L and barycentrics within C3RC_BARY_TOL (the contract).
-bool c3rc_project(C3RC cam, vec3 P, int want, out float t_out, out vec3 bary_out)
+int c3rc_project_all(C3RC cam, vec3 P, int limit, out vec3 t_out, out vec3 b0, out vec3 b1, out vec3 b2)
 {
-  t_out = 0.0;
-  bary_out = vec3(0.0);
+  t_out = vec3(0.0);
+  b0 = b1 = b2 = vec3(0.0);
   vec3 E1 = cam.v2 - cam.v1, E2 = cam.v3 - cam.v1;
   float L = max(max(length(E1), length(E2)), length(cam.v3 - cam.v2));
   vec3 r2 = E1 / L, r3 = E2 / L;
@@ -214,11 +214,8 @@ bool c3rc_project(C3RC cam, vec3 P, int want, out float t_out, out vec3 bary_out
   int nreal = c3rc_solve_cubic(coef, s);
   nreal = c3rc_near_double(coef, r2, r3, D1, D2, cam.d1, w, nreal, s);
   int count = 0;
-  if (want >= nreal) {
-    return false;
-  }
   for (int k = 0; k < 3; k++) {
-    if (k >= nreal) {
+    if (k >= nreal || count >= limit) {
       break;
     }
     float sk = s[k];
@@ -241,13 +238,48 @@ bool c3rc_project(C3RC cam, vec3 P, int want, out float t_out, out vec3 bary_out
     }
     abc /= tot;
     if (c3rc_inside(abc) && sk >= C3RC_T_MIN_REL) {
-      if (count == want) {
-        t_out = sk * L;
-        bary_out = abc;
-        return true;
+      if (count == 0) {
+        t_out.x = sk * L;
+        b0 = abc;
+      }
+      else if (count == 1) {
+        t_out.y = sk * L;
+        b1 = abc;
+      }
+      else {
+        t_out.z = sk * L;
+        b2 = abc;
       }
       count++;
     }
   }
-  return false;
+  return count;
+}
+
+// Valid projection number `want` (0-based, in ascending t): whether it exists, its t and barycentrics.
+bool c3rc_project(C3RC cam, vec3 P, int want, out float t_out, out vec3 bary_out)
+{
+  vec3 t3, b0, b1, b2;
+  int n = c3rc_project_all(cam, P, want + 1, t3, b0, b1, b2);
+  t_out = want == 0 ? t3.x : (want == 1 ? t3.y : t3.z);
+  bary_out = want == 0 ? b0 : (want == 1 ? b1 : b2);
+  return want < n;
+}
+
+// Planar mirror: the exact pinhole at the mirrored eye (closed form, no cubic).
+bool c3rc_planar_project(C3RC cam, vec3 P, vec3 eye, out vec3 abc)
+{
+  vec3 n = cross(cam.v2 - cam.v1, cam.v3 - cam.v1);
+  float ln = length(n);
+  n /= ln;
+  float he = dot(eye - cam.v1, n), hp = dot(P - cam.v1, n);
+  abc = vec3(0.0);
+  if (!(he > 0.0) || hp < 0.0) {
+    return false;  // eye behind the mirror, or the point behind it
+  }
+  vec3 mirrored = eye - 2.0 * he * n;
+  vec3 X = mirrored + (P - mirrored) * (he / (he + hp));  // where the segment crosses the plane
+  abc = vec3(dot(cross(cam.v2 - X, cam.v3 - X), n), dot(cross(cam.v3 - X, cam.v1 - X), n),
+             dot(cross(cam.v1 - X, cam.v2 - X), n)) / ln;
+  return c3rc_inside(abc);
 }

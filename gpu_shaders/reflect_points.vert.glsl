@@ -10,25 +10,6 @@ void clip_away()
   v_world = vec3(0.0);
 }
 
-// Planar mirror: the exact pinhole at the mirrored eye (closed form, no cubic).
-int planar_project(C3RC cam, vec3 P, out vec3 abc)
-{
-  vec3 n = cross(cam.v2 - cam.v1, cam.v3 - cam.v1);
-  float ln = length(n);
-  n /= ln;
-  vec3 eye = frame.eye.xyz;
-  float he = dot(eye - cam.v1, n), hp = dot(P - cam.v1, n);
-  abc = vec3(0.0);
-  if (!(he > 0.0) || hp < 0.0) {
-    return 0;  // eye behind the mirror, or the point behind it
-  }
-  vec3 mirrored = eye - 2.0 * he * n;
-  vec3 X = mirrored + (P - mirrored) * (he / (he + hp));  // where the segment crosses the plane
-  abc = vec3(dot(cross(cam.v2 - X, cam.v3 - X), n), dot(cross(cam.v3 - X, cam.v1 - X), n),
-             dot(cross(cam.v1 - X, cam.v2 - X), n)) / ln;
-  return c3rc_inside(abc) ? 1 : 0;
-}
-
 void main()
 {
   int pair = gpu_InstanceIndex, root = 0;
@@ -48,7 +29,7 @@ void main()
 
   vec3 abc;
   if (planar) {
-    if (root > 0 || planar_project(cam, P, abc) == 0) {
+    if (root > 0 || !c3rc_planar_project(cam, P, frame.eye.xyz, abc)) {
       clip_away();
       return;
     }
@@ -75,11 +56,6 @@ void main()
   gl_Position.z = (2.0 * depth - 1.0) * gl_Position.w;
   gl_PointSize = frame.splat_px;
   vec4 albedo = fetch(colors_tex, point, frame.points_shift);
-  if (frame.shade == 1) {
-    // Lambert under one sun plus a uniform world: what Cycles' diffuse gives without shadows.
-    float cos_l = max(dot(normalize(n), frame.light_dir.xyz), 0.0);
-    albedo.rgb *= frame.ambient.rgb + frame.light_color.rgb * cos_l;
-  }
-  v_color = albedo;
+  v_color = vec4(c3rc_shade(albedo.rgb, n), albedo.a);
   v_world = P;
 }

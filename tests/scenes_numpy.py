@@ -17,7 +17,11 @@ def source(name, verts, faces, color, count, matrix=None, seed=0):
     pts = sample_mesh(verts, faces, count=count, face_colors=fc, seed=seed)
     tree = build_kdtree(pts.positions, leaf_size=64)
     m = np.eye(4) if matrix is None else np.asarray(matrix, np.float64)
-    return Source(name, tree, m, pts.positions[tree.order], pts.colors[tree.order], pts.normals[tree.order])
+    p = np.asarray(verts, np.float64)[np.asarray(faces)]
+    area = float(0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1).sum())
+    src = Source(name, tree, m, pts.positions[tree.order], pts.colors[tree.order], pts.normals[tree.order])
+    src.area = area
+    return src
 
 
 def translation(x, y, z):

@@ -10,7 +10,7 @@ import pytest
 pytestmark = [pytest.mark.gpu, pytest.mark.slow, pytest.mark.cycles]
 C3RC = str(Path(sys.executable).with_name("c3rc"))
 ROW_KEYS = {"scene", "points", "reflector_triangles", "kdtree_ms", "culling_ms", "projection_ms", "total_ms",
-            "valid_ratio", "cycles_1spp_ms"}  # fmt: skip
+            "valid_ratio", "cycles_1spp_ms", "forward_path"}  # fmt: skip
 
 
 def test_quick_bench_writes_table_rows(tmp_path, gpu_info):
@@ -23,7 +23,12 @@ def test_quick_bench_writes_table_rows(tmp_path, gpu_info):
     result = json.loads(out.read_text())
     assert result["machine"]["cores"] >= 1 and result["machine"]["gpu"]  # the machine is described
     rows = result["rows"]
-    assert [r["points"] for r in rows] == [10_000, 37_000]
+    # The 37k scene once per forward path (both run on llvmpipe).
+    assert [(r["points"], r["forward_path"]) for r in rows] == [
+        (10_000, "vertex"),
+        (37_000, "vertex"),
+        (37_000, "compute"),
+    ]
     for r in rows:
         assert ROW_KEYS <= set(r)
         assert r["total_ms"] > 0 and r["cycles_1spp_ms"] > 0 and 0 < r["valid_ratio"] <= 1

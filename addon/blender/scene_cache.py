@@ -118,6 +118,7 @@ class SamplingJob:
             colors=colors[tree.order],
             normals=normals[tree.order],
             key=(m.name, self.key),
+            area=mesh_area(m),
         )
         self.done_steps += 1
         self.result = src

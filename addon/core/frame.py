@@ -72,10 +72,23 @@ class Source:
     colors: np.ndarray | None = None  # (N, 4) float32 linear RGBA, tree order
     normals: np.ndarray | None = None  # (N, 3) float32 object-space unit normals, tree order
     key: object = None  # changes when the geometry or sampling changes, never on moves; None: the name
+    area: float | None = None  # object-space surface area the points sample; None: estimated
 
     def __post_init__(self) -> None:
         if self.key is None:
             self.key = self.name
+
+    @property
+    def spacing(self) -> float:
+        """Mean distance between neighbouring samples, object space: sqrt(area / points).
+
+        Without a known area, each leaf's points are taken to cover its box's two largest extents.
+        """
+        area = self.area
+        if area is None:
+            ext = np.sort(self.tree.node_hi[self.tree.leaves] - self.tree.node_lo[self.tree.leaves], axis=1)
+            area = float(np.sum(ext[:, 1] * ext[:, 2]))
+        return float(np.sqrt(max(area, 1e-300) / max(len(self.positions), 1)))
 
 
 @dataclass

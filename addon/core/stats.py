@@ -31,7 +31,9 @@ class FrameStats:
     # construction, culling, upload, cpu_plan, projection_raster, composite, total, shader_compile,
     # preprocess: whichever the path that drew the frame measured.
     times_ms: dict[str, float] = field(default_factory=dict)
-    shader_vertices: int = 0
+    shader_vertices: int = 0  # vertex path: vertices run; compute path: (camera, point) invocations
+    forward_path: str = ""  # "compute" or "vertex": which forward phase drew the frame
+    splat_records: int = 0  # compute path: root slots written (3 per candidate point)
     points: int = 0  # sampled points of the sources drawn
     leave_out: dict[str, bool] = field(default_factory=dict)  # which leave-out paths fired
     uploads_total: int = 0  # point-cloud uploads by this renderer so far

@@ -185,43 +185,52 @@ def cycles_frame_ms(scene: dict, points_mesh: tuple, repeats: int = 3, samples: 
     return round(1000 * _median(times), 1)
 
 
+COMPARE_PATHS_AT = 37_000  # points: the Table 2 row measured with both forward paths
+
+
 def bench_render(data_dir: str | None, sizes: tuple[int, ...], repeats: int, cycles: bool) -> list[dict]:
     """Table 2: whole C3RC frames at 512x512 for the paper's point counts, teapot reflector."""
+    from ..gpu.compute_forward import supported
     from ..gpu.renderer import ReflectionRenderer
 
     rows = []
     for n in sizes:
         scene = bench_core.bench_scene(data_dir, points=n)
         inputs, kd_ms = _frame_inputs(scene, scene["points"])
-        r = ReflectionRenderer(budget_mb=2048)
-        m = _render_times(r, inputs, repeats)
-        t, st = m["times"], m["stats"]
-        paper = PAPER_TABLE2.get(n, ("", None, None, None, None))
-        rows.append(
-            {
-                "scene": f"teapot + {scene['labels'].split(', ')[-1]}",
-                "paper_scene": paper[0],
-                "points": int(n),
-                "reflector_triangles": int(len(scene["reflector"][1])),
-                "cameras": st["cameras"],
-                "kdtree_ms": round(kd_ms, 1),
-                "construction_ms": t["construction"],
-                "culling_ms": t["culling"],
-                "projection_ms": t["projection_raster"],
-                "composite_ms": t["composite"],
-                "total_ms": t["total"],
-                "candidate_pairs": st["candidate_pairs"],
-                "candidate_points": st["candidate_points"],
-                "multi_cameras": st["multi_cameras"],
-                "valid_ratio": round(_valid_ratio(r, inputs), 3),
-                "cycles_1spp_ms": cycles_frame_ms(scene, scene["diffuse"]) if cycles else None,
-                "paper_total_ms": paper[1],
-                "paper_culling_ms": paper[2],
-                "paper_projection_ms": paper[3],
-                "paper_valid_percent": paper[4],
-            }
-        )
-        r.free()
+        cycles_ms = cycles_frame_ms(scene, scene["diffuse"]) if cycles else None
+        # Both forward paths for the paper's 37k-point scene (the compute path where the GPU has it).
+        paths = ["vertex", "compute"] if n == COMPARE_PATHS_AT and supported() else ["vertex"]
+        for path in paths:
+            r = ReflectionRenderer(budget_mb=2048, forward_path=path)
+            m = _render_times(r, inputs, repeats)
+            t, st = m["times"], m["stats"]
+            paper = PAPER_TABLE2.get(n, ("", None, None, None, None))
+            rows.append(
+                {
+                    "scene": f"teapot + {scene['labels'].split(', ')[-1]}",
+                    "paper_scene": paper[0],
+                    "points": int(n),
+                    "forward_path": st["forward_path"],
+                    "reflector_triangles": int(len(scene["reflector"][1])),
+                    "cameras": st["cameras"],
+                    "kdtree_ms": round(kd_ms, 1),
+                    "construction_ms": t["construction"],
+                    "culling_ms": t["culling"],
+                    "projection_ms": t["projection_raster"],
+                    "composite_ms": t["composite"],
+                    "total_ms": t["total"],
+                    "candidate_pairs": st["candidate_pairs"],
+                    "candidate_points": st["candidate_points"],
+                    "multi_cameras": st["multi_cameras"],
+                    "valid_ratio": round(_valid_ratio(r, inputs), 3),
+                    "cycles_1spp_ms": cycles_ms,
+                    "paper_total_ms": paper[1],
+                    "paper_culling_ms": paper[2],
+                    "paper_projection_ms": paper[3],
+                    "paper_valid_percent": paper[4],
+                }
+            )
+            r.free()
     return rows
 
 
@@ -338,6 +347,7 @@ def markdown(result: dict) -> str:
                 result["rows"],
                 [
                     ("points", "points"),
+                    ("forward path", "forward_path"),
                     ("paper scene", "paper_scene"),
                     ("triangles", "reflector_triangles"),
                     ("cameras", "cameras"),
@@ -357,7 +367,9 @@ def markdown(result: dict) -> str:
             "Projection + raster runs on Mesa llvmpipe (software OpenGL on the CPU cores above); the total",
             "is construction + culling + upload + projection + raster + composite. Cycles: CPU, 1 sample, no",
             "denoiser, scene sync included. The issue's target for teapot + bunny at 37k points is a whole",
-            "frame under 150 ms here (the paper: 121 ms on its GPU).",
+            "frame under 150 ms here (the paper: 121 ms on its GPU). The 37k row is measured with both",
+            "forward paths: `vertex` (fixed splats, the default) and `compute` (compute shaders with",
+            "elliptical splats sized by the projection's magnification, `C3RC_FORWARD_PATH=compute`).",
             "",
             "## Scaling with reflector triangles (UV-sphere mirror, 37k points)",
             "",

@@ -8,8 +8,9 @@ candidate (camera, leaf) list go to the GPU.
 
 from __future__ import annotations
 
+import os
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import gpu
 import numpy as np
@@ -22,6 +23,7 @@ from ..core.budget import GPU_BYTES_PER_POINT, BudgetError
 from ..core.color import linear_to_srgb
 from ..core.frame import FrameInputs, FramePlan, Occluder, Source, SourcePairs, plan_frame, sample_valid_ratio
 from ..core.stats import FrameStats
+from .compute_forward import ComputeForward, SourceWork, read_texture, supported, sync
 from .targets import (
     CAMS_SHIFT,
     PAIRS_SHIFT,
@@ -37,6 +39,7 @@ DEPTH_BIAS = 2e-5  # clip-space bias letting a reflector pass the depth test aga
 SLOT_STEP = 8  # leaf sizes are rounded up to this many point slots per instance (see draw_groups)
 
 
+COMPUTE_SHADERS = ("forward_splats", "forward_accumulate", "forward_resolve")
 FRAME_SHADERS = ("reflect_points_color", "reflect_points_position", "reflector_composite", "depth_only")
 
 
@@ -89,10 +92,36 @@ def _mat(m: np.ndarray) -> Matrix:
     return Matrix(np.asarray(m, np.float64).tolist())
 
 
+FORWARD_PATHS = ("auto", "compute", "vertex")
+SPLAT_RADIUS_PX = (0.5, 12.0)  # compute path: splat radius clamp (a centre within 0.5 px of a pixel's)
+FOOTPRINT_SPACINGS = 2.5  # compute path: splat radius in sample spacings (see docs/BENCHMARKS.md)
+
+
+@dataclass
+class _FrameSetup:
+    origin: np.ndarray  # world position of the frame's origin (the reflectors' centre)
+    cams_tex: object
+    work: list[SourceWork]
+    models: list[Matrix]  # per work item: object to frame-relative coordinates
+    ubo: object
+    pos_scale: float  # relative position to [-0.5, 0.5] for the compute path's sums
+    upload_ms: float = 0.0
+
+
 class ReflectionRenderer:
     """Plans and draws C3RC reflections. Keep one per viewport (or per headless render) and reuse it."""
 
-    def __init__(self, budget_mb: float = 512.0) -> None:
+    def __init__(self, budget_mb: float = 512.0, forward_path: str = "auto") -> None:
+        """``forward_path``: "compute" (where the GPU runs compute shaders with image atomics),
+        "vertex", or "auto" (the vertex path today; the environment variable C3RC_FORWARD_PATH
+        overrides "auto")."""
+        if forward_path not in FORWARD_PATHS:
+            raise ValueError(f"forward_path must be one of {FORWARD_PATHS}, not {forward_path!r}")
+        self._asked_path = forward_path
+        self._forward_path: str | None = None
+        self._compute: ComputeForward | None = None
+        self._origin = np.zeros(3)
+        self._pos_scale = 1.0
         self.budget_bytes = int(budget_mb * 2**20)
         self._clouds: dict[object, _Cloud] = {}
         self._plan_key: tuple | None = None
@@ -104,6 +133,22 @@ class ReflectionRenderer:
         self._batches_used: set[tuple] = set()
         self.batch_builds = 0  # mesh batches built for keyed geometry (tests count them)
         self._env: tuple[object, gpu.types.GPUTexture] | None = None
+
+    @property
+    def forward_path(self) -> str:
+        """The forward phase this renderer draws with: "compute" or "vertex" (decided on first use)."""
+        if self._forward_path is None:
+            asked = self._asked_path
+            if asked == "auto":
+                asked = os.environ.get("C3RC_FORWARD_PATH", "auto")
+                if asked not in FORWARD_PATHS:
+                    raise ValueError(f"C3RC_FORWARD_PATH must be one of {FORWARD_PATHS}, not {asked!r}")
+            if asked == "compute" and not supported():
+                raise RuntimeError("this GPU has no compute shaders with image atomics: use the vertex path")
+            # "auto" keeps the vertex path for now: the compute path's splats are sub-pixel accurate but
+            # leave more holes than the vertex path where the sampling is sparse (docs/BENCHMARKS.md).
+            self._forward_path = "vertex" if asked == "auto" else asked
+        return self._forward_path
 
     # -- GPU memory ---------------------------------------------------------------------------------
     @property
@@ -134,6 +179,8 @@ class ReflectionRenderer:
         self._ubo = None
         self._batches.clear()
         self._env = None
+        if self._compute is not None:
+            self._compute.free()
         self._plan = self._plan_key = None
 
     # -- CPU phase ----------------------------------------------------------------------------------
@@ -177,17 +224,21 @@ class ReflectionRenderer:
         allp = np.concatenate(pts)
         return 1.0 / max(float(np.linalg.norm(np.ptp(allp, axis=0))), 1e-9)
 
-    def draw_points(self, inputs: FrameInputs, plan: FramePlan, what: str = "color") -> dict:
-        """Draw the reflected points of every source into the bound framebuffer (push-back depth).
+    def _setup(self, inputs: FrameInputs, plan: FramePlan) -> _FrameSetup:
+        """What both forward paths draw from: the camera table, the frame block and each source's share.
 
-        ``what``: "color" (point colours) or "position" (world positions, for the AOV). The caller
-        clears the target; depth test LESS with depth writes is used and restored afterwards.
+        Everything is shifted to the reflectors' centre (in float64, before float32): the shaders work
+        near their own origin, so a scene far from the world origin keeps float32's accuracy.
         """
-        shader_name = f"reflect_points_{what}"
-        shader = gpu_shaders.get(shader_name)
         t0 = time.perf_counter()
+        verts = np.concatenate([r.vertices for r in inputs.reflectors])
+        origin = 0.5 * (verts.min(axis=0) + verts.max(axis=0))
+        shift = np.eye(4)
+        shift[:3, 3] = -origin
+        back = np.eye(4)
+        back[:3, 3] = origin
         cams = plan.cams
-        cams_tex = camera_texture(cams.v, cams.d, plan.planar)
+        cams_tex = camera_texture(cams.v - origin, cams.d, plan.planar)
         live = {s.key for s in inputs.sources}
         for k in [k for k in self._clouds if k not in live]:
             del self._clouds[k]  # objects gone from the scene release their GPU memory
@@ -195,29 +246,53 @@ class ReflectionRenderer:
         for src, pairs in zip(inputs.sources, plan.sources, strict=True):
             if pairs.n_pairs == 0:
                 continue  # no camera sees this object: its buffers stay untouched
-            cloud = self._cloud(src, live)
-            order, groups = draw_groups(pairs, cloud.max_leaf)
-            rows = np.stack([pairs.cam, pairs.start, pairs.count, np.zeros_like(pairs.cam)], 1)[order]
-            pairs_tex, _ = texture_rgba32f(rows.astype(np.float32), 1 << PAIRS_SHIFT)
-            work.append((src, groups, cloud, pairs_tex))
-        t1 = time.perf_counter()
-
+            multi = plan.multi[pairs.cam]
+            work.append(SourceWork(src, self._cloud(src, live), pairs, multi))
+        depth_scale = self._depth_scale(inputs)
         shade = inputs.light_dir is not None
         block = C3RC_FRAME.pack(
-            viewproj=inputs.view_proj,
-            eye=(*inputs.eye, 1.0),
+            viewproj=inputs.view_proj @ back,
+            eye=(*(inputs.eye - origin), 1.0),
             light_dir=(*inputs.light_dir, 0.0) if shade else (0.0, 0.0, 0.0, 0.0),
             light_color=(*inputs.light_color, 1.0),
             ambient=(*inputs.ambient, 1.0),
             splat_px=inputs.splat_px,
-            depth_scale=self._depth_scale(inputs),
+            depth_scale=depth_scale,
             points_shift=POINTS_SHIFT,
             cams_shift=CAMS_SHIFT,
             pairs_shift=PAIRS_SHIFT,
             shade=int(shade),
             cull_backfacing=int(inputs.cull_backfacing_points),
+            width=inputs.viewport[0],
+            height=inputs.viewport[1],
+            r_min_px=SPLAT_RADIUS_PX[0],
+            r_max_px=SPLAT_RADIUS_PX[1],
+            footprint_k=FOOTPRINT_SPACINGS,
+            pos_scale=0.5 * depth_scale,
         )
-        ubo = self._frame_ubo(block)
+        models = [_mat(shift @ np.asarray(w.source.matrix_world, np.float64)) for w in work]
+        setup = _FrameSetup(origin, cams_tex, work, models, self._frame_ubo(block), 0.5 * depth_scale)
+        setup.upload_ms = 1000 * (time.perf_counter() - t0)
+        return setup
+
+    def draw_points(self, inputs: FrameInputs, plan: FramePlan, what: str = "color") -> dict:
+        """Vertex path: draw the reflected points of every source into the bound framebuffer.
+
+        ``what``: "color" (point colours) or "position" (positions relative to the frame's origin,
+        for the AOV). The caller clears the target; depth test LESS with depth writes (push-back) is
+        used and restored afterwards.
+        """
+        shader_name = f"reflect_points_{what}"
+        shader = gpu_shaders.get(shader_name)
+        setup = self._setup(inputs, plan)
+        t1 = time.perf_counter()
+        draws = []
+        for item in setup.work:
+            pairs = item.pairs
+            order, groups = draw_groups(pairs, item.cloud.max_leaf)
+            rows = np.stack([pairs.cam, pairs.start, pairs.count, np.zeros_like(pairs.cam)], 1)[order]
+            draws.append((groups, texture_rgba32f(rows.astype(np.float32), 1 << PAIRS_SHIFT)[0]))
+        upload_ms = setup.upload_ms + 1000 * (time.perf_counter() - t1)
         vertices = 0
         with saved_state():
             gpu.state.depth_test_set("LESS")
@@ -225,21 +300,39 @@ class ReflectionRenderer:
             gpu.state.blend_set("NONE")
             gpu.state.program_point_size_set(True)
             shader.bind()
-            shader.uniform_block("frame", ubo)
-            for src, groups, cloud, pairs_tex in work:
-                shader.uniform_float("model", _mat(src.matrix_world))
-                shader.uniform_sampler("points_tex", cloud.points_tex)
-                shader.uniform_sampler("colors_tex", cloud.colors_tex)
-                shader.uniform_sampler("cams_tex", cams_tex)
+            shader.uniform_block("frame", setup.ubo)
+            for item, model, (groups, pairs_tex) in zip(setup.work, setup.models, draws, strict=True):
+                shader.uniform_float("model", model)
+                shader.uniform_sampler("points_tex", item.cloud.points_tex)
+                shader.uniform_sampler("colors_tex", item.cloud.colors_tex)
+                shader.uniform_sampler("cams_tex", setup.cams_tex)
                 shader.uniform_sampler("pairs_tex", pairs_tex)
-                shader.uniform_sampler("normals_tex", cloud.normals_tex)
+                shader.uniform_sampler("normals_tex", item.cloud.normals_tex)
                 # Cameras that may show a point more than once draw three root slots, the others one.
                 for roots, slots, first, n in groups:
                     shader.uniform_int("roots", roots)
-                    batch = cloud.batch(shader_name, slots)
+                    batch = item.cloud.batch(shader_name, slots)
                     batch.draw_instanced(shader, instance_start=first * roots, instance_count=n * roots)
                     vertices += n * roots * slots
-        return {"upload_ms": 1000 * (t1 - t0), "shader_vertices": int(vertices)}
+        self._origin = setup.origin
+        return {"upload_ms": upload_ms, "shader_vertices": int(vertices), "forward_path": "vertex"}
+
+    def forward_compute(self, inputs: FrameInputs, plan: FramePlan) -> tuple[object, object, dict]:
+        """Compute path: (reflection texture, relative-position texture, stats) of the frame."""
+        setup = self._setup(inputs, plan)
+        if self._compute is None:
+            self._compute = ComputeForward()
+        spacing = [
+            w.source.spacing * float(np.cbrt(abs(np.linalg.det(np.asarray(w.source.matrix_world)[:3, :3]))))
+            for w in setup.work
+        ]  # world units: the object's (uniform part of its) scale applies
+        color, position, info = self._compute.run(
+            setup.work, setup.cams_tex, setup.ubo, inputs.viewport, setup.models, spacing
+        )
+        self._origin, self._pos_scale = setup.origin, setup.pos_scale
+        stats = {"upload_ms": setup.upload_ms, "shader_vertices": info["invocations"]}
+        stats["forward_path"] = "compute"
+        return color, position, {**stats, "splat_records": info["splat_records"]}
 
     def _frame_ubo(self, block: np.ndarray) -> gpu.types.GPUUniformBuf:
         """The one frame uniform buffer, updated in place (made once per renderer)."""
@@ -299,8 +392,14 @@ class ReflectionRenderer:
             return tex
         return self._env[1]
 
-    def composite(self, inputs: FrameInputs, reflection_tex: gpu.types.GPUTexture) -> None:
-        """Draw the reflectors into the bound framebuffer, depth-tested against what it holds."""
+    def composite(
+        self, inputs: FrameInputs, reflection_tex: gpu.types.GPUTexture, path: str = "vertex"
+    ) -> None:
+        """Draw the reflectors into the bound framebuffer, depth-tested against what it holds.
+
+        The vertex path's fixed splats leave gaps that the composite fills from neighbours; the compute
+        path's splats close them by their footprint, so nothing is filled (silhouettes do not grow)."""
+        hole_radius = inputs.hole_radius if path == "vertex" else 0
         shader = gpu_shaders.get("reflector_composite")
         env_tex = self._environment_texture(inputs)
         with saved_state():
@@ -311,7 +410,7 @@ class ReflectionRenderer:
             shader.uniform_float("viewproj", _mat(inputs.view_proj))
             shader.uniform_float("env_color", (*inputs.background, 1.0 if env_tex is not None else 0.0))
             shader.uniform_float("eye", (*inputs.eye, 0.0))
-            shader.uniform_float("params", (float(inputs.hole_radius), float(inputs.srgb), 0.0, DEPTH_BIAS))
+            shader.uniform_float("params", (float(hole_radius), float(inputs.srgb), 0.0, DEPTH_BIAS))
             shader.uniform_sampler("reflection_tex", reflection_tex)
             shader.uniform_sampler("env_tex", env_tex if env_tex is not None else reflection_tex)
             for r in inputs.reflectors:
@@ -336,11 +435,15 @@ class ReflectionRenderer:
         """Viewport path: composite reflections into the bound framebuffer, which holds the scene depth."""
         t0 = time.perf_counter()
         plan, reused = self.plan(inputs)
-        target = self._target(inputs.viewport)
-        with target.bind():
-            target.clear()
-            gpu_stats = self.draw_points(inputs, plan)
-        self.composite(inputs, target.color)
+        if self.forward_path == "compute":
+            reflection, _position, gpu_stats = self.forward_compute(inputs, plan)
+        else:
+            target = self._target(inputs.viewport)
+            with target.bind():
+                target.clear()
+                gpu_stats = self.draw_points(inputs, plan)
+            reflection = target.color
+        self.composite(inputs, reflection, gpu_stats["forward_path"])
         stats = self._stats(plan, reused, gpu_stats, t0)
         self.last_stats = stats
         self._end_frame()
@@ -352,11 +455,10 @@ class ReflectionRenderer:
             self._reflection_target = RenderTarget(*size, format="RGBA16F")
         return self._reflection_target
 
-    @staticmethod
-    def warm_up() -> float:
+    def warm_up(self) -> float:
         """Compile every shader now (ms spent), so frame timings do not include shader compilation."""
         t0 = time.perf_counter()
-        for name in FRAME_SHADERS:
+        for name in FRAME_SHADERS + (COMPUTE_SHADERS if self.forward_path == "compute" else ()):
             gpu_shaders.get(name)
         return 1000 * (time.perf_counter() - t0)
 
@@ -369,12 +471,18 @@ class ReflectionRenderer:
         plan, reused = self.plan(inputs)
         w, h = inputs.viewport
         occluders = inputs.occluders or _reflector_occluders(inputs)
-        refl = RenderTarget(w, h)
         final = RenderTarget(w, h)
-        with refl.bind():
-            refl.clear()
-            gpu_stats = self.draw_points(inputs, plan)
-            read_pixels(refl.framebuffer, 1, 1)  # GPU sync, so the projection time is honest
+        position_tex = None
+        if self.forward_path == "compute":
+            reflection, position_tex, gpu_stats = self.forward_compute(inputs, plan)
+            sync(reflection)  # GPU sync, so the projection time is honest
+        else:
+            refl = RenderTarget(w, h)
+            with refl.bind():
+                refl.clear()
+                gpu_stats = self.draw_points(inputs, plan)
+                read_pixels(refl.framebuffer, 1, 1)  # GPU sync, so the projection time is honest
+            reflection = refl.color
         t_proj = time.perf_counter()
         with final.bind():
             bg = _display(np.asarray(inputs.background), inputs.srgb)
@@ -382,10 +490,10 @@ class ReflectionRenderer:
             if scene_image is not None:
                 _draw_image(scene_image)
             self.draw_depth(inputs, occluders, color=False)
-            self.composite(inputs, refl.color)
+            self.composite(inputs, reflection, gpu_stats["forward_path"])
             image = final.read()
         t_comp = time.perf_counter()
-        position = self._position_aov(inputs, plan, occluders) if aov else None
+        position = self._position_aov(inputs, plan, occluders, position_tex) if aov else None
         stats = self._stats(plan, reused, gpu_stats, t0)
         stats.times_ms["projection_raster"] = 1000 * (t_proj - t0) - stats.times_ms["cpu_plan"]
         stats.times_ms["composite"] = 1000 * (t_comp - t_proj)
@@ -395,20 +503,28 @@ class ReflectionRenderer:
         self._end_frame()
         return {"image": image, "position": position, "stats": stats}
 
-    def _position_aov(self, inputs: FrameInputs, plan: FramePlan, occluders: list) -> np.ndarray:
+    def _position_aov(
+        self, inputs: FrameInputs, plan: FramePlan, occluders: list, computed: object | None
+    ) -> np.ndarray:
         w, h = inputs.viewport
-        pos, mask = RenderTarget(w, h), RenderTarget(w, h)
-        with pos.bind():
-            pos.clear()
-            self.draw_points(inputs, plan, what="position")
-            p = pos.read()
+        if computed is not None:  # the compute path's resolved sums: relative and scaled
+            p = read_texture(computed)[::-1]
+            p = np.concatenate([(p[..., :3] - 0.5) / self._pos_scale, p[..., 3:]], axis=-1)
+        else:
+            pos = RenderTarget(w, h)
+            with pos.bind():
+                pos.clear()
+                self.draw_points(inputs, plan, what="position")
+                p = pos.read()
+        mask = RenderTarget(w, h)
         with mask.bind():
             mask.clear()
             self.draw_depth(inputs, occluders, color=False)
             self.draw_depth(inputs, _reflector_occluders(inputs), color=True)
             m = mask.read()
         shown = (p[..., 3] > 0) & (m[..., 3] > 0)
-        return np.where(shown[..., None], p[..., :3], np.nan).astype(np.float32)
+        world = p[..., :3].astype(np.float64) + self._origin  # the forward phase works relative to it
+        return np.where(shown[..., None], world, np.nan).astype(np.float32)
 
     def _stats(self, plan: FramePlan, reused: bool, gpu_stats: dict, t0: float) -> FrameStats:
         s = replace(plan.stats, skipped=dict(plan.stats.skipped))
@@ -421,6 +537,8 @@ class ReflectionRenderer:
         times["total"] = 1000 * (time.perf_counter() - t0)
         s.times_ms = times
         s.shader_vertices = gpu_stats["shader_vertices"]
+        s.forward_path = gpu_stats["forward_path"]
+        s.splat_records = gpu_stats.get("splat_records", 0)
         s.leave_out = {
             "reused_candidates": reused,
             "backfacing": s.skipped.get("backfacing", 0) > 0,

@@ -1,0 +1,232 @@
+"""The forward phase in compute shaders (paper sec. 6, with high-quality splats).
+
+Three dispatches a frame: per source, pass 1 (forward_splats) solves each candidate (camera, point)
+pair's cubic once and writes a splat record per valid root (pixel centre, push-back depth,
+footprint radius from the projection's magnification) and the depth into a visibility image
+(atomicMin over the footprint); pass 2 (forward_accumulate) adds every splat near the front surface
+into weighted fixed-point sums; pass 3 (forward_resolve) normalises them into the reflection image
+and the position image. llvmpipe runs compute on every core (its vertex stage on one).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+import warnings
+from dataclasses import dataclass
+
+import gpu
+import numpy as np
+
+from ... import gpu_shaders
+from ..core.frame import Source, SourcePairs
+from .targets import PAIRS_SHIFT, read_pixels, texture_rgba32f
+
+PROFILE = bool(os.environ.get("C3RC_PROFILE_COMPUTE"))  # time each pass (syncs the GPU between them)
+RECORD_SHIFT = 12  # the splat record images are 2^12 wide
+MAX_GROUPS_X = 32768
+DEPTH_CLEAR = 0x7F800000  # +inf as float bits: farther than any splat
+MAX_PAIRS_PER_SOURCE = 1 << 24  # prefix sums are float32 texels: exact below 2^24
+
+
+def supported() -> bool:
+    """Whether this GPU runs compute shaders with image load/store (else the vertex path draws)."""
+    caps = gpu.capabilities
+    try:
+        with warnings.catch_warnings():  # 5.x: deprecated, every platform has both
+            warnings.simplefilter("ignore", DeprecationWarning)
+            ok = bool(caps.compute_shader_support_get()) and bool(caps.shader_image_load_store_support_get())
+    except AttributeError:  # an API without them: building the shaders decides
+        ok = True
+    if not ok:
+        return False
+    try:
+        for name in ("forward_splats", "forward_accumulate", "forward_resolve"):
+            gpu_shaders.get(name)
+    except Exception:
+        return False
+    return True
+
+
+@dataclass
+class SourceWork:
+    """One source's share of a frame: its GPU copy, candidate pairs and their point count."""
+
+    source: Source
+    cloud: object  # renderer._Cloud: points, colours, normals textures
+    pairs: SourcePairs
+    multi: np.ndarray  # (n_pairs,) bool: the pair's camera may show a point more than once
+
+
+def _groups(n: int, shader: str) -> tuple[int, int]:
+    """Work groups (x, y) covering ``n`` invocations of a 1-D compute shader."""
+    g = max(1, -(-n // gpu_shaders.SPECS[shader].local_size[0]))
+    gx = min(g, MAX_GROUPS_X)
+    return gx, -(-g // gx)
+
+
+class ComputeForward:
+    """Runs the three passes; keeps its images between frames while they are large enough."""
+
+    def __init__(self) -> None:
+        self._images: dict[str, gpu.types.GPUTexture] = {}
+        self._capacity = 0  # splat records the images hold (grows with the scene)
+
+    def _image(self, name: str, size: tuple[int, int], fmt: str, grow: bool = False) -> gpu.types.GPUTexture:
+        """The image ``name`` of ``size`` (with ``grow``: at least that many rows), made when needed."""
+        tex = self._images.get(name)
+        fits = tex is not None and (
+            (tex.width == size[0] and tex.height >= size[1]) if grow else (tex.width, tex.height) == size
+        )
+        if not fits:
+            rows = size[1] if not grow else max(size[1], 2 * (tex.height if tex is not None else 0))
+            tex = gpu.types.GPUTexture((size[0], min(rows, 16384) if grow else size[1]), format=fmt)
+            self._images[name] = tex
+        return tex
+
+    def free(self) -> None:
+        self._images.clear()
+
+    def run(
+        self,
+        work: list[SourceWork],
+        cams_tex: gpu.types.GPUTexture,
+        ubo: gpu.types.GPUUniformBuf,
+        viewport: tuple[int, int],
+        model_rel: list[object],
+        spacing_world: list[float],
+    ) -> tuple[gpu.types.GPUTexture, gpu.types.GPUTexture, dict]:
+        """Splat every source; returns (reflection RGBA32F, relative position RGBA32F, stats).
+
+        ``model_rel``: per work item its object-to-relative-world matrix (mathutils); the positions
+        written are relative and scaled as the frame block's pos_scale says. Valid splats are packed
+        through a counter into record images sized from the last frames; a frame that overflows them
+        is drawn once more with larger ones.
+        """
+        totals = [int(x.pairs.count.sum()) for x in work]
+        if any(t >= MAX_PAIRS_PER_SOURCE for t in totals):
+            raise MemoryError(
+                f"{max(totals):,} candidate points in one object exceed the compute path's "
+                f"{MAX_PAIRS_PER_SOURCE:,}; lower the point density"
+            )
+        # A pair has a valid projection about as often as not, rarely more than one (multiple roots).
+        capacity = max(self._capacity, sum(totals) // 2 + 4096)
+        for _attempt in range(2):
+            color, position, info = self._passes(work, cams_tex, ubo, viewport, model_rel, spacing_world,
+                                                 totals, capacity)  # fmt: skip
+            if info["splat_records"] <= capacity:
+                break
+            capacity = int(info["splat_records"] * 1.25) + 4096
+        self._capacity = capacity
+        return color, position, info
+
+    def _passes(
+        self,
+        work: list[SourceWork],
+        cams_tex: gpu.types.GPUTexture,
+        ubo: gpu.types.GPUUniformBuf,
+        viewport: tuple[int, int],
+        model_rel: list[object],
+        spacing_world: list[float],
+        totals: list[int],
+        capacity: int,
+    ) -> tuple[gpu.types.GPUTexture, gpu.types.GPUTexture, dict]:
+        t0 = time.perf_counter()
+        w, h = viewport
+        rec_size = (1 << RECORD_SHIFT, max(1, -(-capacity // (1 << RECORD_SHIFT))))
+        if rec_size[1] > 16384:
+            raise MemoryError(f"{capacity:,} splat records exceed one image; lower the point density")
+        capacity = rec_size[0] * rec_size[1]
+        rec = {
+            k: self._image(k, rec_size, "RGBA32F", grow=True)
+            for k in ("rec_geo", "rec_ell", "rec_col", "rec_pos")
+        }
+        capacity = min(capacity, rec["rec_geo"].width * rec["rec_geo"].height)
+        depth = self._image("depth", (w, h), "R32UI")
+        accum = self._image("accum", (4 * w, 2 * h), "R32UI")
+        counter = self._image("counter", (1, 1), "R32UI")
+        color = self._image("color", (w, h), "RGBA32F")
+        position = self._image("position", (w, h), "RGBA32F")
+        depth.clear(format="UINT", value=(DEPTH_CLEAR,))
+        accum.clear(format="UINT", value=(0,))
+        counter.clear(format="UINT", value=(0,))
+
+        splats = gpu_shaders.get("forward_splats")
+        for item, total, model, spacing in zip(work, totals, model_rel, spacing_world, strict=True):
+            if total == 0:
+                continue
+            pairs = item.pairs
+            rows = np.stack([pairs.cam, pairs.start, pairs.count, item.multi.astype(np.int64)], 1)
+            pairs_tex, _ = texture_rgba32f(rows.astype(np.float32), 1 << PAIRS_SHIFT)
+            prefix = np.zeros((pairs.n_pairs, 4), np.float32)
+            prefix[:, 0] = np.cumsum(pairs.count) - pairs.count
+            prefix_tex, _ = texture_rgba32f(prefix, 1 << PAIRS_SHIFT)
+            splats.bind()
+            splats.uniform_block("frame", ubo)
+            splats.uniform_float("model", model)
+            splats.uniform_int("total", total)
+            splats.uniform_int("pair_count", pairs.n_pairs)
+            splats.uniform_int("record_capacity", capacity)
+            splats.uniform_int("record_shift", RECORD_SHIFT)
+            splats.uniform_float("spacing", float(spacing))
+            for name, tex in (("points_tex", item.cloud.points_tex), ("colors_tex", item.cloud.colors_tex),
+                              ("normals_tex", item.cloud.normals_tex), ("cams_tex", cams_tex),
+                              ("pairs_tex", pairs_tex), ("prefix_tex", prefix_tex)):  # fmt: skip
+                splats.uniform_sampler(name, tex)
+            splats.image("depth_img", depth)
+            splats.image("counter_img", counter)
+            for name, tex in rec.items():
+                splats.image(name, tex)
+            gpu.compute.dispatch(splats, *_groups(total, "forward_splats"), 1)
+        records = int(np.asarray(counter.read(), np.uint32).ravel()[0])  # also waits for pass 1
+        t_splat = time.perf_counter()
+        if records > capacity:
+            return color, position, {"splat_records": records, "invocations": int(sum(totals))}
+
+        accumulate = gpu_shaders.get("forward_accumulate")
+        accumulate.bind()
+        accumulate.uniform_int("total", capacity)
+        accumulate.uniform_int("record_shift", RECORD_SHIFT)
+        accumulate.uniform_int("width", w)
+        accumulate.uniform_int("height", h)
+        for name, tex in rec.items():
+            accumulate.image(name, tex)
+        accumulate.image("depth_img", depth)
+        accumulate.image("accum_img", accum)
+        accumulate.image("counter_img", counter)
+        if records:
+            gpu.compute.dispatch(accumulate, *_groups(records, "forward_accumulate"), 1)
+        if PROFILE:
+            sync(color)
+            t_acc = time.perf_counter()
+
+        resolve = gpu_shaders.get("forward_resolve")
+        resolve.bind()
+        resolve.uniform_int("width", w)
+        resolve.uniform_int("height", h)
+        resolve.image("accum_img", accum)
+        resolve.image("color_out", color)
+        resolve.image("position_out", position)
+        gpu.compute.dispatch(resolve, -(-w // 8), -(-h // 8), 1)
+        info = {"splat_records": records, "invocations": int(sum(totals))}
+        if PROFILE:
+            sync(color)
+            info["pass_ms"] = [
+                1000 * (t_splat - t0),
+                1000 * (t_acc - t_splat),
+                1000 * (time.perf_counter() - t_acc),
+            ]
+            print("compute passes ms", [round(x) for x in info["pass_ms"]])
+        return color, position, info
+
+
+def sync(tex: gpu.types.GPUTexture) -> None:
+    """Wait for the GPU (a one-pixel read of ``tex``), so timings include the dispatches."""
+    fb = gpu.types.GPUFrameBuffer(color_slots=tex)
+    with fb.bind():
+        read_pixels(fb, 1, 1)
+
+
+def read_texture(tex: gpu.types.GPUTexture) -> np.ndarray:
+    """(H, W, 4) float32 of an RGBA32F texture, row 0 at the BOTTOM."""
+    return np.asarray(tex.read(), np.float32).reshape(tex.height, tex.width, 4)

@@ -1,0 +1,54 @@
+// Compute forward phase, pass 2: every splat within its depth tolerance of the front surface (the
+// visibility image's minimum) adds its colour and position, weighted by a smooth kernel of the
+// distance from its centre, into fixed-point sums (atomicAdd on R32UI: 8 channels a pixel, acc_at). Pixel centres no splat covers get nothing: silhouettes do not grow.
+#define FIXED 65536.0  // weights and positions (in [0, 1])
+#define COLOR_FIXED 4096.0  // colours up to 64: 16k splats a pixel before a channel overflows
+
+// The sums of pixel (x, y): 8 channels in a 4 x 2 block (so 4096 x 8192 viewports fit the limits).
+ivec2 acc_at(int x, int y, int c)
+{
+  return ivec2(x * 4 + (c & 3), y * 2 + (c >> 2));
+}
+
+void main()
+{
+  int i = int(gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x);
+  if (i >= min(int(imageLoad(counter_img, ivec2(0)).r), total)) {
+    return;  // total: the capacity; the counter: how many records pass 1 wrote
+  }
+  ivec2 at = ivec2(i & ((1 << record_shift) - 1), i >> record_shift);
+  vec4 geo = imageLoad(rec_geo, at);  // centre (px), push-back depth, weight normalisation
+  vec4 ell = imageLoad(rec_ell, at);  // the ellipse's inverse covariance (xx, xy, yy), depth tolerance
+  vec3 col = imageLoad(rec_col, at).rgb;
+  vec3 pos = imageLoad(rec_pos, at).xyz;
+  vec2 xy = geo.xy;
+  vec3 Si = ell.xyz;
+  float det = Si.x * Si.z - Si.y * Si.y;
+  vec2 ext = sqrt(max(vec2(Si.z, Si.x) / det, vec2(0.0)));  // half extents: sqrt of S's diagonal
+  ivec2 lo = max(ivec2(floor(xy - ext)), ivec2(0)), hi = min(ivec2(ceil(xy + ext)), ivec2(width, height) - 1);
+  for (int y = lo.y; y <= hi.y; y++) {
+    for (int x = lo.x; x <= hi.x; x++) {
+      vec2 q = vec2(x, y) + 0.5 - xy;
+      float d2 = Si.x * q.x * q.x + 2.0 * Si.y * q.x * q.y + Si.z * q.y * q.y;
+      if (d2 >= 1.0) {
+        continue;
+      }
+      float front = uintBitsToFloat(imageLoad(depth_img, ivec2(x, y)).r);
+      if (abs(geo.z - front) > ell.w) {
+        continue;  // not the front surface at this pixel (behind it, or a nearer one's fringe)
+      }
+      float w = geo.w * (1.0 - d2) * (1.0 - d2);
+      uint wq = uint(w * FIXED + 0.5);
+      if (wq == 0u) {
+        continue;
+      }
+      imageAtomicAdd(accum_img, acc_at(x, y, 0), wq);
+      imageAtomicAdd(accum_img, acc_at(x, y, 1), uint(w * clamp(col.r, 0.0, 64.0) * COLOR_FIXED + 0.5));
+      imageAtomicAdd(accum_img, acc_at(x, y, 2), uint(w * clamp(col.g, 0.0, 64.0) * COLOR_FIXED + 0.5));
+      imageAtomicAdd(accum_img, acc_at(x, y, 3), uint(w * clamp(col.b, 0.0, 64.0) * COLOR_FIXED + 0.5));
+      imageAtomicAdd(accum_img, acc_at(x, y, 4), uint(w * clamp(pos.x, 0.0, 1.0) * FIXED + 0.5));
+      imageAtomicAdd(accum_img, acc_at(x, y, 5), uint(w * clamp(pos.y, 0.0, 1.0) * FIXED + 0.5));
+      imageAtomicAdd(accum_img, acc_at(x, y, 6), uint(w * clamp(pos.z, 0.0, 1.0) * FIXED + 0.5));
+    }
+  }
+}

@@ -1,0 +1,34 @@
+// Compute forward phase, pass 3: normalise the weighted sums of each pixel into its reflected colour
+// (alpha 1 where the splats cover its centre, 0 elsewhere) and its world position (relative, as pass 1 wrote it).
+#define FIXED 65536.0
+#define COLOR_FIXED 4096.0
+
+ivec2 acc_at(int x, int y, int c)  // as forward_accumulate.comp.glsl lays the sums out
+{
+  return ivec2(x * 4 + (c & 3), y * 2 + (c >> 2));
+}
+
+float acc(ivec2 px, int c)
+{
+  return float(imageLoad(accum_img, acc_at(px.x, px.y, c)).r);
+}
+
+void main()
+{
+  ivec2 px = ivec2(gl_GlobalInvocationID.xy);
+  if (px.x >= width || px.y >= height) {
+    return;
+  }
+  float w = acc(px, 0);
+  // Splat weights sum to about 1 on a sampled surface: below half, the pixel centre is outside it
+  // (its silhouette), so the pixel stays empty and silhouettes do not grow.
+  if (w < 0.5 * FIXED) {
+    imageStore(color_out, px, vec4(0.0));
+    imageStore(position_out, px, vec4(0.0));
+    return;
+  }
+  vec3 c = vec3(acc(px, 1), acc(px, 2), acc(px, 3)) * (FIXED / COLOR_FIXED) / w;
+  vec3 p = vec3(acc(px, 4), acc(px, 5), acc(px, 6)) / w;
+  imageStore(color_out, px, vec4(c, 1.0));
+  imageStore(position_out, px, vec4(p, 1.0));
+}

@@ -1,0 +1,159 @@
+// Compute forward phase, pass 1 (paper sec. 6 with high-quality splats): one invocation per candidate
+// (camera, point) pair of one source. The pair is found by binary search over the prefix sums of the
+// (camera, leaf) pairs' point counts, so the list has no empty slots (measured on llvmpipe: a work
+// group per leaf with its points as invocations is 1.8x slower). The cubic is solved once and
+// every valid root is handled here: its splat (pixel centre, push-back depth, footprint radius from
+// the projection's magnification) is written to the record images, and its depth goes into the
+// visibility image with atomicMin over the footprint. All positions are relative to frame.eye's
+// origin shift done on the CPU (float32 keeps its accuracy far from the world origin).
+
+#define CORE 0.7  // the part of a splat's radius that writes visibility
+
+// The sample's footprint on screen: F (columns s1, s2) maps an offset of one sample spacing along
+// the point's two tangents (normal n) to pixels, through the camera (the projection's Jacobian, see
+// addon/core/footprint.py) and the view. Returns false where the projection folds (unbounded).
+bool footprint(C3RC cam, vec3 abc, float t, vec3 n, vec3 B, out vec2 s1, out vec2 s2)
+{
+  s1 = s2 = vec2(0.0);
+  vec3 E1 = cam.v2 - cam.v1, E2 = cam.v3 - cam.v1;
+  mat3 A = mat3(E1 + t * (cam.d2 - cam.d1), E2 + t * (cam.d3 - cam.d1),
+                abc.x * cam.d1 + abc.y * cam.d2 + abc.z * cam.d3);
+  float det = determinant(A);
+  float size = dot(A[0], A[0]) + dot(A[1], A[1]) + dot(A[2], A[2]);
+  if (!(abs(det) > 1.0e-6 * pow(size, 1.5))) {
+    return false;
+  }
+  mat3 Ai = inverse(A);
+  vec3 h = abs(n.x) < 0.9 ? vec3(1.0, 0.0, 0.0) : vec3(0.0, 1.0, 0.0);
+  vec3 t1 = normalize(cross(n, h)), t2 = cross(n, t1);
+  vec3 g1 = Ai * (spacing * t1), g2 = Ai * (spacing * t2);  // (d beta, d gamma, dt) per spacing
+  vec3 dB1 = E1 * g1.x + E2 * g1.y, dB2 = E1 * g2.x + E2 * g2.y;
+  vec4 c = frame.viewproj * vec4(B, 1.0);
+  vec4 c1 = frame.viewproj * vec4(dB1, 0.0), c2 = frame.viewproj * vec4(dB2, 0.0);
+  vec2 half_size = 0.5 * vec2(frame.width, frame.height);
+  s1 = (c1.xy * c.w - c.xy * c1.w) / (c.w * c.w) * half_size;
+  s2 = (c2.xy * c.w - c.xy * c2.w) / (c.w * c.w) * half_size;
+  return true;
+}
+
+// Records are packed: a valid splat takes the next slot of the counter (pass 2 reads only those).
+void write_record(vec4 geo, vec4 ell, vec4 col, vec4 pos)
+{
+  int slot = int(imageAtomicAdd(counter_img, ivec2(0), 1u));
+  if (slot >= record_capacity) {
+    return;  // the CPU sees the count, grows the images and draws the frame again
+  }
+  ivec2 at = ivec2(slot & ((1 << record_shift) - 1), slot >> record_shift);
+  imageStore(rec_geo, at, geo);
+  imageStore(rec_ell, at, ell);
+  imageStore(rec_col, at, col);
+  imageStore(rec_pos, at, pos);
+}
+
+int find_pair(int i)
+{
+  // Largest p with prefix(p) <= i: prefix_tex holds the exclusive prefix sum of the pairs' counts.
+  int lo = 0, hi = pair_count - 1;
+  while (lo < hi) {
+    int mid = (lo + hi + 1) >> 1;
+    if (int(fetch(prefix_tex, mid, frame.pairs_shift).x) <= i) {
+      lo = mid;
+    }
+    else {
+      hi = mid - 1;
+    }
+  }
+  return lo;
+}
+
+void main()
+{
+  int i = int(gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x);
+  if (i >= total) {
+    return;
+  }
+  int pair = find_pair(i);
+  vec4 pr = fetch(pairs_tex, pair, frame.pairs_shift);
+  int point = int(pr.y) + (i - int(fetch(prefix_tex, pair, frame.pairs_shift).x));
+  bool planar;
+  C3RC cam = c3rc_load(cams_tex, int(pr.x), frame.cams_shift, planar);
+  int max_roots = pr.w > 0.5 ? 3 : 1;  // the sweeping analysis' flag: more than one root is possible
+  vec3 P = (model * vec4(fetch(points_tex, point, frame.points_shift).xyz, 1.0)).xyz;
+  vec3 n = normalize(mat3(model) * fetch(normals_tex, point, frame.points_shift).xyz);
+  vec3 albedo = c3rc_shade(fetch(colors_tex, point, frame.points_shift).rgb, n);
+  // One solve gives every valid root (the sweeping analysis' flag caps them at one where it proved
+  // no camera ray meets P twice).
+  vec3 t3, b0, b1, b2;
+  int n_valid;
+  if (planar) {
+    n_valid = c3rc_planar_project(cam, P, frame.eye.xyz, b0) ? 1 : 0;
+    // Where the construction rays meet P: the pinhole's rays are the C3RC's, so its footprint holds.
+    vec3 D = b0.x * cam.d1 + b0.y * cam.d2 + b0.z * cam.d3;
+    t3 = vec3(dot(P - (b0.x * cam.v1 + b0.y * cam.v2 + b0.z * cam.v3), D) / max(dot(D, D), 1.0e-30), 0.0, 0.0);
+  }
+  else {
+    n_valid = c3rc_project_all(cam, P, max_roots, t3, b0, b1, b2);
+  }
+  for (int k = 0; k < n_valid; k++) {
+    bool ok = true;
+    vec3 abc = k == 0 ? b0 : (k == 1 ? b1 : b2);
+    float t = k == 0 ? t3.x : (k == 1 ? t3.y : t3.z);
+    vec3 B = abc.x * cam.v1 + abc.y * cam.v2 + abc.z * cam.v3;
+    if (ok && frame.cull_backfacing == 1 && dot(n, P - B) > 0.0) {
+      ok = false;  // faces away from the mirror: the surface in front of it hides it
+    }
+    vec4 c = frame.viewproj * vec4(B, 1.0);
+    if (!ok || !(c.w > 0.0)) {
+      continue;
+    }
+    vec2 xy = (c.xy / c.w * 0.5 + 0.5) * vec2(frame.width, frame.height);
+    // An elliptical splat (EWA): the sample's footprint scaled to footprint_k spacings, widened by a
+    // pixel-size low-pass (radius r_min_px) so tiny ones still reach a pixel centre, and capped at
+    // r_max_px. Its covariance S = k^2 F F^T + r_min^2 I; a pixel at offset q has d^2 = q^T S^-1 q.
+    // The weight makes a surface sampled at that spacing sum to about 1 anywhere, so half of that
+    // marks its silhouette (pass 3).
+    vec2 s1, s2;
+    bool bounded = footprint(cam, abc, t, n, B, s1, s2);
+    float k2 = frame.footprint_k * frame.footprint_k, r2 = frame.r_min_px * frame.r_min_px;
+    vec3 S = bounded ? k2 * vec3(dot(vec2(s1.x, s2.x), vec2(s1.x, s2.x)), dot(vec2(s1.x, s2.x), vec2(s1.y, s2.y)),
+                                 dot(vec2(s1.y, s2.y), vec2(s1.y, s2.y)))
+                     : vec3(0.0);  // (xx, xy, yy)
+    float cell = bounded ? abs(s1.x * s2.y - s1.y * s2.x) : 0.0;  // pixels per sample
+    if (!bounded) {  // a fold: as large as allowed, weight 1
+      S = vec3(frame.r_max_px * frame.r_max_px, 0.0, frame.r_max_px * frame.r_max_px);
+      cell = 3.14159265 * frame.r_max_px * frame.r_max_px / 3.0;
+    }
+    vec3 S0 = S;  // before the low-pass: the sample footprint itself
+    S += vec3(r2, 0.0, r2);
+    // Cap the extent (magnified regions): scale S so its larger axis is at most r_max_px.
+    float lmax = 0.5 * (S.x + S.z) + sqrt(max(0.25 * (S.x - S.z) * (S.x - S.z) + S.y * S.y, 0.0));
+    float rmax2 = frame.r_max_px * frame.r_max_px;
+    if (lmax > rmax2) {
+      S *= rmax2 / lmax;
+    }
+    float detS = S.x * S.z - S.y * S.y;
+    float norm = cell * 3.0 / (3.14159265 * sqrt(max(detS, 1e-12)));
+    vec3 Si = vec3(S.z, -S.y, S.x) / max(detS, 1e-12);  // S^-1 as (xx, xy, yy)
+    float depth = distance(P, B) * frame.depth_scale;
+    // Points within this push-back depth of the front surface blend with it: the world extent of the
+    // splat, which grows where the mirror minifies (a pixel then spans many spacings), capped at
+    // 2 % of the scene so that two surfaces stay apart.
+    float lmin = 0.5 * (S0.x + S0.z) - sqrt(max(0.25 * (S0.x - S0.z) * (S0.x - S0.z) + S0.y * S0.y, 0.0));
+    float world = frame.footprint_k * spacing * max(1.0, 2.0 * frame.r_min_px / sqrt(max(lmin, 1.0e-12)));
+    float eps = min(world * frame.depth_scale, 0.02) + 1.0e-6;
+    vec2 ext = sqrt(vec2(S.x, S.z));  // the ellipse's half extents in x and y
+    write_record(vec4(xy, depth, norm), vec4(Si, eps), vec4(albedo, 0.0), vec4(P * frame.pos_scale + 0.5, 0.0));
+    // Visibility from the splat's core only: next to a silhouette the surface behind decides.
+    uint bits = floatBitsToUint(depth);
+    ivec2 lo = max(ivec2(floor(xy - CORE * ext)), ivec2(0));
+    ivec2 hi = min(ivec2(ceil(xy + CORE * ext)), ivec2(frame.width, frame.height) - 1);
+    for (int y = lo.y; y <= hi.y; y++) {
+      for (int x = lo.x; x <= hi.x; x++) {
+        vec2 q = vec2(x, y) + 0.5 - xy;
+        if (Si.x * q.x * q.x + 2.0 * Si.y * q.x * q.y + Si.z * q.y * q.y < CORE * CORE) {
+          imageAtomicMin(depth_img, ivec2(x, y), bits);
+        }
+      }
+    }
+  }
+}
