@@ -102,10 +102,24 @@ bool c3rc_inside(vec3 abc)
 }
 
 // f(s) = det[e1(s), e2(s), W - s d1] and its derivative, in units of L relative to v1.
+// a d - b c with one rounding (Kahan's error-free product difference): the sweeping triangle's
+// normal of a sliver cancels catastrophically otherwise, as addon/core/projection.py's _det2 says.
+float c3rc_det2(float a, float b, float c, float d)
+{
+  float bc = b * c;
+  float err = fma(-b, c, bc);
+  return fma(a, d, -bc) + err;
+}
+
+vec3 c3rc_cross_exact(vec3 a, vec3 b)
+{
+  return vec3(c3rc_det2(a.y, a.z, b.y, b.z), c3rc_det2(a.z, a.x, b.z, b.x), c3rc_det2(a.x, a.y, b.x, b.y));
+}
+
 vec2 c3rc_sweep_det(vec3 r2, vec3 r3, vec3 D1, vec3 D2, vec3 d1, vec3 w, float s)
 {
   vec3 e1 = r2 + s * D1, e2 = r3 + s * D2, q = w - s * d1;
-  vec3 n = cross(e1, e2);
+  vec3 n = c3rc_cross_exact(e1, e2);
   return vec2(dot(n, q), dot(cross(D1, e2) + cross(e1, D2), q) - dot(n, d1));
 }
 

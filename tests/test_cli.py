@@ -43,8 +43,11 @@ def test_doctor_reports_blender_numpy_and_gpu(gpu_info):
     assert report["gpu"]["backend"] == gpu_info.backend  # the child got the backend this run selected
     if os.environ.get("C3RC_EXPECT_BACKEND"):
         assert report["gpu"]["backend"] == os.environ["C3RC_EXPECT_BACKEND"]
+    assert report["gpu"]["compute_forward"] is True  # llvmpipe and lavapipe run compute shaders
+    assert report["gpu"]["forward_path"] in ("vertex", "compute")
     text = run("doctor").stdout
     assert f"GPU backend {gpu_info.backend}:" in text
+    assert f"Forward phase: {report['gpu']['forward_path']} path" in text
     assert "EGL_BAD_MATCH" in text and "VK_ICD_FILENAMES" in text  # Blender's start-up noise, explained
 
 

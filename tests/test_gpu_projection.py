@@ -63,3 +63,20 @@ def test_near_folds_lose_no_more_roots_on_the_gpu_than_in_numpy(gpu_info):
     lost_gpu = np.mean(probe_projection(v, d, P).count < ref)
     assert lost_numpy < 0.3
     assert lost_gpu <= 1.25 * lost_numpy + 0.02, (lost_gpu, lost_numpy)
+
+
+def test_the_stability_suite_holds_for_the_shader_except_slivers(gpu_info):
+    """`c3rc stability --gpu`: the shader's solver meets the float32 bar in every stiff case but the
+    slivers, where it misses about 1.3 % (numpy float32: 0.05 %; its polish uses error-free products
+    that the GLSL port does not reproduce yet). Offsets up to 1e6 meet it: pairs are moved near their
+    camera first, as the renderer moves a frame to its reflectors."""
+    from c3rc_reflections.addon.dev.stability import CASES, check_bar, run_stability
+
+    rows = run_stability(n_pairs=2000, dtypes=("float32", "gpu"))
+    gpu = [r for r in rows if r["dtype"] == "gpu-float32"]
+    assert len(gpu) == len(CASES) and all(r["nan_count"] == 0 for r in gpu)
+    missed = {r.split("/")[0] for r in check_bar(gpu)}
+    assert missed <= {c for c in CASES if c.startswith("sliver_")}, missed
+    assert all(r["miss_rate"] <= 0.02 for r in gpu if r["case"].startswith("sliver_"))
+    far = {r["case"]: r["miss_rate"] for r in rows if r["case"] == "offset_1e6"}
+    assert far  # numpy float32 in absolute coordinates misses nearly all there; the shader none

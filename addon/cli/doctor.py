@@ -46,6 +46,15 @@ def collect(init_gpu: bool = True) -> dict:
             "version": info.version,
             "initialised_by": info.method,
         }
+        from ..gpu.compute_forward import supported
+        from ..gpu.renderer import ReflectionRenderer
+
+        report["gpu"]["compute_forward"] = supported()  # compute shaders with image atomics
+        try:
+            report["gpu"]["forward_path"] = ReflectionRenderer().forward_path  # what frames draw with
+        except (RuntimeError, ValueError) as exc:  # C3RC_FORWARD_PATH asks for what is not there
+            report["gpu"]["forward_path"] = None
+            report["gpu_error"] = str(exc)
     return report
 
 
@@ -62,6 +71,11 @@ def format_lines(report: dict) -> list[str]:
         lines.append(
             f"GPU backend {gpu['backend']}: {gpu['renderer']} ({gpu['vendor']}, {gpu['version']}),"
             f" initialised by {gpu['initialised_by']}"
+        )
+        compute = "available" if gpu.get("compute_forward") else "not available"
+        lines.append(
+            f"Forward phase: {gpu.get('forward_path')} path (compute shaders with image atomics {compute}; "
+            "C3RC_FORWARD_PATH=compute|vertex chooses)"
         )
     elif report.get("gpu_error"):
         lines.append(f"GPU unavailable: {report['gpu_error']}")

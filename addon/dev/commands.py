@@ -16,6 +16,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--pairs", type=int, default=4000, help="pairs per case and dtype (default 4000)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
+        "--gpu", action="store_true", help="add a column for the shader's solver (needs Blender's GPU module)"
+    )
+    p.add_argument(
         "--no-alhazen", action="store_true", help="skip the sphere-mirror (Alhazen) pixel-error table"
     )
     p.add_argument("--alhazen-json", help="write the sphere-mirror pixel-error table as JSON here")
@@ -46,7 +49,16 @@ def run_stability(args: argparse.Namespace) -> int:
     outs.add(args.json, "--json")
     outs.add(args.markdown, "--markdown")
     outs.add(args.alhazen_json if not args.no_alhazen else None, "--alhazen-json")
-    rows = stability.run_stability(n_pairs=args.pairs, seed=args.seed)
+    dtypes = ("float32", "float64")
+    if args.gpu:
+        from ..gpu.init import GPUUnavailableError, ensure_gpu
+
+        try:
+            ensure_gpu()
+        except GPUUnavailableError as exc:
+            raise CLIError(f"--gpu needs a GPU: {exc}") from exc
+        dtypes += ("gpu",)
+    rows = stability.run_stability(n_pairs=args.pairs, seed=args.seed, dtypes=dtypes)
     table = None if args.no_alhazen else stability.alhazen_table()
     failures = stability.check_bar(rows)
     report = stability.format_report(rows, table)

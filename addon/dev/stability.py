@@ -139,6 +139,10 @@ def _case(name: str, rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]
         eye = v.mean(1) + view * _logu(rng, 10, 100, n)[:, None]
         vn = _unit(nrm[:, None] + 0.2 * elev * rng.normal(size=v.shape))
         d = _unit(_reflect(_unit(v - eye[:, None]), vn))
+    elif name.startswith("offset_"):  # a scene far from the world origin
+        v, _ = _place(rng, _good_local(rng, n))
+        v = v + float(name.split("_")[1]) * _unit(rng.normal(size=(n, 1, 3)))
+        d = _generic_dirs(rng, v)
     elif name.startswith("scale_"):
         scale = float(name.split("_")[1])
         v, _ = _place(rng, _good_local(rng, n), scale=scale, offset=3.0)
@@ -173,6 +177,9 @@ CASES: tuple[str, ...] = (
     "scale_1e-2",
     "scale_1e2",
     "scale_1e4",
+    "offset_1e2",
+    "offset_1e4",
+    "offset_1e6",
 )
 
 
@@ -206,13 +213,41 @@ def _score(
     }
 
 
+def _score_gpu(
+    v: np.ndarray, d: np.ndarray, P: np.ndarray, bary0: np.ndarray, t0: np.ndarray, L: np.ndarray, tol: float
+) -> dict:
+    """The forward phase's GLSL solver (gpu.probe), scored as ``_score`` scores numpy. Each pair is
+    moved to its camera's first base vertex in float64 first, as the renderer moves a frame to the
+    reflectors (its shaders never see world coordinates far from their origin)."""
+    from ..gpu.probe import probe_projection
+
+    o = v[:, :1]
+    r = probe_projection(v - o, d, P - o[:, 0])
+    nan = sum(int(np.count_nonzero(~np.isfinite(x))) for x in (r.t, r.bary))
+    be = np.max(np.abs(r.bary.astype(np.float64) - bary0[:, None, :]), axis=-1)
+    te = np.abs(r.t.astype(np.float64) - t0[:, None]) / (t0 + L)[:, None]
+    hit = r.valid & (be <= tol) & (te <= tol)
+    best = np.where(r.valid, be, np.inf)
+    k = np.argmin(best, axis=1)
+    rows = np.arange(v.shape[0])
+    found = np.isfinite(best[rows, k])
+    return {
+        "miss": float(np.mean(~np.any(hit, axis=1))),
+        "p99_bary_error": float(np.percentile(np.where(found, be[rows, k], 1.0), 99)),
+        "max_t_rel_error": float(np.max(np.where(found, te[rows, k], 0.0))),
+        "nan": nan,
+        "mean_valid": float(np.mean(r.count)),
+    }
+
+
 def run_stability(
     n_pairs: int = 4000,
     seed: int = 0,
     dtypes: Sequence[str] = ("float32", "float64"),
     cases: Sequence[str] = CASES,
 ) -> list[dict]:
-    """One row per (case, dtype): see the module docstring for the rule and the bar.
+    """One row per (case, dtype): see the module docstring for the rule and the bar. dtype "gpu"
+    scores the shader's float32 solver (needs Blender's gpu module) against the float32 floor.
 
     Row keys: case, dtype, pairs, n_cameras (one camera per pair), miss_rate, floor_miss_rate,
     p99_bary_error (of the best valid slot; 1 where none), max_t_rel_error, nan_count, mean_valid
@@ -225,9 +260,14 @@ def run_stability(
         du = _unit(d)
         P = np.einsum("nj,njx->nx", bary0, v) + t0[:, None] * np.einsum("nj,njx->nx", bary0, du)
         for dts in dtypes:
-            dt = np.dtype(dts)
+            if dts == "float64" and name.startswith("offset_"):
+                continue  # float64 inputs far out are rounded before any solver runs: no exact answer
+            dt = np.dtype("float32" if dts == "gpu" else dts)
             tol = TOL[dt.name]
-            res = _score(v, d, P, bary0, t0, L, dt, tol)
+            if dts == "gpu":
+                res = _score_gpu(v, d, P, bary0, t0, L, tol)
+            else:
+                res = _score(v, d, P, bary0, t0, L, dt, tol)
             if dt == np.float32:
                 r64 = lambda x: x.astype(np.float32).astype(np.float64)  # noqa: E731
                 floor = _score(r64(v), r64(d), r64(P), bary0, t0, L, np.float64, tol)
@@ -236,7 +276,7 @@ def run_stability(
             rows.append(
                 {
                     "case": name,
-                    "dtype": dt.name,
+                    "dtype": "gpu-float32" if dts == "gpu" else dt.name,
                     "pairs": int(n_pairs),
                     "n_cameras": int(n_pairs),
                     "miss_rate": res["miss"],
@@ -260,7 +300,7 @@ def check_bar(rows: Sequence[dict]) -> list[str]:
             bad.append(f"{tag}: {r['nan_count']} NaN/inf")
         if r["dtype"] == "float64" and r["miss_rate"] != 0:
             bad.append(f"{tag}: float64 miss_rate {r['miss_rate']:.4g} != 0")
-        if r["dtype"] == "float32":
+        if r["dtype"] in ("float32", "gpu-float32"):
             fl = r["floor_miss_rate"]
             limit = 2 * fl + (FLOOR_ZERO_SLACK if fl == 0 else 0.0)
             if r["miss_rate"] > limit:

@@ -19,7 +19,14 @@ def rows():
 
 
 def test_every_case_in_both_dtypes(rows):
-    assert {(r["case"], r["dtype"]) for r in rows} == {(c, d) for c in CASES for d in ("float32", "float64")}
+    # Far from the origin the float64 inputs are rounded before any solver runs: float32 rows only.
+    want = {
+        (c, d)
+        for c in CASES
+        for d in ("float32", "float64")
+        if not (d == "float64" and c.startswith("offset_"))
+    }
+    assert {(r["case"], r["dtype"]) for r in rows} == want
     for r in rows:
         assert r["pairs"] == 4000
         assert 0 <= r["miss_rate"] <= 1 and 0 <= r["floor_miss_rate"] <= 1
@@ -38,7 +45,7 @@ def test_bar_detects_failures(rows):
 
 def test_float32_is_worse_than_float64_but_finite(rows):
     by = {(r["case"], r["dtype"]): r for r in rows}
-    for c in CASES:
+    for c in (c for c in CASES if not c.startswith("offset_")):
         assert by[(c, "float32")]["p99_bary_error"] >= by[(c, "float64")]["p99_bary_error"]
         assert by[(c, "float64")]["p99_bary_error"] < 1e-8
 
