@@ -21,6 +21,7 @@ class FrameStats:
     normal_fixes: dict[str, int] = field(default_factory=dict)  # zero_normal, flipped_normal
     planar_cameras: int = 0
     multi_cameras: int = 0
+    multi_beyond_reach: int = 0  # cameras that could fold, but only beyond every diffuse object
     single_root_cameras: int = 0
     sources: int = 0
     sources_untouched: int = 0  # sources no camera sees: their GPU buffers stay untouched

@@ -342,7 +342,8 @@ def near_fold_pairs(
     P = v[:, 0] + L[:, None] * w
     r = project(make_c3rcs(v, d), np.arange(n), P)
     ts = np.sort(np.where(r.valid, r.t, np.inf), axis=1)
-    gap = (ts[:, 1] - ts[:, 0]) / L
+    with np.errstate(invalid="ignore"):  # pairs with fewer than two roots: inf - inf
+        gap = (ts[:, 1] - ts[:, 0]) / L
     keep = (r.count >= 2) & (gap >= 0.5 * sep_lo) & (gap <= 2 * sep_hi)
     return v[keep], d[keep], P[keep], r.count[keep]
 

@@ -68,3 +68,25 @@ def test_sampled_valid_ratio_matches_the_exact_ratio_when_it_samples_everything(
     small = sample_valid_ratio(plan, [pts], [src.matrix_world], EYE, samples=1024, seed=1)
     assert abs(small - exact) < 0.06  # about 3 standard deviations at 1024 samples
     assert 0.0 < exact < 1.0
+
+
+def test_multi_root_flag_is_kept_only_where_a_fold_can_reach_an_object():
+    """Cameras whose view volume folds only beyond every diffuse object draw one root: and indeed no
+    candidate point of theirs has a second valid projection (float64 brute force)."""
+    from c3rc_reflections.addon.core.c3rc import make_c3rcs
+
+    v, f = shapes.teapot_like()
+    teapot = Reflector("teapot", v, f, weld_vertex_normals(v, f)[1])
+    src, pts = box_source(center=(1.5, -1.3, -0.1), n=4000)
+    eye = np.array([2.5, -5.5, 2.0])
+    plan = plan_frame([teapot], eye, PROJ @ look_at(eye, (0, 0, 0)), (256, 256), [src])
+    assert plan.stats.multi_cameras > 0 and plan.stats.multi_beyond_reach > 0
+    pairs = plan.sources[0]
+    cam = np.repeat(pairs.cam, pairs.count)
+    idx = np.repeat(pairs.start - (np.cumsum(pairs.count) - pairs.count), pairs.count) + np.arange(
+        pairs.count.sum()
+    )
+    single = ~plan.multi[cam] & ~plan.planar[cam]
+    world = pts[idx] + src.matrix_world[:3, 3]
+    res = project(make_c3rcs(plan.cams.v, plan.cams.d), cam[single], world[single])
+    assert single.sum() > 1000 and res.count.max() <= 1
