@@ -46,7 +46,7 @@ test-vulkan: $(STAMP)
 	  echo "             (or pass LAVAPIPE_ICD=/path/to/lvp_icd.x86_64.json)"; exit 1; fi
 	VK_ICD_FILENAMES=$(LAVAPIPE_ICD) C3RC_EXPECT_BACKEND=VULKAN $(PY) -m pytest -m gpu $(PYTEST_ARGS)
 
-EXAMPLES := teapot_like concave_bowl planar_mirror intersecting_sphere sphere_over_floor
+EXAMPLES := teapot_like concave_bowl planar_mirror intersecting_sphere sphere_over_floor concave_dish
 
 demo: $(STAMP)
 	$(PY) examples/scenes.py --out out/examples

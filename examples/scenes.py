@@ -152,12 +152,23 @@ def sphere_over_floor() -> None:
     _build_parts([sphere, floor, cube, column], camera=((0.0, -5.0, 2.2), (0.0, 0.0, 0.9)))
 
 
+def concave_dish() -> None:
+    """A shallow concave mirror with a small object at its focus (half the radius of curvature above
+    its bottom): the mirror magnifies it over most of its area, and points show more than once."""
+    dish = Part("Dish", shapes.bowl(radius=3.0, segments=96, rings=32, opening_deg=40.0), MIRROR)
+    cube = Part("Cube", shapes.box((0.25, 0.25, 0.25)), (0.9, 0.5, 0.05), smooth=False, loc=(0.0, 0.0, 1.5))
+    _build_parts(
+        [dish, cube], camera=((0.0, -1.0, 12.0), (0.0, 0.0, 0.3), 110.0)
+    )  # far: rays meet near the focus
+
+
 SCENES: dict[str, Callable[[], None]] = {
     "teapot_like": teapot_like,
     "concave_bowl": concave_bowl,
     "planar_mirror": planar_mirror,
     "intersecting_sphere": intersecting_sphere,
     "sphere_over_floor": sphere_over_floor,
+    "concave_dish": concave_dish,
 }
 
 
