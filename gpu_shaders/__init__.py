@@ -105,6 +105,14 @@ def _reflect_points(fragment: str) -> ShaderSpec:
     )
 
 
+# The compute path's splat records: centre/depth/weight, ellipse/depth tolerance, colour, position.
+RECORD_IMAGES = ("rec_geo", "rec_ell", "rec_col", "rec_pos")
+
+
+def _records(access: str) -> tuple[tuple[str, str, str, str], ...]:
+    return tuple(("RGBA32F", "FLOAT_2D", name, access) for name in RECORD_IMAGES)
+
+
 SPECS: dict[str, ShaderSpec] = {
     "flat_color": ShaderSpec(
         "flat_color.vert.glsl",
@@ -167,10 +175,7 @@ SPECS: dict[str, ShaderSpec] = {
         samplers=("points_tex", "colors_tex", "normals_tex", "cams_tex", "pairs_tex", "prefix_tex"),
         images=(
             ("R32UI", "UINT_2D_ATOMIC", "depth_img", "RW"),
-            ("RGBA32F", "FLOAT_2D", "rec_geo", "WRITE"),
-            ("RGBA32F", "FLOAT_2D", "rec_ell", "WRITE"),
-            ("RGBA32F", "FLOAT_2D", "rec_col", "WRITE"),
-            ("RGBA32F", "FLOAT_2D", "rec_pos", "WRITE"),
+            *_records("WRITE"),
             ("R32UI", "UINT_2D_ATOMIC", "counter_img", "RW"),
         ),  # fmt: skip
         vertex_lib=(*SOLVER, "c3rc_shading.glsl"),
@@ -182,10 +187,7 @@ SPECS: dict[str, ShaderSpec] = {
         "forward_accumulate.comp.glsl",
         push=(("INT", "total"), ("INT", "record_shift"), ("INT", "width"), ("INT", "height")),
         images=(
-            ("RGBA32F", "FLOAT_2D", "rec_geo", "READ"),
-            ("RGBA32F", "FLOAT_2D", "rec_ell", "READ"),
-            ("RGBA32F", "FLOAT_2D", "rec_col", "READ"),
-            ("RGBA32F", "FLOAT_2D", "rec_pos", "READ"),
+            *_records("READ"),
             ("R32UI", "UINT_2D", "depth_img", "READ"),
             ("R32UI", "UINT_2D_ATOMIC", "accum_img", "RW"),
             ("R32UI", "UINT_2D", "counter_img", "READ"),

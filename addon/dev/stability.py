@@ -183,6 +183,35 @@ CASES: tuple[str, ...] = (
 )
 
 
+def _metrics(
+    t: np.ndarray,
+    bary: np.ndarray,
+    valid: np.ndarray,
+    bary0: np.ndarray,
+    t0: np.ndarray,
+    L: np.ndarray,
+    tol: float,
+) -> dict:
+    """Miss rate and errors of projections (K, 3) slots against the constructed (bary0, t0)."""
+    be = np.max(np.abs(bary.astype(np.float64) - bary0[:, None, :]), axis=-1)
+    te = np.abs(t.astype(np.float64) - t0[:, None]) / (t0 + L)[:, None]
+    hit = valid & (be <= tol) & (te <= tol)
+    best = np.where(valid, be, np.inf)
+    k = np.argmin(best, axis=1)
+    rows = np.arange(len(t))
+    found = np.isfinite(best[rows, k])
+    return {
+        "miss": float(np.mean(~np.any(hit, axis=1))),
+        "p99_bary_error": float(np.percentile(np.where(found, be[rows, k], 1.0), 99)),
+        "max_t_rel_error": float(np.max(np.where(found, te[rows, k], 0.0))),
+        "mean_valid": float(np.mean(valid.sum(axis=1))),
+    }
+
+
+def _nan_count(*arrays: np.ndarray) -> int:
+    return sum(int(np.count_nonzero(~np.isfinite(x))) for x in arrays)
+
+
 def _score(
     v: np.ndarray,
     d: np.ndarray,
@@ -195,22 +224,8 @@ def _score(
 ) -> dict:
     cams = make_c3rcs(v.astype(dt), d.astype(dt))
     r = project(cams, np.arange(v.shape[0]), P.astype(dt), bary_tol=tol / 10)
-    nan = sum(int(np.count_nonzero(~np.isfinite(x))) for x in (r.t, r.bary, r.position))
-    nan += sum(int(np.count_nonzero(~np.isfinite(x))) for x in (cams.coef_a, cams.coef_b))
-    be = np.max(np.abs(r.bary.astype(np.float64) - bary0[:, None, :]), axis=-1)
-    te = np.abs(r.t.astype(np.float64) - t0[:, None]) / (t0 + L)[:, None]
-    hit = r.valid & (be <= tol) & (te <= tol)
-    best = np.where(r.valid, be, np.inf)
-    k = np.argmin(best, axis=1)
-    rows = np.arange(v.shape[0])
-    found = np.isfinite(best[rows, k])
-    return {
-        "miss": float(np.mean(~np.any(hit, axis=1))),
-        "p99_bary_error": float(np.percentile(np.where(found, be[rows, k], 1.0), 99)),
-        "max_t_rel_error": float(np.max(np.where(found, te[rows, k], 0.0))),
-        "nan": nan,
-        "mean_valid": float(np.mean(r.count)),
-    }
+    nan = _nan_count(r.t, r.bary, r.position, cams.coef_a, cams.coef_b)
+    return {**_metrics(r.t, r.bary, r.valid, bary0, t0, L, tol), "nan": nan}
 
 
 def _score_gpu(
@@ -223,21 +238,7 @@ def _score_gpu(
 
     o = v[:, :1]
     r = probe_projection(v - o, d, P - o[:, 0])
-    nan = sum(int(np.count_nonzero(~np.isfinite(x))) for x in (r.t, r.bary))
-    be = np.max(np.abs(r.bary.astype(np.float64) - bary0[:, None, :]), axis=-1)
-    te = np.abs(r.t.astype(np.float64) - t0[:, None]) / (t0 + L)[:, None]
-    hit = r.valid & (be <= tol) & (te <= tol)
-    best = np.where(r.valid, be, np.inf)
-    k = np.argmin(best, axis=1)
-    rows = np.arange(v.shape[0])
-    found = np.isfinite(best[rows, k])
-    return {
-        "miss": float(np.mean(~np.any(hit, axis=1))),
-        "p99_bary_error": float(np.percentile(np.where(found, be[rows, k], 1.0), 99)),
-        "max_t_rel_error": float(np.max(np.where(found, te[rows, k], 0.0))),
-        "nan": nan,
-        "mean_valid": float(np.mean(r.count)),
-    }
+    return {**_metrics(r.t, r.bary, r.valid, bary0, t0, L, tol), "nan": _nan_count(r.t, r.bary)}
 
 
 def run_stability(

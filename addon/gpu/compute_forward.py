@@ -20,7 +20,7 @@ import numpy as np
 
 from ... import gpu_shaders
 from ..core.frame import Source, SourcePairs
-from .targets import PAIRS_SHIFT, read_pixels, texture_rgba32f
+from .targets import PAIRS_SHIFT, bind, read_pixels, texture_rgba32f
 
 PROFILE = bool(os.environ.get("C3RC_PROFILE_COMPUTE"))  # time each pass (syncs the GPU between them)
 RECORD_SHIFT = 12  # the splat record images are 2^12 wide
@@ -46,6 +46,19 @@ def supported() -> bool:
     except Exception:
         return False
     return True
+
+
+@dataclass
+class ComputeFrame:
+    """What the passes draw from: each source's share, the camera table, the frame block, the view,
+    and per source its object-to-relative matrix and its sample spacing in world units."""
+
+    work: list[SourceWork]
+    cams_tex: gpu.types.GPUTexture
+    ubo: gpu.types.GPUUniformBuf
+    viewport: tuple[int, int]
+    models: list[object]
+    spacing: list[float]
 
 
 @dataclass
@@ -87,23 +100,14 @@ class ComputeForward:
     def free(self) -> None:
         self._images.clear()
 
-    def run(
-        self,
-        work: list[SourceWork],
-        cams_tex: gpu.types.GPUTexture,
-        ubo: gpu.types.GPUUniformBuf,
-        viewport: tuple[int, int],
-        model_rel: list[object],
-        spacing_world: list[float],
-    ) -> tuple[gpu.types.GPUTexture, gpu.types.GPUTexture, dict]:
+    def run(self, frame: ComputeFrame) -> tuple[gpu.types.GPUTexture, gpu.types.GPUTexture, dict]:
         """Splat every source; returns (reflection RGBA32F, relative position RGBA32F, stats).
 
-        ``model_rel``: per work item its object-to-relative-world matrix (mathutils); the positions
-        written are relative and scaled as the frame block's pos_scale says. Valid splats are packed
-        through a counter into record images sized from the last frames; a frame that overflows them
-        is drawn once more with larger ones.
+        The positions written are relative and scaled as the frame block's pos_scale says. Valid
+        splats are packed through a counter into record images sized from the last frames; a frame
+        that overflows them is drawn once more with larger ones.
         """
-        totals = [int(x.pairs.count.sum()) for x in work]
+        totals = [int(x.pairs.count.sum()) for x in frame.work]
         if any(t >= MAX_PAIRS_PER_SOURCE for t in totals):
             raise MemoryError(
                 f"{max(totals):,} candidate points in one object exceed the compute path's "
@@ -112,8 +116,7 @@ class ComputeForward:
         # A pair has a valid projection about as often as not, rarely more than one (multiple roots).
         capacity = max(self._capacity, sum(totals) // 2 + 4096)
         for _attempt in range(2):
-            color, position, info = self._passes(work, cams_tex, ubo, viewport, model_rel, spacing_world,
-                                                 totals, capacity)  # fmt: skip
+            color, position, info = self._passes(frame, totals, capacity)
             if info["splat_records"] <= capacity:
                 break
             capacity = int(info["splat_records"] * 1.25) + 4096
@@ -121,26 +124,15 @@ class ComputeForward:
         return color, position, info
 
     def _passes(
-        self,
-        work: list[SourceWork],
-        cams_tex: gpu.types.GPUTexture,
-        ubo: gpu.types.GPUUniformBuf,
-        viewport: tuple[int, int],
-        model_rel: list[object],
-        spacing_world: list[float],
-        totals: list[int],
-        capacity: int,
+        self, frame: ComputeFrame, totals: list[int], capacity: int
     ) -> tuple[gpu.types.GPUTexture, gpu.types.GPUTexture, dict]:
         t0 = time.perf_counter()
-        w, h = viewport
+        w, h = frame.viewport
         rec_size = (1 << RECORD_SHIFT, max(1, -(-capacity // (1 << RECORD_SHIFT))))
         if rec_size[1] > 16384:
             raise MemoryError(f"{capacity:,} splat records exceed one image; lower the point density")
         capacity = rec_size[0] * rec_size[1]
-        rec = {
-            k: self._image(k, rec_size, "RGBA32F", grow=True)
-            for k in ("rec_geo", "rec_ell", "rec_col", "rec_pos")
-        }
+        rec = {k: self._image(k, rec_size, "RGBA32F", grow=True) for k in gpu_shaders.RECORD_IMAGES}
         capacity = min(capacity, rec["rec_geo"].width * rec["rec_geo"].height)
         depth = self._image("depth", (w, h), "R32UI")
         accum = self._image("accum", (4 * w, 2 * h), "R32UI")
@@ -152,61 +144,55 @@ class ComputeForward:
         counter.clear(format="UINT", value=(0,))
 
         splats = gpu_shaders.get("forward_splats")
-        for item, total, model, spacing in zip(work, totals, model_rel, spacing_world, strict=True):
+        records_ints = {"record_capacity": capacity, "record_shift": RECORD_SHIFT}
+        for item, total, model, spacing in zip(frame.work, totals, frame.models, frame.spacing, strict=True):
             if total == 0:
                 continue
             pairs = item.pairs
             rows = np.stack([pairs.cam, pairs.start, pairs.count, item.multi.astype(np.int64)], 1)
-            pairs_tex, _ = texture_rgba32f(rows.astype(np.float32), 1 << PAIRS_SHIFT)
             prefix = np.zeros((pairs.n_pairs, 4), np.float32)
             prefix[:, 0] = np.cumsum(pairs.count) - pairs.count
-            prefix_tex, _ = texture_rgba32f(prefix, 1 << PAIRS_SHIFT)
-            splats.bind()
-            splats.uniform_block("frame", ubo)
-            splats.uniform_float("model", model)
-            splats.uniform_int("total", total)
-            splats.uniform_int("pair_count", pairs.n_pairs)
-            splats.uniform_int("record_capacity", capacity)
-            splats.uniform_int("record_shift", RECORD_SHIFT)
-            splats.uniform_float("spacing", float(spacing))
-            for name, tex in (("points_tex", item.cloud.points_tex), ("colors_tex", item.cloud.colors_tex),
-                              ("normals_tex", item.cloud.normals_tex), ("cams_tex", cams_tex),
-                              ("pairs_tex", pairs_tex), ("prefix_tex", prefix_tex)):  # fmt: skip
-                splats.uniform_sampler(name, tex)
-            splats.image("depth_img", depth)
-            splats.image("counter_img", counter)
-            for name, tex in rec.items():
-                splats.image(name, tex)
+            # Kept in locals until the dispatch: a texture Python no longer references is freed.
+            pairs_tex = texture_rgba32f(rows.astype(np.float32), 1 << PAIRS_SHIFT)[0]
+            prefix_tex = texture_rgba32f(prefix, 1 << PAIRS_SHIFT)[0]
+            bind(
+                splats,
+                blocks={"frame": frame.ubo},
+                ints={"total": total, "pair_count": pairs.n_pairs, **records_ints},
+                floats={"model": model, "spacing": float(spacing)},
+                samplers={
+                    "points_tex": item.cloud.points_tex,
+                    "colors_tex": item.cloud.colors_tex,
+                    "normals_tex": item.cloud.normals_tex,
+                    "cams_tex": frame.cams_tex,
+                    "pairs_tex": pairs_tex,
+                    "prefix_tex": prefix_tex,
+                },
+                images={"depth_img": depth, "counter_img": counter, **rec},
+            )
             gpu.compute.dispatch(splats, *_groups(total, "forward_splats"), 1)
         records = int(np.asarray(counter.read(), np.uint32).ravel()[0])  # also waits for pass 1
         t_splat = time.perf_counter()
         if records > capacity:
             return color, position, {"splat_records": records, "invocations": int(sum(totals))}
 
-        accumulate = gpu_shaders.get("forward_accumulate")
-        accumulate.bind()
-        accumulate.uniform_int("total", capacity)
-        accumulate.uniform_int("record_shift", RECORD_SHIFT)
-        accumulate.uniform_int("width", w)
-        accumulate.uniform_int("height", h)
-        for name, tex in rec.items():
-            accumulate.image(name, tex)
-        accumulate.image("depth_img", depth)
-        accumulate.image("accum_img", accum)
-        accumulate.image("counter_img", counter)
+        size = {"width": w, "height": h}
+        accumulate = bind(
+            gpu_shaders.get("forward_accumulate"),
+            ints={"total": capacity, "record_shift": RECORD_SHIFT, **size},
+            images={**rec, "depth_img": depth, "accum_img": accum, "counter_img": counter},
+        )
         if records:
             gpu.compute.dispatch(accumulate, *_groups(records, "forward_accumulate"), 1)
         if PROFILE:
             sync(color)
             t_acc = time.perf_counter()
 
-        resolve = gpu_shaders.get("forward_resolve")
-        resolve.bind()
-        resolve.uniform_int("width", w)
-        resolve.uniform_int("height", h)
-        resolve.image("accum_img", accum)
-        resolve.image("color_out", color)
-        resolve.image("position_out", position)
+        resolve = bind(
+            gpu_shaders.get("forward_resolve"),
+            ints=size,
+            images={"accum_img": accum, "color_out": color, "position_out": position},
+        )
         gpu.compute.dispatch(resolve, -(-w // 8), -(-h // 8), 1)
         info = {"splat_records": records, "invocations": int(sum(totals))}
         if PROFILE:

@@ -11,7 +11,15 @@ import numpy as np
 from gpu_extras.batch import batch_for_shader
 
 from ... import gpu_shaders
-from .targets import CAMS_SHIFT, POINTS_SHIFT, RenderTarget, camera_texture, saved_state, texture_rgba32f
+from .targets import (
+    CAMS_SHIFT,
+    POINTS_SHIFT,
+    RenderTarget,
+    bind,
+    camera_texture,
+    saved_state,
+    texture_rgba32f,
+)
 
 OUT_SHIFT = 12  # the read-back image is 2^12 pixels wide, a pair a pixel
 MAX_PAIRS = 1 << 22  # the vertex shader splits instance indices in float32 (exact below 2^22)
@@ -51,13 +59,12 @@ def probe_projection(v: np.ndarray, d: np.ndarray, points: np.ndarray) -> ProbeR
         gpu.state.depth_test_set("NONE")
         gpu.state.blend_set("NONE")
         gpu.state.program_point_size_set(True)
-        shader.bind()
-        shader.uniform_sampler("cams_tex", cams_tex)
-        shader.uniform_sampler("points_tex", points_tex)
-        shader.uniform_int("cams_shift", CAMS_SHIFT)
-        shader.uniform_int("points_shift", POINTS_SHIFT)
-        shader.uniform_int("out_shift", OUT_SHIFT)
-        shader.uniform_int("out_size", (width, height))
+        ints = {"cams_shift": CAMS_SHIFT, "points_shift": POINTS_SHIFT, "out_shift": OUT_SHIFT}
+        bind(
+            shader,
+            ints={**ints, "out_size": (width, height)},
+            samplers={"cams_tex": cams_tex, "points_tex": points_tex},
+        )
         for root in range(3):
             target.clear()
             shader.uniform_int("root", root)

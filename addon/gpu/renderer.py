@@ -23,7 +23,7 @@ from ..core.budget import GPU_BYTES_PER_POINT, BudgetError
 from ..core.color import linear_to_srgb
 from ..core.frame import FrameInputs, FramePlan, Occluder, Source, SourcePairs, plan_frame, sample_valid_ratio
 from ..core.stats import FrameStats
-from .compute_forward import ComputeForward, SourceWork, read_texture, supported, sync
+from .compute_forward import ComputeForward, ComputeFrame, SourceWork, read_texture, supported, sync
 from .targets import (
     CAMS_SHIFT,
     PAIRS_SHIFT,
@@ -327,7 +327,7 @@ class ReflectionRenderer:
             for w in setup.work
         ]  # world units: the object's (uniform part of its) scale applies
         color, position, info = self._compute.run(
-            setup.work, setup.cams_tex, setup.ubo, inputs.viewport, setup.models, spacing
+            ComputeFrame(setup.work, setup.cams_tex, setup.ubo, inputs.viewport, setup.models, spacing)
         )
         self._origin, self._pos_scale = setup.origin, setup.pos_scale
         stats = {"upload_ms": setup.upload_ms, "shader_vertices": info["invocations"]}

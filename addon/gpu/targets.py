@@ -37,6 +37,30 @@ def camera_texture(v: np.ndarray, d: np.ndarray, planar: np.ndarray) -> gpu.type
     return texture_rgba32f(rows.reshape(-1, 4), 8 << CAMS_SHIFT)[0]
 
 
+def bind(
+    shader: gpu.types.GPUShader,
+    *,
+    ints: dict[str, object] | None = None,
+    floats: dict[str, object] | None = None,
+    samplers: dict[str, gpu.types.GPUTexture] | None = None,
+    images: dict[str, gpu.types.GPUTexture] | None = None,
+    blocks: dict[str, gpu.types.GPUUniformBuf] | None = None,
+) -> gpu.types.GPUShader:
+    """Bind ``shader`` with its push constants, samplers, images and uniform blocks, by name."""
+    shader.bind()
+    for name, value in (blocks or {}).items():
+        shader.uniform_block(name, value)
+    for name, value in (ints or {}).items():
+        shader.uniform_int(name, value)
+    for name, value in (floats or {}).items():
+        shader.uniform_float(name, value)
+    for name, tex in (samplers or {}).items():
+        shader.uniform_sampler(name, tex)
+    for name, tex in (images or {}).items():
+        shader.image(name, tex)
+    return shader
+
+
 def read_pixels(framebuffer: gpu.types.GPUFrameBuffer, width: int, height: int) -> np.ndarray:
     """(H, W, 4) float32 with row 0 at the BOTTOM (OpenGL order) from the bound framebuffer."""
     buf = framebuffer.read_color(0, 0, width, height, 4, 0, "FLOAT")
