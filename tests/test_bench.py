@@ -23,12 +23,11 @@ def test_quick_bench_writes_table_rows(tmp_path, gpu_info):
     result = json.loads(out.read_text())
     assert result["machine"]["cores"] >= 1 and result["machine"]["gpu"]  # the machine is described
     rows = result["rows"]
-    # The 37k scene once per forward path (both run on llvmpipe).
-    assert [(r["points"], r["forward_path"]) for r in rows] == [
-        (10_000, "vertex"),
-        (37_000, "vertex"),
-        (37_000, "compute"),
-    ]
+    # The 37k scene once per forward path (the compute path where Blender has it: 5.0 and newer).
+    import bpy
+
+    paths = [(10_000, "vertex"), (37_000, "vertex")] + [(37_000, "compute")] * (bpy.app.version >= (5, 0, 0))
+    assert [(r["points"], r["forward_path"]) for r in rows] == paths
     for r in rows:
         assert ROW_KEYS <= set(r)
         assert r["total_ms"] > 0 and r["cycles_1spp_ms"] > 0 and 0 < r["valid_ratio"] <= 1

@@ -43,7 +43,8 @@ def test_doctor_reports_blender_numpy_and_gpu(gpu_info):
     assert report["gpu"]["backend"] == gpu_info.backend  # the child got the backend this run selected
     if os.environ.get("C3RC_EXPECT_BACKEND"):
         assert report["gpu"]["backend"] == os.environ["C3RC_EXPECT_BACKEND"]
-    assert report["gpu"]["compute_forward"] is True  # llvmpipe and lavapipe run compute shaders
+    # llvmpipe and lavapipe run compute shaders; Blender 4.5's compute images are unusable.
+    assert report["gpu"]["compute_forward"] is (bpy.app.version >= (5, 0, 0))
     assert report["gpu"]["forward_path"] in ("vertex", "compute")
     text = run("doctor").stdout
     assert f"GPU backend {gpu_info.backend}:" in text

@@ -228,6 +228,20 @@ def test_points_facing_away_from_the_mirror_are_culled_and_lit_ones_shaded(rende
     assert abs(lit["away"] - 0.5 * 0.1) < 0.01
 
 
+def compute_renderer():
+    """A compute-path renderer, or (Blender 4.5, where compute images are unusable) the check that
+    asking for one is refused with a message, then a skip that says why."""
+    from c3rc_reflections.addon.gpu.compute_forward import supported
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    r = ReflectionRenderer(forward_path="compute")
+    if not supported():
+        with pytest.raises(RuntimeError, match="use the vertex path"):
+            _ = r.forward_path
+        pytest.skip("the compute path needs Blender 5.0 or newer (4.5 refuses it, checked above)")
+    return r
+
+
 def alhazen_scores(out, inp):
     """(median px, p95 px, hole rate, spurious rate) of a sphere_scene frame against the exact answer."""
     P, centre = shown(out)
@@ -257,9 +271,7 @@ def dense_sphere_scene(offset=(0.0, 0.0, 0.0), **kw):
 
 def test_compute_splats_are_sub_pixel_accurate_on_the_sphere(gpu_info):
     """The compute path's elliptical splats against the exact (Alhazen) reflection of a box."""
-    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
-
-    r = ReflectionRenderer(forward_path="compute")
+    r = compute_renderer()
     inp = dense_sphere_scene()
     out = r.render(inp, aov=True)
     assert out["stats"].forward_path == "compute" and out["stats"].splat_records > 0
@@ -272,9 +284,7 @@ def test_compute_splats_are_sub_pixel_accurate_on_the_sphere(gpu_info):
 
 def test_compute_splats_keep_their_accuracy_far_from_the_origin(gpu_info):
     """Everything moved by 1e5: the frame is drawn relative to the reflectors, so float32 holds."""
-    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
-
-    r = ReflectionRenderer(forward_path="compute")
+    r = compute_renderer()
     near = alhazen_scores(r.render(dense_sphere_scene(), aov=True), dense_sphere_scene())
     offset = (1e5, -2e5, 5e4)
     inp = dense_sphere_scene(offset)
@@ -293,6 +303,7 @@ def test_compute_splats_keep_their_accuracy_far_from_the_origin(gpu_info):
 def test_both_forward_paths_show_the_same_reflection(gpu_info, monkeypatch):
     from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
 
+    compute_renderer().free()  # skips (after checking the refusal) where there is no compute path
     inp = dense_sphere_scene()
     masks = {}
     for path in ("vertex", "compute"):

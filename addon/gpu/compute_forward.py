@@ -31,6 +31,12 @@ MAX_PAIRS_PER_SOURCE = 1 << 24  # prefix sums are float32 texels: exact below 2^
 
 def supported() -> bool:
     """Whether this GPU runs compute shaders with image load/store (else the vertex path draws)."""
+    import bpy
+
+    if bpy.app.version < (5, 0, 0):
+        # Blender 4.5's compute images store only the first channel of an RGBA32F texel (seen on
+        # llvmpipe: every record reads back as four records' first values), so 4.5 draws with vertices.
+        return False
     caps = gpu.capabilities
     try:
         with warnings.catch_warnings():  # 5.x: deprecated, every platform has both
