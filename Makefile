@@ -46,6 +46,10 @@ test-vulkan: $(STAMP)
 	  echo "             (or pass LAVAPIPE_ICD=/path/to/lvp_icd.x86_64.json)"; exit 1; fi
 	VK_ICD_FILENAMES=$(LAVAPIPE_ICD) C3RC_EXPECT_BACKEND=VULKAN $(PY) -m pytest -m gpu $(PYTEST_ARGS)
 
+# The demo and the benchmarks draw with OpenGL as the tests do (EEVEE, in the comparison's sweep,
+# crashes bpy 5.3.1 on lavapipe; the benchmark figures are llvmpipe's OpenGL ones).
+demo bench: export VK_ICD_FILENAMES := $(NO_VULKAN_ICD)
+
 EXAMPLES := teapot_like concave_bowl planar_mirror intersecting_sphere sphere_over_floor concave_dish
 
 demo: $(STAMP)
@@ -55,7 +59,7 @@ demo: $(STAMP)
 	done
 	$(PY) tools/contact_sheet.py --out out/examples.png $(EXAMPLES:%=out/%.png)
 	$(VENV)/bin/c3rc compare out/examples/teapot_like.blend --out out/compare
-	@echo "demo: renders and stats in out/ (all four in out/examples.png); the comparison with Cycles,"
+	@echo "demo: renders and stats in out/ (all of them in out/examples.png); the comparison with Cycles,"
 	@echo "      error against run time included, in out/compare/report.html and out/compare/report.md"
 
 zip: $(STAMP)
