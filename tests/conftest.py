@@ -13,7 +13,6 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-SHARED_DATA = ROOT.parent / "shared" / "data"
 IN_CI = os.environ.get("CI", "").lower() == "true"
 # OPENGL or VULKAN: the backend the run selected (VK_ICD_FILENAMES) and every GPU test must get.
 EXPECT_BACKEND = os.environ.get("C3RC_EXPECT_BACKEND", "").upper()
@@ -68,11 +67,3 @@ def addon(blank_file: object) -> Iterator[object]:
         yield c3rc_reflections
     finally:
         c3rc_reflections.unregister()
-
-
-@pytest.fixture(scope="session")
-def shared_data() -> Path:
-    """``../shared/data`` with the reference meshes; tests that need it skip cleanly where absent."""
-    if not (SHARED_DATA / "teapot.obj").is_file():
-        pytest.skip(f"reference meshes not found in {SHARED_DATA}")
-    return SHARED_DATA
