@@ -95,10 +95,16 @@ int c3rc_solve_cubic(vec4 c, out vec3 roots)
   return n;
 }
 
-// Barycentrics inside the base triangle within the contract's tolerance.
+// Barycentrics inside the base triangle within the contract's tolerance, widened by `slack`.
+bool c3rc_inside(vec3 abc, float slack)
+{
+  float tol = C3RC_BARY_TOL + slack;
+  return all(greaterThanEqual(abc, vec3(-tol))) && all(lessThanEqual(abc, vec3(1.0 + tol)));
+}
+
 bool c3rc_inside(vec3 abc)
 {
-  return all(greaterThanEqual(abc, vec3(-C3RC_BARY_TOL))) && all(lessThanEqual(abc, vec3(1.0 + C3RC_BARY_TOL)));
+  return c3rc_inside(abc, 0.0);
 }
 
 // f(s) = det[e1(s), e2(s), W - s d1] and its derivative, in units of L relative to v1.
@@ -212,8 +218,10 @@ int c3rc_near_double(vec4 c, vec3 r2, vec3 r3, vec3 D1, vec3 D2, vec3 d1, vec3 w
 // returns how many, with their t and barycentrics (slots past the count are zero). The compute path
 // takes all three from one solve; a vertex drawing root slot `want` stops at want + 1. (The slots are
 // written through if-chains: a dynamically indexed output is slow on software drivers.)
-// Valid: t >= C3RC_T_MIN_REL L and barycentrics within C3RC_BARY_TOL (the contract).
-int c3rc_project_all(C3RC cam, vec3 P, int limit, out vec3 t_out, out vec3 b0, out vec3 b1, out vec3 b2)
+// Valid: t >= C3RC_T_MIN_REL L and barycentrics within C3RC_BARY_TOL (the contract) plus `slack`
+// (a level-of-detail representative may land just outside the camera that holds its points).
+int c3rc_project_all(C3RC cam, vec3 P, int limit, float slack, out vec3 t_out, out vec3 b0, out vec3 b1,
+                     out vec3 b2)
 {
   t_out = vec3(0.0);
   b0 = b1 = b2 = vec3(0.0);
@@ -251,7 +259,7 @@ int c3rc_project_all(C3RC cam, vec3 P, int limit, out vec3 t_out, out vec3 b0, o
       continue;
     }
     abc /= tot;
-    if (c3rc_inside(abc) && sk >= C3RC_T_MIN_REL) {
+    if (c3rc_inside(abc, slack) && sk >= C3RC_T_MIN_REL) {
       if (count == 0) {
         t_out.x = sk * L;
         b0 = abc;
@@ -274,14 +282,14 @@ int c3rc_project_all(C3RC cam, vec3 P, int limit, out vec3 t_out, out vec3 b0, o
 bool c3rc_project(C3RC cam, vec3 P, int want, out float t_out, out vec3 bary_out)
 {
   vec3 t3, b0, b1, b2;
-  int n = c3rc_project_all(cam, P, want + 1, t3, b0, b1, b2);
+  int n = c3rc_project_all(cam, P, want + 1, 0.0, t3, b0, b1, b2);
   t_out = want == 0 ? t3.x : (want == 1 ? t3.y : t3.z);
   bary_out = want == 0 ? b0 : (want == 1 ? b1 : b2);
   return want < n;
 }
 
 // Planar mirror: the exact pinhole at the mirrored eye (closed form, no cubic).
-bool c3rc_planar_project(C3RC cam, vec3 P, vec3 eye, out vec3 abc)
+bool c3rc_planar_project(C3RC cam, vec3 P, vec3 eye, float slack, out vec3 abc)
 {
   vec3 n = cross(cam.v2 - cam.v1, cam.v3 - cam.v1);
   float ln = length(n);
@@ -295,5 +303,10 @@ bool c3rc_planar_project(C3RC cam, vec3 P, vec3 eye, out vec3 abc)
   vec3 X = mirrored + (P - mirrored) * (he / (he + hp));  // where the segment crosses the plane
   abc = vec3(dot(cross(cam.v2 - X, cam.v3 - X), n), dot(cross(cam.v3 - X, cam.v1 - X), n),
              dot(cross(cam.v1 - X, cam.v2 - X), n)) / ln;
-  return c3rc_inside(abc);
+  return c3rc_inside(abc, slack);
+}
+
+bool c3rc_planar_project(C3RC cam, vec3 P, vec3 eye, out vec3 abc)
+{
+  return c3rc_planar_project(cam, P, eye, 0.0, abc);
 }

@@ -8,11 +8,12 @@
 // origin shift done on the CPU (float32 keeps its accuracy far from the world origin).
 
 #define CORE 0.7  // the part of a splat's radius that writes visibility
+#define SQRT2 1.41421356
 
-// The sample's footprint on screen: F (columns s1, s2) maps an offset of one sample spacing along
+// The sample's footprint on screen: F (columns s1, s2) maps an offset of one sample spacing sp along
 // the point's two tangents (normal n) to pixels, through the camera (the projection's Jacobian, see
 // addon/core/footprint.py) and the view. Returns false where the projection folds (unbounded).
-bool footprint(C3RC cam, vec3 abc, float t, vec3 n, vec3 B, out vec2 s1, out vec2 s2)
+bool footprint(C3RC cam, vec3 abc, float t, vec3 n, vec3 B, float sp, out vec2 s1, out vec2 s2)
 {
   s1 = s2 = vec2(0.0);
   vec3 E1 = cam.v2 - cam.v1, E2 = cam.v3 - cam.v1;
@@ -26,7 +27,7 @@ bool footprint(C3RC cam, vec3 abc, float t, vec3 n, vec3 B, out vec2 s1, out vec
   mat3 Ai = inverse(A);
   vec3 h = abs(n.x) < 0.9 ? vec3(1.0, 0.0, 0.0) : vec3(0.0, 1.0, 0.0);
   vec3 t1 = normalize(cross(n, h)), t2 = cross(n, t1);
-  vec3 g1 = Ai * (spacing * t1), g2 = Ai * (spacing * t2);  // (d beta, d gamma, dt) per spacing
+  vec3 g1 = Ai * (sp * t1), g2 = Ai * (sp * t2);  // (d beta, d gamma, dt) per spacing
   vec3 dB1 = E1 * g1.x + E2 * g1.y, dB2 = E1 * g2.x + E2 * g2.y;
   vec4 c = frame.viewproj * vec4(B, 1.0);
   vec4 c1 = frame.viewproj * vec4(dB1, 0.0), c2 = frame.viewproj * vec4(dB2, 0.0);
@@ -48,6 +49,23 @@ void write_record(vec4 geo, vec4 ell, vec4 col, vec4 pos)
   imageStore(rec_ell, at, ell);
   imageStore(rec_col, at, col);
   imageStore(rec_pos, at, pos);
+}
+
+// Barycentric offset per pixel on the camera's base triangle: 1 / the smallest singular value of its
+// edges in pixels. A level-of-detail representative lands within frame.lod_px pixels of each of its
+// points, so it may fall that far outside the camera whose triangle holds their images.
+float bary_per_px(C3RC cam)
+{
+  vec2 half_size = 0.5 * vec2(frame.width, frame.height);
+  vec4 c1 = frame.viewproj * vec4(cam.v1, 1.0), c2 = frame.viewproj * vec4(cam.v2, 1.0);
+  vec4 c3 = frame.viewproj * vec4(cam.v3, 1.0);
+  if (!(c1.w > 0.0 && c2.w > 0.0 && c3.w > 0.0)) {
+    return 0.0;
+  }
+  vec2 p1 = c1.xy / c1.w * half_size, e1 = c2.xy / c2.w * half_size - p1, e2 = c3.xy / c3.w * half_size - p1;
+  float a = dot(e1, e1), b = dot(e1, e2), d = dot(e2, e2);
+  float lmin = 0.5 * (a + d) - sqrt(max(0.25 * (a - d) * (a - d) + b * b, 0.0));
+  return 1.0 / sqrt(max(lmin, 1.0e-12));
 }
 
 int find_pair(int i)
@@ -78,21 +96,28 @@ void main()
   bool planar;
   C3RC cam = c3rc_load(cams_tex, int(pr.x), frame.cams_shift, planar);
   int max_roots = pr.w > 0.5 ? 3 : 1;  // the sweeping analysis' flag: more than one root is possible
-  vec3 P = (model * vec4(fetch(points_tex, point, frame.points_shift).xyz, 1.0)).xyz;
-  vec3 n = normalize(mat3(model) * fetch(normals_tex, point, frame.points_shift).xyz);
+  vec4 p_obj = fetch(points_tex, point, frame.points_shift);
+  vec3 P = (model * vec4(p_obj.xyz, 1.0)).xyz;
+  vec4 n_obj = fetch(normals_tex, point, frame.points_shift);
+  // A kd-tree node's representative (level of detail) covers sqrt(its points) sample spacings, or
+  // for a node longer than wide the square its radius (n_obj.w spacings) spans, whichever is more.
+  float sp = spacing * max(p_obj.w, SQRT2 * n_obj.w);
+  vec3 n = normalize(mat3(model) * n_obj.xyz);
   vec3 albedo = c3rc_shade(fetch(colors_tex, point, frame.points_shift).rgb, n);
   // One solve gives every valid root (the sweeping analysis' flag caps them at one where it proved
   // no camera ray meets P twice).
   vec3 t3, b0, b1, b2;
   int n_valid;
+  // A representative (w > 1: it stands for several points) may land just outside this camera.
+  float slack = p_obj.w > 1.0 ? min(frame.lod_px * bary_per_px(cam), 0.5) : 0.0;
   if (planar) {
-    n_valid = c3rc_planar_project(cam, P, frame.eye.xyz, b0) ? 1 : 0;
+    n_valid = c3rc_planar_project(cam, P, frame.eye.xyz, slack, b0) ? 1 : 0;
     // Where the construction rays meet P: the pinhole's rays are the C3RC's, so its footprint holds.
     vec3 D = b0.x * cam.d1 + b0.y * cam.d2 + b0.z * cam.d3;
     t3 = vec3(dot(P - (b0.x * cam.v1 + b0.y * cam.v2 + b0.z * cam.v3), D) / max(dot(D, D), 1.0e-30), 0.0, 0.0);
   }
   else {
-    n_valid = c3rc_project_all(cam, P, max_roots, t3, b0, b1, b2);
+    n_valid = c3rc_project_all(cam, P, max_roots, slack, t3, b0, b1, b2);
   }
   for (int k = 0; k < n_valid; k++) {
     bool ok = true;
@@ -113,7 +138,7 @@ void main()
     // The weight makes a surface sampled at that spacing sum to about 1 anywhere, so half of that
     // marks its silhouette (pass 3).
     vec2 s1, s2;
-    bool bounded = footprint(cam, abc, t, n, B, s1, s2);
+    bool bounded = footprint(cam, abc, t, n, B, sp, s1, s2);
     float k2 = frame.footprint_k * frame.footprint_k, r2 = frame.r_min_px * frame.r_min_px;
     vec3 S = bounded ? k2 * vec3(dot(vec2(s1.x, s2.x), vec2(s1.x, s2.x)), dot(vec2(s1.x, s2.x), vec2(s1.y, s2.y)),
                                  dot(vec2(s1.y, s2.y), vec2(s1.y, s2.y)))
@@ -139,12 +164,14 @@ void main()
     // splat, which grows where the mirror minifies (a pixel then spans many spacings), capped at
     // 2 % of the scene so that two surfaces stay apart.
     float lmin = 0.5 * (S0.x + S0.z) - sqrt(max(0.25 * (S0.x - S0.z) * (S0.x - S0.z) + S0.y * S0.y, 0.0));
-    float world = frame.footprint_k * spacing * max(1.0, 2.0 * frame.r_min_px / sqrt(max(lmin, 1.0e-12)));
+    float world = frame.footprint_k * sp * max(1.0, 2.0 * frame.r_min_px / sqrt(max(lmin, 1.0e-12)));
     float eps = min(world * frame.depth_scale, 0.02) + 1.0e-6;
     vec2 ext = sqrt(vec2(S.x, S.z));  // the ellipse's half extents in x and y
     write_record(vec4(xy, depth, norm), vec4(Si, eps), vec4(albedo, 0.0), vec4(P * frame.pos_scale + 0.5, 0.0));
-    // Visibility from the splat's core only: next to a silhouette the surface behind decides.
-    uint bits = floatBitsToUint(depth);
+    // Visibility from the splat's core only: next to a silhouette the surface behind decides. A
+    // representative stands for points up to its radius (n_obj.w spacings) farther: it hides only
+    // what lies behind all of them, so its own points around it still reach the front surface.
+    uint bits = floatBitsToUint(depth + spacing * n_obj.w * frame.depth_scale);
     ivec2 lo = max(ivec2(floor(xy - CORE * ext)), ivec2(0));
     ivec2 hi = min(ivec2(ceil(xy + CORE * ext)), ivec2(frame.width, frame.height) - 1);
     for (int y = lo.y; y <= hi.y; y++) {

@@ -52,7 +52,9 @@ def test_the_far_floor_shows_in_the_sphere(floor_scene, gpu_info):
     renderer = ReflectionRenderer()
     out = renderer.render(inp, aov=True)
     plan, _ = renderer.plan(inp)
-    ref = reference_projections(plan, [(s.tree, s.positions, s.matrix_world) for s in inp.sources], inp.eye)
+    ref = reference_projections(
+        plan, [(s.tree, s.drawable()[0], s.matrix_world) for s in inp.sources], inp.eye
+    )
     expected = splat(ref["P"], ref["B"], inp.view_proj, inp.viewport)
     # Pixels whose nearest reference point is on the floor's top face (it faces the mirror).
     top = (

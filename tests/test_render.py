@@ -77,7 +77,9 @@ def test_gpu_projections_match_the_numpy_reference(renderer):
     out = renderer.render(inp, aov=True)
     plan, reused = renderer.plan(inp)
     assert reused  # same inputs: the previous frame's candidates are reused
-    ref = reference_projections(plan, [(s.tree, s.positions, s.matrix_world) for s in inp.sources], inp.eye)
+    ref = reference_projections(
+        plan, [(s.tree, s.drawable()[0], s.matrix_world) for s in inp.sources], inp.eye
+    )
     img = splat(ref["P"], ref["B"], inp.view_proj, inp.viewport)
     gpu_mask = np.isfinite(out["position"][..., 0])
     np_mask = np.isfinite(img[..., 0])
@@ -100,7 +102,7 @@ def test_concave_reflector_shows_multiple_projections(renderer):
     n, cnt = pairs.n_multi, pairs.count[: pairs.n_multi]
     cam = np.repeat(pairs.cam[:n], cnt)
     point = np.repeat(pairs.start[:n] - (np.cumsum(cnt) - cnt), cnt) + np.arange(int(cnt.sum()))
-    world = src.positions[point] @ src.matrix_world[:3, :3].T + src.matrix_world[:3, 3]
+    world = src.drawable()[0][point] @ src.matrix_world[:3, :3].T + src.matrix_world[:3, 3]
     assert project(plan.cams, cam, world).count.max() >= 2  # one camera sees one point twice
     off = renderer.render(S.inputs(refl, [(src, cube)], multiple_projections=False, **kw), aov=True)
     on_px, off_px = np.isfinite(on["position"][..., 0]), np.isfinite(off["position"][..., 0])

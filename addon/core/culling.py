@@ -28,6 +28,9 @@ from .kdtree import KDTree
 __all__ = ["CullResult", "hull_planes", "t_max_for_box", "cull", "expand_pairs", "to_object_space"]
 
 ExactTest = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+# f(cam (K,), node (K,)) -> (K,) bool: True where the node's representative splat may stand for its points
+# through that camera (level of detail, ``core/lod.py``).
+Representable = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 # The 20 triples of the hull's 6 points (0..2 base vertices, 3..5 far vertices).
 _TRIPLES = np.array(
@@ -43,11 +46,13 @@ REL_EXTENT = 1e-5
 
 @dataclass(frozen=True)
 class CullResult:
-    """Surviving (camera, leaf) pairs, sorted by camera then leaf.
+    """Surviving (camera, leaf) pairs, sorted by camera then leaf, and (camera, node) representative pairs.
 
     Attributes:
         cam: (K,) int64 camera indices.
         leaf: (K,) int64 kd-tree node ids (leaves).
+        rep_cam, rep_node: (R,) int64 pairs whose node's representative stands for all its points (level
+            of detail; empty without a ``representable`` test), sorted likewise.
         stats: counts: ``levels`` (list of ``{"depth", "tested", "passed"}``; depth -1 is the cheap
             camera-bounds-vs-root-box test that spares hull planes for cameras that see nothing),
             ``prefilter_pairs`` (leaf pairs after the box and plane tests), ``exact_pairs`` (after
@@ -58,6 +63,8 @@ class CullResult:
     cam: np.ndarray
     leaf: np.ndarray
     stats: dict = field(default_factory=dict)
+    rep_cam: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    rep_node: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
     def __len__(self) -> int:
         return int(self.cam.shape[0])
@@ -226,6 +233,7 @@ def cull(
     exact_test: ExactTest | None = None,
     max_pairs: int | None = None,
     margin: ArrayLike | None = None,
+    representable: Representable | None = None,
 ) -> CullResult:
     """Hierarchical, breadth-first culling of the kd-tree against every camera's view volume.
 
@@ -245,6 +253,9 @@ def cull(
             surviving leaf pairs; False drops the pair. It must itself be conservative.
         max_pairs: raise ValueError if a level would test more pairs than this (a memory guard).
         margin: outward margin of the hull planes and camera bounds (see :func:`hull_planes`).
+        representable: level of detail: a surviving (camera, node) pair for which it returns True is
+            emitted as a representative pair and not descended (leaves included). Culling itself is
+            unchanged, so a representative is only ever used for a node that passed every test.
 
     Returns:
         A :class:`CullResult`.
@@ -286,6 +297,8 @@ def cull(
     levels: list[dict] = [{"depth": -1, "tested": int(n_cam), "passed": int(len(cam))}]
     out_cam: list[np.ndarray] = []
     out_leaf: list[np.ndarray] = []
+    rep_cam: list[np.ndarray] = []
+    rep_node: list[np.ndarray] = []
     depth = 0
     while len(cam):
         if max_pairs is not None and len(cam) > max_pairs:
@@ -311,6 +324,11 @@ def cull(
             keep[s : s + CHUNK_PAIRS] = k & ~np.any(low > 0.0, axis=1)
         levels.append({"depth": depth, "tested": int(len(cam)), "passed": int(np.count_nonzero(keep))})
         cam, node = cam[keep], node[keep]
+        if representable is not None and len(cam):
+            rep = np.asarray(representable(cam, node), dtype=bool)
+            rep_cam.append(cam[rep])
+            rep_node.append(node[rep])
+            cam, node = cam[~rep], node[~rep]
         nchild = tree.node_child_count[node]
         is_leaf = nchild == 0
         out_cam.append(cam[is_leaf])
@@ -333,14 +351,20 @@ def cull(
         rc, rl = rc[ok], rl[ok]
     srt = np.lexsort((rl, rc))
     rc, rl = rc[srt], rl[srt]
+    pc = np.concatenate(rep_cam) if rep_cam else np.zeros(0, dtype=np.int64)
+    pn = np.concatenate(rep_node) if rep_node else np.zeros(0, dtype=np.int64)
+    srt = np.lexsort((pn, pc))
+    pc, pn = pc[srt], pn[srt]
     stats = {
         "levels": levels,
         "prefilter_pairs": int(n_pre),
         "exact_pairs": int(len(rc)),
         "candidate_points": int(tree.node_count[rl].sum()),
         "unbounded_cameras": int(np.count_nonzero(unbounded)),
+        "representatives": int(len(pc)),
+        "represented_points": int(tree.node_count[pn].sum()),
     }
-    return CullResult(cam=rc, leaf=rl, stats=stats)
+    return CullResult(cam=rc, leaf=rl, stats=stats, rep_cam=pc, rep_node=pn)
 
 
 def expand_pairs(result: CullResult, tree: KDTree) -> tuple[np.ndarray, np.ndarray]:

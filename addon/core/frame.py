@@ -13,6 +13,7 @@ yields no pairs.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,6 +21,14 @@ import numpy as np
 from .c3rc import C3RCSet, build_c3rcs, make_c3rcs
 from .culling import cull, t_max_for_box, to_object_space
 from .kdtree import KDTree
+from .lod import (
+    DEFAULT_LOD_PX,
+    NodeSplats,
+    build_node_splats,
+    camera_bounds,
+    node_magnification,
+    pixels_per_bary,
+)
 from .orient import face_eye
 from .planar import planar_cameras, project_planar
 from .projection import project
@@ -73,10 +82,40 @@ class Source:
     normals: np.ndarray | None = None  # (N, 3) float32 object-space unit normals, tree order
     key: object = None  # changes when the geometry or sampling changes, never on moves; None: the name
     area: float | None = None  # object-space surface area the points sample; None: estimated
+    _splats: NodeSplats | None = field(default=None, init=False, repr=False, compare=False)
+    _drawable: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.key is None:
             self.key = self.name
+
+    def node_splats(self) -> NodeSplats:
+        """The kd-tree nodes' representatives (level of detail), built on first use and kept."""
+        if self._splats is None:
+            self._splats = build_node_splats(self.tree, self.positions, self.normals, self.colors)
+        return self._splats
+
+    def drawable(self) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray, np.ndarray]:
+        """What the GPU holds: the points then the node representatives (node ``j`` at ``N + j``).
+
+        Returns (positions (N + M, 3), colours (N + M, 4) or None, normals or None, splat scale
+        (N + M,): 1 for a point, sqrt(points it stands for) for a representative, and reach (N + M,):
+        0 for a point, a representative's radius in sample spacings).
+        """
+        if self._drawable is not None:
+            return self._drawable
+        rep = self.node_splats()
+        pos = np.concatenate([np.asarray(self.positions, np.float32), rep.position])
+        col = nrm = None
+        if self.colors is not None:
+            col = np.concatenate([np.asarray(self.colors, np.float32), rep.color])
+        if self.normals is not None:
+            nrm = np.concatenate([np.asarray(self.normals, np.float32), rep.normal])
+        scale = np.concatenate([np.ones(len(self.positions), np.float32), rep.scale])
+        radius = np.where(np.isfinite(rep.radius), rep.radius, 0.0) / max(self.spacing, 1e-300)
+        reach = np.concatenate([np.zeros(len(self.positions), np.float32), radius.astype(np.float32)])
+        self._drawable = (pos, col, nrm, scale, reach)
+        return self._drawable
 
     @property
     def spacing(self) -> float:
@@ -109,6 +148,9 @@ class FrameInputs:
     hole_radius: int = 1
     multiple_projections: bool = True
     min_footprint_px: float = 0.5
+    # Level of detail: a kd-tree node whose error bound through a camera is at most this many pixels is
+    # drawn as its representative splat; None draws every point (the paper's method).
+    lod_px: float | None = DEFAULT_LOD_PX
     srgb: bool = True  # composite writes display (sRGB) values
     # Shading of the reflected points: a sun (unit direction towards it, and its radiance factor
     # strength / pi x colour) plus a uniform ambient; None leaves the points' own colours.
@@ -138,14 +180,17 @@ class FrameInputs:
 class SourcePairs:
     """Candidate pairs of one source: camera, leaf point range [start, start + count) in tree order.
 
-    The first ``n_multi`` pairs belong to cameras that may have multiple projections (drawn with three
-    root slots); the rest draw one.
+    A representative pair has ``count`` 1 and ``start`` at its node's representative (past the points,
+    see ``Source.drawable``). The first ``n_multi`` pairs belong to cameras that may have multiple
+    projections (drawn with three root slots); the rest draw one.
     """
 
     cam: np.ndarray
     start: np.ndarray
     count: np.ndarray
     n_multi: int
+    n_representatives: int = 0
+    represented_points: int = 0
 
     @property
     def n_pairs(self) -> int:
@@ -196,13 +241,18 @@ def plan_frame(
     *,
     min_footprint_px: float = 0.5,
     multiple_projections: bool = True,
+    lod_px: float | None = None,
 ) -> FramePlan:
     """Build the cameras and candidate pairs for one frame.
 
     reflectors: world-space meshes; eye: (3,) world; view_proj: (4, 4) projection @ view (column
     vectors); viewport: (width, height) px; sources: diffuse kd-trees with their matrices.
     min_footprint_px: cameras whose base covers less screen area (px^2) show the environment only.
+    lod_px: level of detail (``core/lod.py``): a node whose representative's error bound through a
+    camera is at most this many pixels is drawn as that representative; None draws every point.
     """
+    if lod_px is not None and not (np.isfinite(lod_px) and lod_px >= 0):
+        raise ValueError(f"lod_px must be a finite number >= 0 or None, got {lod_px!r}")
     t0 = time.perf_counter()
     if not reflectors:
         raise ValueError("plan_frame needs at least one reflector")
@@ -242,23 +292,31 @@ def plan_frame(
     pairs: list[SourcePairs] = []
     untouched = 0
     prefilter = 0
+    ppb = pixels_per_bary(cams.v, vp, viewport) if lod_px is not None and cams.count else None
     for src in sources:  # a handful of objects per scene, not a per-point loop
-        if cams.count == 0:
-            res_cam = res_leaf = np.zeros(0, np.int64)
-        else:
+        tree = src.tree
+        empty = np.zeros(0, np.int64)
+        res_cam = res_start = res_count = empty
+        n_rep = n_represented = 0
+        if cams.count:
             v_obj, d_obj = to_object_space(cams.v, cams.d, src.matrix_world)
-            res = cull(src.tree, v_obj, d_obj, None)
-            res_cam, res_leaf = res.cam, res.leaf
+            rep_test = None if ppb is None else _representable(src, v_obj, d_obj, ppb, lod_px)
+            res = cull(tree, v_obj, d_obj, None, representable=rep_test)
             prefilter += res.stats["prefilter_pairs"]
+            n_rep, n_represented = res.stats["representatives"], res.stats["represented_points"]
+            res_cam = np.concatenate([res.cam, res.rep_cam])
+            res_start = np.concatenate([tree.node_start[res.leaf], tree.n_points + res.rep_node])
+            res_count = np.concatenate([tree.node_count[res.leaf], np.ones(len(res.rep_node), np.int64)])
         order = np.argsort(~multi[res_cam], kind="stable")
-        res_cam, res_leaf = res_cam[order], res_leaf[order]
         untouched += int(len(res_cam) == 0)
         pairs.append(
             SourcePairs(
-                cam=res_cam,
-                start=src.tree.node_start[res_leaf],
-                count=src.tree.node_count[res_leaf],
+                cam=res_cam[order],
+                start=res_start[order],
+                count=res_count[order],
                 n_multi=int(np.count_nonzero(multi[res_cam])),
+                n_representatives=int(n_rep),
+                represented_points=int(n_represented),
             )
         )
     t2 = time.perf_counter()
@@ -282,6 +340,8 @@ def plan_frame(
         candidate_pairs=int(sum(p.n_pairs for p in pairs)),
         candidate_points=int(sum(p.n_candidate_points for p in pairs)),
         prefilter_pairs=int(prefilter),
+        representatives=int(sum(p.n_representatives for p in pairs)),
+        represented_points=int(sum(p.represented_points for p in pairs)),
     )
     return FramePlan(
         cams=cams,
@@ -294,6 +354,34 @@ def plan_frame(
     )
 
 
+def _representable(src: Source, v: np.ndarray, d: np.ndarray, ppb: np.ndarray, lod_px: float) -> Callable:
+    """The culling's level-of-detail test for one source: radius x magnification bound <= lod_px.
+
+    The cameras' bounds are built on the first call (the root level), for the cameras that reach it.
+    """
+    splats = src.node_splats()
+    tree = src.tree
+    state: dict = {}
+
+    def test(cam: np.ndarray, node: np.ndarray) -> np.ndarray:
+        if "bounds" not in state:
+            used = np.unique(cam)
+            slot = np.full(len(v), -1, np.int64)
+            slot[used] = np.arange(len(used))
+            state["slot"] = slot
+            state["bounds"] = camera_bounds(v[used], d[used], ppb[used], tree.node_lo[0], tree.node_hi[0])
+        radius = splats.radius[node]
+        out = np.zeros(len(cam), bool)
+        some = np.flatnonzero(np.isfinite(radius))
+        if len(some):
+            c = state["slot"][cam[some]]
+            mag = node_magnification(state["bounds"], c, tree.node_lo[node[some]], tree.node_hi[node[some]])
+            out[some] = radius[some] * mag <= lod_px
+        return out
+
+    return test
+
+
 def sample_valid_ratio(
     plan: FramePlan,
     positions: list[np.ndarray],
@@ -304,7 +392,8 @@ def sample_valid_ratio(
 ) -> float | None:
     """Estimated fraction of candidate (camera, point) pairs with a valid projection (paper Table 2).
 
-    ``positions``: per source, its object-space points in kd-tree order (N, 3), with its object-to-world
+    ``positions``: per source, its object-space points in kd-tree order then its node representatives
+    (``Source.drawable``), with its object-to-world
     ``matrices`` (4, 4); only the sampled points are transformed. ``samples`` pairs are
     drawn uniformly from all candidates and projected in float32 as the GPU does (about 2.5 us a pair),
     so the statistic costs a few milliseconds whatever the scene. None when there are no candidates.

@@ -26,7 +26,9 @@ class FrameStats:
     sources: int = 0
     sources_untouched: int = 0  # sources no camera sees: their GPU buffers stay untouched
     candidate_pairs: int = 0  # (camera, leaf) pairs the backward phase kept
-    candidate_points: int = 0  # (camera, point) pairs those stand for
+    candidate_points: int = 0  # (camera, point) pairs those stand for, a representative counted once
+    representatives: int = 0  # level of detail: (camera, node) pairs drawn as the node's representative
+    represented_points: int = 0  # the (camera, point) pairs those representatives stand for
     prefilter_pairs: int = 0
     valid_ratio: float | None = None  # sampled fraction of candidate points with a valid projection
     # construction, culling, upload, cpu_plan, projection_raster, composite, total, shader_compile,

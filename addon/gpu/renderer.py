@@ -47,12 +47,15 @@ class _Cloud:
     """GPU copy of one source's points (object space, uploaded once)."""
 
     def __init__(self, src: Source) -> None:
-        pos = np.c_[src.positions.astype(np.float32), np.ones(len(src.positions), np.float32)]
-        self.points_tex, n1 = texture_rgba32f(pos, 1 << POINTS_SHIFT)
-        self.colors_tex, n2 = texture_rgba32f(src.colors.astype(np.float32), 1 << POINTS_SHIFT)
-        nrm = np.zeros((len(src.positions), 4), np.float32)
-        if src.normals is not None:
-            nrm[:, :3] = src.normals
+        # The points, then the kd-tree nodes' representatives (level of detail); points' w: the splat's
+        # size in sample spacings (1 for a point).
+        positions, colors, normals, scale, reach = src.drawable()
+        self.points_tex, n1 = texture_rgba32f(np.c_[positions, scale], 1 << POINTS_SHIFT)
+        self.colors_tex, n2 = texture_rgba32f(colors, 1 << POINTS_SHIFT)
+        nrm = np.zeros((len(positions), 4), np.float32)
+        if normals is not None:
+            nrm[:, :3] = normals
+        nrm[:, 3] = reach  # a representative's radius in sample spacings (its depth spread)
         self.normals_tex, n3 = texture_rgba32f(nrm, 1 << POINTS_SHIFT)
         self.nbytes = n1 + n2 + n3
         self.max_leaf = int(src.tree.node_count[src.tree.leaves].max())
@@ -158,7 +161,7 @@ class ReflectionRenderer:
     def _cloud(self, src: Source, live: set) -> _Cloud:
         cloud = self._clouds.get(src.key)
         if cloud is None:
-            need = GPU_BYTES_PER_POINT * len(src.positions)
+            need = GPU_BYTES_PER_POINT * (len(src.positions) + src.tree.n_nodes)  # points + representatives
             others = sum(c.nbytes for k, c in self._clouds.items() if k in live)
             if others + need > self.budget_bytes:
                 raise BudgetError(
@@ -192,6 +195,7 @@ class ReflectionRenderer:
             tuple(inputs.viewport),
             inputs.multiple_projections,
             inputs.min_footprint_px,
+            inputs.lod_px,
             tuple((r.name, r.vertices.tobytes(), r.normals.tobytes()) for r in inputs.reflectors),
             tuple((s.key, np.asarray(s.matrix_world).tobytes()) for s in inputs.sources),
         )
@@ -205,9 +209,13 @@ class ReflectionRenderer:
             inputs.sources,
             min_footprint_px=inputs.min_footprint_px,
             multiple_projections=inputs.multiple_projections,
+            lod_px=inputs.lod_px,
         )
         plan.stats.valid_ratio = sample_valid_ratio(
-            plan, [s.positions for s in inputs.sources], [s.matrix_world for s in inputs.sources], inputs.eye
+            plan,
+            [s.drawable()[0] for s in inputs.sources],
+            [s.matrix_world for s in inputs.sources],
+            inputs.eye,
         )
         self._plan, self._plan_key = plan, key
         return plan, False
@@ -269,6 +277,7 @@ class ReflectionRenderer:
             r_max_px=SPLAT_RADIUS_PX[1],
             footprint_k=FOOTPRINT_SPACINGS,
             pos_scale=0.5 * depth_scale,
+            lod_px=inputs.lod_px or 0.0,
         )
         models = [_mat(shift @ np.asarray(w.source.matrix_world, np.float64)) for w in work]
         setup = _FrameSetup(origin, cams_tex, work, models, self._frame_ubo(block), 0.5 * depth_scale)
