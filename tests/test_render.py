@@ -272,15 +272,44 @@ def dense_sphere_scene(offset=(0.0, 0.0, 0.0), **kw):
 
 
 def test_compute_splats_are_sub_pixel_accurate_on_the_sphere(gpu_info):
-    """The compute path's elliptical splats against the exact (Alhazen) reflection of a box."""
+    """The compute path's elliptical splats against the exact (Alhazen) reflection of a box, every point
+    drawn (level of detail off: test_level_of_detail_keeps_the_reflection_accurate covers it)."""
     r = compute_renderer()
-    inp = dense_sphere_scene()
+    inp = dense_sphere_scene(lod_px=None)
     out = r.render(inp, aov=True)
     assert out["stats"].forward_path == "compute" and out["stats"].splat_records > 0
     median, p95, holes, spurious = alhazen_scores(out, inp)
     assert median <= 0.35 and p95 <= 0.8, (median, p95)  # the vertex path: 0.57 / 0.70 at 1-px splats
     assert holes <= 0.005, holes
     assert spurious <= 0.03, spurious  # measured about 2 %: the issue's 0.5 % is not met yet
+    r.free()
+
+
+def lod_renderer(path):
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    return compute_renderer() if path == "compute" else ReflectionRenderer(forward_path="vertex")
+
+
+@pytest.mark.parametrize("path", ["vertex", "compute"])
+def test_level_of_detail_keeps_the_reflection_accurate(gpu_info, path):
+    """The dense box with and without level of detail, against the exact (Alhazen) reflection: far fewer
+    points projected, the same geometry (median within 0.1 px), holes and spurious pixels close."""
+    r = lod_renderer(path)
+    scores, stats = {}, {}
+    for lod in (None, 1.0):
+        inp = dense_sphere_scene(lod_px=lod)
+        out = r.render(inp, aov=True)
+        scores[lod], stats[lod] = alhazen_scores(out, inp), out["stats"]
+    full, lod = scores[None], scores[1.0]
+    assert stats[None].representatives == 0 and stats[1.0].representatives > 1000
+    assert stats[1.0].candidate_points < 0.8 * stats[None].candidate_points
+    assert stats[1.0].represented_points > 100_000
+    assert abs(lod[0] - full[0]) <= 0.1, (lod, full)  # median geometric error, px
+    assert lod[1] <= full[1] + 0.2, (lod, full)  # p95
+    # Measured: holes 0 -> 0.6 % on the compute path (4 of 643 pixels), 0 on the vertex path.
+    assert lod[2] <= full[2] + 0.01, (lod, full)
+    assert lod[3] <= full[3] + 0.02, (lod, full)  # spurious: 2.2 -> 3.4 % (compute)
     r.free()
 
 

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..core.budget import check_budget
 from ..core.frame import FrameInputs, Occluder, Source
+from ..core.lod import DEFAULT_LOD_PX
 from ..core.orient import winding_number
 from . import prefs
 from .scene_cache import (
@@ -183,7 +184,17 @@ def build_inputs(
         light_color=light_color,
         ambient=tuple(background) if light_dir is not None else (0.0, 0.0, 0.0),
         multiple_projections=bool(settings.multiple_projections) if settings else True,
+        lod_px=_lod_px(settings),
     )
+
+
+def _lod_px(settings: object) -> float | None:
+    """The level-of-detail threshold the scene's settings ask for (None: every point is drawn)."""
+    if settings is None:
+        return DEFAULT_LOD_PX
+    if not bool(getattr(settings, "level_of_detail", True)):
+        return None
+    return float(getattr(settings, "lod_pixels", DEFAULT_LOD_PX))
 
 
 FAR_FROM_ORIGIN = 1e4  # scene units; beyond, the eye's own coordinates eat float32 precision

@@ -21,6 +21,7 @@ from ..core.c3rc import build_c3rcs, weld_vertex_normals
 from ..core.culling import cull, expand_pairs
 from ..core.frame import sample_valid_ratio
 from ..core.kdtree import build_kdtree
+from ..core.lod import DEFAULT_LOD_PX
 from ..core.projection import project
 from ..core.views import look_at, perspective
 from . import bench_core
@@ -135,8 +136,8 @@ def _valid_ratio(renderer: object, inputs: object) -> float:
     that its standard error is below 0.2 %."""
     plan, _ = renderer.plan(inputs)
     ratio = sample_valid_ratio(
-        plan, [s.positions for s in inputs.sources], [s.matrix_world for s in inputs.sources], inputs.eye,
-        samples=100_000,
+        plan, [s.drawable()[0] for s in inputs.sources], [s.matrix_world for s in inputs.sources],
+        inputs.eye, samples=100_000,
     )  # fmt: skip
     return 0.0 if ratio is None else ratio
 
@@ -198,9 +199,13 @@ def bench_render(data_dir: str | None, sizes: tuple[int, ...], repeats: int, cyc
         scene = bench_core.bench_scene(data_dir, points=n)
         inputs, kd_ms = _frame_inputs(scene, scene["points"])
         cycles_ms = cycles_frame_ms(scene, scene["diffuse"]) if cycles else None
-        # Both forward paths for the paper's 37k-point scene (the compute path where the GPU has it).
-        paths = ["vertex", "compute"] if n == COMPARE_PATHS_AT and supported() else ["vertex"]
-        for path in paths:
+        # Every size with level of detail (the default) and without (the paper's method); both forward
+        # paths at 37k points, and the compute path with LOD at the largest size too.
+        runs = [("vertex", DEFAULT_LOD_PX), ("vertex", None)]
+        if supported() and n in (COMPARE_PATHS_AT, max(sizes)):
+            runs += [("compute", DEFAULT_LOD_PX)] + ([("compute", None)] if n == COMPARE_PATHS_AT else [])
+        for path, lod_px in runs:
+            inputs.lod_px = lod_px
             r = ReflectionRenderer(budget_mb=2048, forward_path=path)
             m = _render_times(r, inputs, repeats)
             t, st = m["times"], m["stats"]
@@ -211,6 +216,7 @@ def bench_render(data_dir: str | None, sizes: tuple[int, ...], repeats: int, cyc
                     "paper_scene": paper[0],
                     "points": int(n),
                     "forward_path": st["forward_path"],
+                    "lod": lod_px is not None,
                     "reflector_triangles": int(len(scene["reflector"][1])),
                     "cameras": st["cameras"],
                     "kdtree_ms": round(kd_ms, 1),
@@ -221,6 +227,8 @@ def bench_render(data_dir: str | None, sizes: tuple[int, ...], repeats: int, cyc
                     "total_ms": t["total"],
                     "candidate_pairs": st["candidate_pairs"],
                     "candidate_points": st["candidate_points"],
+                    "representatives": st["representatives"],
+                    "represented_points": st["represented_points"],
                     "multi_cameras": st["multi_cameras"],
                     "valid_ratio": round(_valid_ratio(r, inputs), 3),
                     "cycles_1spp_ms": cycles_ms,
@@ -348,6 +356,7 @@ def markdown(result: dict) -> str:
                 [
                     ("points", "points"),
                     ("forward path", "forward_path"),
+                    ("LOD", "lod"),
                     ("paper scene", "paper_scene"),
                     ("triangles", "reflector_triangles"),
                     ("cameras", "cameras"),
@@ -356,6 +365,8 @@ def markdown(result: dict) -> str:
                     ("projection + raster ms", "projection_ms"),
                     ("composite ms", "composite_ms"),
                     ("total ms", "total_ms"),
+                    ("points projected", "candidate_points"),
+                    ("representatives", "representatives"),
                     ("valid ratio", "valid_ratio"),
                     ("Cycles 1 spp ms", "cycles_1spp_ms"),
                     ("paper total", "paper_total_ms"),
@@ -370,7 +381,12 @@ def markdown(result: dict) -> str:
             "frame under 150 ms here (the paper: 121 ms on its GPU). The 37k row is measured with both",
             "forward paths: `vertex` (fixed splats, the default) and `compute` (compute shaders with",
             "elliptical splats sized by the projection's magnification, `C3RC_FORWARD_PATH=compute`).",
+            "`LOD`: level of detail (the default, `core/lod.py`): a kd-tree node whose error bound through a",
+            f"camera is under {DEFAULT_LOD_PX:g} px is drawn as one representative splat; without it every",
+            "point is drawn (the paper's method). `points projected` counts (camera, point) pairs drawn, a",
+            "representative once.",
             "",
+            *_lod_summary(result["rows"]),
             "## Scaling with reflector triangles (UV-sphere mirror, 37k points)",
             "",
             _table(
@@ -387,6 +403,24 @@ def markdown(result: dict) -> str:
             ),  # fmt: skip
         ]
     return "\n".join(out) + "\n"
+
+
+def _lod_summary(rows: list[dict]) -> list[str]:
+    """Lines with the largest row's total against the 37k row's and against Cycles, per path and LOD."""
+    out = []
+    for path in ("vertex", "compute"):
+        for lod in (True, False):
+            sel = {r["points"]: r for r in rows if r["forward_path"] == path and r["lod"] == lod}
+            big = max(sel) if sel else None
+            if COMPARE_PATHS_AT not in sel or big is None or big == COMPARE_PATHS_AT:
+                continue
+            a, b = sel[COMPARE_PATHS_AT], sel[big]
+            vs = f"; Cycles 1 spp {b['cycles_1spp_ms']:,.0f} ms" if b.get("cycles_1spp_ms") else ""
+            out.append(
+                f"- {path}, LOD {'on' if lod else 'off'}: {big:,} points {b['total_ms']:,.0f} ms = "
+                f"{b['total_ms'] / a['total_ms']:.2f}x the {COMPARE_PATHS_AT:,}-point frame{vs}"
+            )
+    return out + ([""] if out else [])
 
 
 def main(args: argparse.Namespace) -> int:

@@ -107,6 +107,24 @@ class C3RC_PG_scene(bpy.types.PropertyGroup):
         default=True,
         update=_redraw,
     )
+    level_of_detail: BoolProperty(
+        name="Level of Detail",
+        description=(
+            "Draw a group of points as one splat where the mirror shrinks it below a pixel: the cost "
+            "follows the reflection's pixels, not the point count"
+        ),
+        default=True,
+        update=_redraw,
+    )
+    lod_pixels: FloatProperty(
+        name="LOD Error",
+        description="Largest error, in pixels, a group's splat may have against its points",
+        default=1.0,
+        min=0.1,
+        max=8.0,
+        subtype="PIXEL",
+        update=_redraw,
+    )
     background: EnumProperty(
         name="Background",
         description="What reflected rays that hit no diffuse object show",

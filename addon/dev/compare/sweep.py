@@ -143,6 +143,8 @@ def c3rc_sweep(ctx: Context, quick: bool) -> None:
     variants += [(f"density {f:g}x", {"density": f * d_auto}, {"density_factor": f}) for f in density]
     variants += [(f"leaf {n}", {"leaf_size": n}, {"leaf_size": n}) for n in leaves]
     variants += [(f"splat {s:g} px", {"splat_size": s}, {"splat_px": s}) for s in splats]
+    # The paper's method, every point drawn: the level of detail's accuracy cost, in the same run.
+    variants += [("LOD off", {"level_of_detail": False}, {"lod": False})]
     for label, props, params in variants:
         with edits() as log:
             for k, v in props.items():
