@@ -97,7 +97,7 @@ def _reflect_points(fragment: str) -> ShaderSpec:
         # model: the source's object-to-world matrix; roots: root slots a pair draws (3 where several
         # projections may exist).
         push=(("MAT4", "model"), ("INT", "roots")),
-        samplers=("points_tex", "colors_tex", "cams_tex", "pairs_tex", "normals_tex"),
+        samplers=("points_tex", "colors_tex", "cams_tex", "pairs_tex", "normals_tex", "lights_tex"),
         smooth=(("VEC4", "v_color"), ("VEC3", "v_world")),
         vertex_lib=(*SOLVER, "c3rc_shading.glsl"),
         frame_block=True,
@@ -144,7 +144,7 @@ SPECS: dict[str, ShaderSpec] = {
         "reflector_composite.frag.glsl",
         vertex_in=(("VEC3", "pos"), ("VEC3", "nrm")),
         # env_color.w > 0.5: sample env_tex instead; params: x hole-fill radius, y linear->sRGB,
-        # w depth bias.
+        # z lamps in lights_tex (their highlights), w depth bias.
         push=(
             ("MAT4", "viewproj"),
             ("VEC4", "tint"),
@@ -152,7 +152,7 @@ SPECS: dict[str, ShaderSpec] = {
             ("VEC4", "eye"),
             ("VEC4", "params"),
         ),
-        samplers=("reflection_tex", "env_tex"),
+        samplers=("reflection_tex", "env_tex", "lights_tex"),
         smooth=(("VEC3", "v_world"), ("VEC3", "v_normal")),
     ),
     "depth_only": ShaderSpec(
@@ -172,7 +172,15 @@ SPECS: dict[str, ShaderSpec] = {
             ("INT", "record_shift"),
             ("FLOAT", "spacing"),
         ),  # fmt: skip
-        samplers=("points_tex", "colors_tex", "normals_tex", "cams_tex", "pairs_tex", "prefix_tex"),
+        samplers=(
+            "points_tex",
+            "colors_tex",
+            "normals_tex",
+            "cams_tex",
+            "pairs_tex",
+            "prefix_tex",
+            "lights_tex",
+        ),
         images=(
             ("R32UI", "UINT_2D_ATOMIC", "depth_img", "RW"),
             *_records("WRITE"),

@@ -93,5 +93,6 @@ C3RC_FRAME = UniformBlock(
         ("float", "footprint_k", "compute path: splat radius in sample spacings"),
         ("float", "pos_scale", "compute path: world offset to [-0.5, 0.5] for the position sums"),
         ("float", "lod_px", "level of detail: a representative lands within this many pixels of its points"),
+        ("int", "n_lights", "rows of lights_tex (core.lights.pack_lights)"),
     ),
 )

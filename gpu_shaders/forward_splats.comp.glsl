@@ -103,7 +103,7 @@ void main()
   // for a node longer than wide the square its radius (n_obj.w spacings) spans, whichever is more.
   float sp = spacing * max(p_obj.w, SQRT2 * n_obj.w);
   vec3 n = normalize(mat3(model) * n_obj.xyz);
-  vec3 albedo = c3rc_shade(fetch(colors_tex, point, frame.points_shift).rgb, n);
+  vec3 albedo = c3rc_shade(fetch(colors_tex, point, frame.points_shift).rgb, n, P);
   // One solve gives every valid root (the sweeping analysis' flag caps them at one where it proved
   // no camera ray meets P twice).
   vec3 t3, b0, b1, b2;

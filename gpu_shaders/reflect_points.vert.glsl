@@ -56,6 +56,6 @@ void main()
   gl_Position.z = (2.0 * depth - 1.0) * gl_Position.w;
   gl_PointSize = frame.splat_px;
   vec4 albedo = fetch(colors_tex, point, frame.points_shift);
-  v_color = vec4(c3rc_shade(albedo.rgb, n), albedo.a);
+  v_color = vec4(c3rc_shade(albedo.rgb, n, P), albedo.a);
   v_world = P;
 }

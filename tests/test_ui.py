@@ -140,6 +140,8 @@ def test_panel_lists_objects_shows_stats_and_custom_background(addon, monkeypatc
         "fps": 12.5,
         "valid_ratio": 0.2,
         "skipped": {"backfacing": 3, "off_screen": 0},
+        "representatives": 321,
+        "represented_points": 9_876,
     }
     monkeypatch.setattr(viewport, "last_stats", lambda: stats)
     log = draw_panels()
@@ -153,10 +155,13 @@ def test_panel_lists_objects_shows_stats_and_custom_background(addon, monkeypatc
     assert rows["Frames per Second"] == "12.5" and rows["Cameras"] == "1,234"
     assert rows["Candidate Pairs"] == "5,678" and rows["Valid Ratio"] == "20 %"
     assert rows["Points"] == "24,000" and rows["Skipped"] == "backfacing 3"
+    assert rows["LOD Splats"] == "321 for 9,876 points"
+    assert "level_of_detail" in {p for kind, p in log if kind == "prop"}
     for label, value in rows.items():
         assert label in text and value in text
     unmeasured = ui.stats_lines({"cameras": 1})
     assert [label for label, _ in unmeasured].count("Valid Ratio") == 1
+    assert "LOD Splats" not in dict(unmeasured)  # no level of detail used: no line
     assert dict(unmeasured)["Valid Ratio"] == "not measured"
 
 

@@ -13,6 +13,7 @@ from ..core.frame import FrameInputs, Occluder, Source
 from ..core.lod import DEFAULT_LOD_PX
 from ..core.orient import winding_number
 from . import prefs
+from .lights import scene_lights
 from .scene_cache import (
     CHUNK_POINTS,
     SamplingJob,
@@ -58,23 +59,6 @@ def _pixels(img: bpy.types.Image, strength: float) -> np.ndarray:
     px = np.empty(w * h * 4, np.float32)
     img.pixels.foreach_get(px)
     return px.reshape(h, w, 4) * strength  # row 0 at the bottom
-
-
-def sun_light(
-    scene: bpy.types.Scene, view_layer: bpy.types.ViewLayer
-) -> tuple[np.ndarray | None, tuple[float, float, float]]:
-    """Direction towards the first visible sun and its diffuse factor (strength / pi x colour).
-
-    Lambert under a sun of irradiance S reflects albedo x S cos / pi, as Cycles' diffuse does
-    (without shadows). No sun: (None, 0), and the points keep their own colours.
-    """
-    for obj in scene.objects:
-        if obj.type == "LIGHT" and obj.data.type == "SUN" and obj.visible_get(view_layer=view_layer):
-            m = np.array(obj.matrix_world, np.float64)
-            direction = m[:3, 2] / np.linalg.norm(m[:3, 2])  # a sun shines along its local -Z
-            k = float(obj.data.energy) / np.pi
-            return direction, tuple(k * float(c) for c in obj.data.color)
-    return None, (0.0, 0.0, 0.0)
 
 
 def _focal_px(projection: np.ndarray, viewport: tuple[int, int]) -> float:
@@ -153,7 +137,7 @@ def build_inputs(
     background, env, env_key = world_background(scene, cache, world_version)
     if settings is not None and settings.background == "COLOR":  # the panel's own colour, no HDRI
         background, env, env_key = tuple(float(c) for c in settings.background_color), None, None
-    light_dir, light_color = sun_light(scene, view_layer)
+    lights, _left_out = scene_lights(scene, view_layer)
     occluders = [Occluder(m.world_vertices(), m.faces, world_key(m)) for m in refl + shown]
     reflectors = [reflector_of(m) for m in refl]
     view = np.asarray(view_matrix, np.float64)
@@ -167,6 +151,7 @@ def build_inputs(
         reflectors = [replace(r, vertices=r.vertices - offset, key=(r.key, moved)) for r in reflectors]
         sources = [replace(src, matrix_world=move @ src.matrix_world) for src in sources]
         occluders = [Occluder(o.vertices - offset, o.faces, (o.key, moved)) for o in occluders]
+        lights = [replace(li, position=li.position - offset) for li in lights]
     return FrameInputs(
         view_matrix=view,
         projection_matrix=np.asarray(projection_matrix, np.float64),
@@ -179,10 +164,10 @@ def build_inputs(
         environment=env,
         environment_key=env_key,
         splat_px=splat,
-        light_dir=light_dir,
         cull_backfacing_points=True,
-        light_color=light_color,
-        ambient=tuple(background) if light_dir is not None else (0.0, 0.0, 0.0),
+        # Cycles' diffuse: the world's colour as a uniform ambient, plus every lamp.
+        ambient=tuple(background),
+        lights=lights,
         multiple_projections=bool(settings.multiple_projections) if settings else True,
         lod_px=_lod_px(settings),
     )

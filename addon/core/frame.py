@@ -21,6 +21,7 @@ import numpy as np
 from .c3rc import C3RCSet, build_c3rcs, make_c3rcs
 from .culling import cull, t_max_for_box, to_object_space
 from .kdtree import KDTree
+from .lights import Light
 from .lod import (
     DEFAULT_LOD_PX,
     NodeSplats,
@@ -160,6 +161,9 @@ class FrameInputs:
     cull_backfacing_points: bool = False
     light_color: tuple[float, float, float] = (0.0, 0.0, 0.0)
     ambient: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # Lamps (any kind, suns included) lighting the points as Cycles' diffuse does (core/lights.py);
+    # with lamps or a non-zero ambient the points are shaded even without light_dir.
+    lights: list[Light] = field(default_factory=list)
     # Where the frame's world origin lies in the scene: a view far from the scene's origin is drawn
     # relative to its eye (float32 on the GPU), so a position in this frame is scene position - offset.
     world_offset: np.ndarray | None = None

@@ -57,7 +57,7 @@ def supported() -> bool:
 @dataclass
 class ComputeFrame:
     """What the passes draw from: each source's share, the camera table, the frame block, the view,
-    and per source its object-to-relative matrix and its sample spacing in world units."""
+    per source its object-to-relative matrix and its sample spacing in world units, and the lamps."""
 
     work: list[SourceWork]
     cams_tex: gpu.types.GPUTexture
@@ -65,6 +65,7 @@ class ComputeFrame:
     viewport: tuple[int, int]
     models: list[object]
     spacing: list[float]
+    lights_tex: gpu.types.GPUTexture
 
 
 @dataclass
@@ -173,6 +174,7 @@ class ComputeForward:
                     "cams_tex": frame.cams_tex,
                     "pairs_tex": pairs_tex,
                     "prefix_tex": prefix_tex,
+                    "lights_tex": frame.lights_tex,
                 },
                 images={"depth_img": depth, "counter_img": counter, **rec},
             )

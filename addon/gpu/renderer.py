@@ -22,6 +22,7 @@ from ...gpu_shaders.blocks import C3RC_FRAME
 from ..core.budget import GPU_BYTES_PER_POINT, BudgetError
 from ..core.color import linear_to_srgb
 from ..core.frame import FrameInputs, FramePlan, Occluder, Source, SourcePairs, plan_frame, sample_valid_ratio
+from ..core.lights import pack_lights
 from ..core.stats import FrameStats
 from .compute_forward import ComputeForward, ComputeFrame, SourceWork, read_texture, supported, sync
 from .targets import (
@@ -108,6 +109,7 @@ class _FrameSetup:
     models: list[Matrix]  # per work item: object to frame-relative coordinates
     ubo: object
     pos_scale: float  # relative position to [-0.5, 0.5] for the compute path's sums
+    lights_tex: object = None  # the lamps table (core.lights.pack_lights), frame-relative positions
     upload_ms: float = 0.0
 
 
@@ -257,11 +259,12 @@ class ReflectionRenderer:
             multi = plan.multi[pairs.cam]
             work.append(SourceWork(src, self._cloud(src, live), pairs, multi))
         depth_scale = self._depth_scale(inputs)
-        shade = inputs.light_dir is not None
+        shade = inputs.light_dir is not None or bool(inputs.lights) or any(inputs.ambient)
+        lights_tex = self._lights_texture(inputs.lights, origin)
         block = C3RC_FRAME.pack(
             viewproj=inputs.view_proj @ back,
             eye=(*(inputs.eye - origin), 1.0),
-            light_dir=(*inputs.light_dir, 0.0) if shade else (0.0, 0.0, 0.0, 0.0),
+            light_dir=(*inputs.light_dir, 0.0) if inputs.light_dir is not None else (0.0, 0.0, 0.0, 0.0),
             light_color=(*inputs.light_color, 1.0),
             ambient=(*inputs.ambient, 1.0),
             splat_px=inputs.splat_px,
@@ -278,9 +281,12 @@ class ReflectionRenderer:
             footprint_k=FOOTPRINT_SPACINGS,
             pos_scale=0.5 * depth_scale,
             lod_px=inputs.lod_px or 0.0,
+            n_lights=len(inputs.lights),
         )
         models = [_mat(shift @ np.asarray(w.source.matrix_world, np.float64)) for w in work]
-        setup = _FrameSetup(origin, cams_tex, work, models, self._frame_ubo(block), 0.5 * depth_scale)
+        setup = _FrameSetup(
+            origin, cams_tex, work, models, self._frame_ubo(block), 0.5 * depth_scale, lights_tex
+        )
         setup.upload_ms = 1000 * (time.perf_counter() - t0)
         return setup
 
@@ -317,6 +323,7 @@ class ReflectionRenderer:
                 shader.uniform_sampler("cams_tex", setup.cams_tex)
                 shader.uniform_sampler("pairs_tex", pairs_tex)
                 shader.uniform_sampler("normals_tex", item.cloud.normals_tex)
+                shader.uniform_sampler("lights_tex", setup.lights_tex)
                 # Cameras that may show a point more than once draw three root slots, the others one.
                 for roots, slots, first, n in groups:
                     shader.uniform_int("roots", roots)
@@ -336,7 +343,15 @@ class ReflectionRenderer:
             for w in setup.work
         ]  # world units: the object's (uniform part of its) scale applies
         color, position, info = self._compute.run(
-            ComputeFrame(setup.work, setup.cams_tex, setup.ubo, inputs.viewport, setup.models, spacing)
+            ComputeFrame(
+                setup.work,
+                setup.cams_tex,
+                setup.ubo,
+                inputs.viewport,
+                setup.models,
+                spacing,
+                setup.lights_tex,
+            )
         )
         self._origin, self._pos_scale = setup.origin, setup.pos_scale
         stats = {"upload_ms": setup.upload_ms, "shader_vertices": info["invocations"]}
@@ -411,6 +426,7 @@ class ReflectionRenderer:
         hole_radius = inputs.hole_radius if path == "vertex" else 0
         shader = gpu_shaders.get("reflector_composite")
         env_tex = self._environment_texture(inputs)
+        lights_tex = self._lights_texture(inputs.lights)  # referenced until the draws: else freed
         with saved_state():
             gpu.state.depth_test_set("LESS_EQUAL")
             gpu.state.depth_mask_set(False)
@@ -419,12 +435,22 @@ class ReflectionRenderer:
             shader.uniform_float("viewproj", _mat(inputs.view_proj))
             shader.uniform_float("env_color", (*inputs.background, 1.0 if env_tex is not None else 0.0))
             shader.uniform_float("eye", (*inputs.eye, 0.0))
-            shader.uniform_float("params", (float(hole_radius), float(inputs.srgb), 0.0, DEPTH_BIAS))
+            n_lamps = float(len(inputs.lights))
+            shader.uniform_float("params", (float(hole_radius), float(inputs.srgb), n_lamps, DEPTH_BIAS))
             shader.uniform_sampler("reflection_tex", reflection_tex)
+            shader.uniform_sampler("lights_tex", lights_tex)
             shader.uniform_sampler("env_tex", env_tex if env_tex is not None else reflection_tex)
             for r in inputs.reflectors:
                 shader.uniform_float("tint", r.tint)
                 self._mesh_batch("reflector_composite", r.key, r.vertices, r.faces, r.normals).draw(shader)
+
+    @staticmethod
+    def _lights_texture(lights: list, origin: np.ndarray | None = None) -> gpu.types.GPUTexture:
+        """The lamp table (core.lights.pack_lights), positions relative to ``origin`` (default: world)."""
+        if origin is not None:
+            lights = [replace(li, position=np.asarray(li.position, np.float64) - origin) for li in lights]
+        rows = pack_lights(lights).reshape(-1, 4) if lights else np.zeros((4, 4), np.float32)
+        return texture_rgba32f(rows, 4)[0]
 
     def draw_depth(self, inputs: FrameInputs, meshes: list[Occluder], color: bool) -> None:
         """Depth (and, if ``color``, white) of ``meshes`` into the bound framebuffer."""

@@ -170,6 +170,9 @@ def stats_lines(stats: dict) -> list[tuple[str, str]]:
     ratio = stats.get("valid_ratio")
     rows.append(("Valid Ratio", f"{100 * ratio:.0f} %" if ratio is not None else "not measured"))
     rows.append(("Points", f"{stats.get('points', 0):,}"))
+    if stats.get("representatives"):  # level of detail: node splats standing for many points
+        reps, stood = stats["representatives"], stats.get("represented_points", 0)
+        rows.append(("LOD Splats", f"{reps:,} for {stood:,} points"))
     skipped = stats.get("skipped") or {}
     if any(skipped.values()):
         rows.append(("Skipped", ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in skipped.items() if v)))

@@ -1,0 +1,187 @@
+"""Lamps as Cycles lights a diffuse surface: the formulas against Cycles renders, the shaders against the
+formulas, and a sun's highlight on a sphere mirror where Cycles puts it."""
+
+import math
+import tempfile
+from pathlib import Path
+
+import bpy
+import numpy as np
+import pytest
+import scenes_numpy as S
+from blend_helpers import make_mesh
+
+from c3rc_reflections.addon.blender.lights import light_of, scene_lights
+from c3rc_reflections.addon.core.frame import Occluder
+from c3rc_reflections.addon.core.lights import Light, diffuse_irradiance
+from c3rc_reflections.addon.dev import shapes
+
+LAMPS = [
+    ("POINT", (0.3, -0.2, 1.0), (0, 0, 0), {"energy": 100.0, "shadow_soft_size": 0.0}),
+    ("POINT", (0.3, -0.2, 1.0), (0, 0, 0), {"energy": 100.0, "shadow_soft_size": 0.3}),
+    (
+        "SPOT",
+        (0.3, -0.2, 1.5),
+        (0.3, 0.2, 0),
+        {"energy": 300.0, "spot_size": math.radians(60), "spot_blend": 0.5},
+    ),
+    (
+        "AREA",
+        (0.3, -0.2, 1.0),
+        (0.4, 0, 0.3),
+        {"energy": 100.0, "shape": "RECTANGLE", "size": 1.0, "size_y": 0.3},
+    ),
+    ("AREA", (0.3, -0.2, 1.0), (0.0, 0, 0.0), {"energy": 100.0, "shape": "DISK", "size": 0.8}),
+    ("SUN", (0, 0, 3), (0.5, 0.2, 0), {"energy": 3.0}),
+]
+
+
+def _lit_plane(kind, loc, rot, props, size=16):
+    """A white diffuse plane at z = 0 under one lamp, a black world, an orthographic camera above."""
+    bpy.ops.wm.read_homefile(use_empty=True)
+    sc = bpy.context.scene
+    sc.world = bpy.data.worlds.new("W")
+    if bpy.app.version < (5, 0, 0):
+        sc.world.use_nodes = True
+    sc.world.node_tree.nodes["Background"].inputs["Strength"].default_value = 0.0
+    me = bpy.data.meshes.new("plane")
+    me.from_pydata([(-5, -5, 0), (5, -5, 0), (5, 5, 0), (-5, 5, 0)], [], [(0, 1, 2, 3)])
+    mat = bpy.data.materials.new("white")
+    if bpy.app.version < (5, 0, 0):
+        mat.use_nodes = True
+    nt = mat.node_tree
+    for node in [n for n in nt.nodes if n.type != "OUTPUT_MATERIAL"]:
+        nt.nodes.remove(node)
+    diffuse = nt.nodes.new("ShaderNodeBsdfDiffuse")
+    diffuse.inputs["Color"].default_value = (1, 1, 1, 1)
+    nt.links.new(diffuse.outputs[0], nt.nodes["Material Output"].inputs["Surface"])
+    me.materials.append(mat)
+    sc.collection.objects.link(bpy.data.objects.new("plane", me))
+    cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam"))
+    cam.data.type, cam.data.ortho_scale, cam.location = "ORTHO", 4.0, (0, 0, 5)
+    sc.collection.objects.link(cam)
+    sc.camera = cam
+    lamp = bpy.data.objects.new("lamp", bpy.data.lights.new("lamp", kind))
+    for k, v in props.items():
+        setattr(lamp.data, k, v)
+    lamp.location, lamp.rotation_euler = loc, rot
+    sc.collection.objects.link(lamp)
+    sc.render.engine = "CYCLES"
+    sc.cycles.samples, sc.cycles.use_denoising, sc.cycles.filter_width = 64, False, 0.01
+    sc.render.resolution_x = sc.render.resolution_y = size
+    bpy.context.view_layer.update()
+    xs = (np.arange(size) + 0.5) / size * 4 - 2
+    x, y = np.meshgrid(xs, -xs)  # row 0 at the top
+    return lamp, np.stack([x.ravel(), y.ravel(), np.zeros(size * size)], 1)
+
+
+@pytest.mark.cycles
+@pytest.mark.parametrize(
+    "kind, loc, rot, props", LAMPS, ids=[f"{k.lower()}{i}" for i, (k, *_r) in enumerate(LAMPS)]
+)
+def test_lamp_formulas_match_cycles(blank_file, kind, loc, rot, props):
+    from c3rc_reflections.addon.dev.compare.passes import render_linear
+
+    lamp, points = _lit_plane(kind, loc, rot, props)
+    image, _ = render_linear(Path(tempfile.mkdtemp()))
+    got = image[..., 0].ravel()
+    light = light_of(lamp)
+    assert light is not None and light.kind == kind
+    want = diffuse_irradiance([light], points, np.tile([0.0, 0.0, 1.0], (len(points), 1)))[:, 0] / math.pi
+    lit = want > 0.05 * want.max()
+    ratio = got[lit] / want[lit]
+    assert lit.sum() > 20 and abs(np.median(ratio) - 1) < 0.01, np.median(ratio)
+    assert np.abs(got - want).max() < 0.03 * want.max()  # unlit where Cycles is unlit, too
+
+
+def test_scene_lights_reads_the_visible_lamps(blank_file):
+    lamp, _ = _lit_plane("SPOT", (0, 0, 2), (0, 0, 0), {"energy": 50.0, "color": (1.0, 0.5, 0.25)})
+    hidden = bpy.data.objects.new("off", bpy.data.lights.new("off", "POINT"))
+    bpy.context.scene.collection.objects.link(hidden)
+    hidden.hide_set(True)
+    dark = bpy.data.objects.new("dark", bpy.data.lights.new("dark", "POINT"))
+    dark.data.energy = 0.0
+    bpy.context.scene.collection.objects.link(dark)
+    lights, left_out = scene_lights(bpy.context.scene, bpy.context.view_layer)
+    assert [li.kind for li in lights] == ["SPOT"] and left_out == 0
+    assert np.allclose(lights[0].color, (50.0, 25.0, 12.5))
+    assert np.allclose(lights[0].direction, (0, 0, -1)) and np.allclose(lights[0].position, (0, 0, 2))
+
+
+@pytest.mark.gpu
+def test_the_shaders_light_the_points_as_the_formulas_do(gpu_info):
+    """A planar mirror shows a white square's underside lit by a point, a spot and an area lamp beneath
+    it: every reflected pixel's colour is albedo x (ambient + E / pi) at the point the AOV says it shows."""
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    pv, pf = shapes.plane(3.0, 2, center=(0.0, 0.0, 1.6))
+    pf = pf[:, ::-1].copy()  # facing down, towards the mirror
+    src = S.source("ceiling", pv, pf, (0.8, 0.8, 0.8), 60000)
+    up = np.array([0.0, 0.0, 1.0])
+    lights = [
+        Light("POINT", (40.0, 30.0, 20.0), np.array([0.5, 0.2, 0.6]), -up, radius=0.4),
+        Light("SPOT", (60.0, 60.0, 60.0), np.array([-0.6, 0.3, 0.5]), up, spot_size=1.2, spot_blend=0.3),
+        Light("AREA", (30.0, 40.0, 50.0), np.array([0.0, -0.5, 0.9]), up, axis_u=np.array([1.0, 0, 0]),
+              axis_v=np.array([0, -1.0, 0]), size=(0.4, 0.2)),
+    ]  # fmt: skip
+    mirror = S.plane_reflector(6.0, 4)
+    ambient = (0.05, 0.04, 0.03)
+    inp = S.inputs(mirror, [(src, (pv, pf))], eye=(0, -4, 1.2), target=(0, 0.6, 0.3), splat_px=1.0,
+                   hole_radius=0, srgb=False, lights=lights, ambient=ambient)  # fmt: skip
+    inp.occluders = [Occluder(*mirror[:2])]  # the square's own faces do not hide its points
+    r = ReflectionRenderer(forward_path="vertex")
+    out = r.render(inp, aov=True)
+    r.free()
+    shown = np.isfinite(out["position"][..., 0])
+    assert shown.sum() > 2000
+    P = out["position"][shown].astype(np.float64)
+    normals = np.tile(-up, (len(P), 1))
+    want = 0.8 * (np.asarray(ambient) + diffuse_irradiance(lights, P, normals) / math.pi)
+    got = out["image"][shown][:, :3]
+    rel = np.abs(got - want) / np.maximum(want, 1e-3)
+    assert np.median(rel) < 0.01 and np.percentile(rel, 95) < 0.03, (np.median(rel), np.percentile(rel, 95))
+    assert want[:, 0].max() > 5 * want[:, 0].min()  # the lamps make a real gradient, not a flat colour
+
+
+@pytest.mark.gpu
+@pytest.mark.cycles
+def test_the_suns_highlight_is_where_cycles_puts_it(blank_file, gpu_info):
+    from c3rc_reflections.addon.blender.scene_cache import SceneCache
+    from c3rc_reflections.addon.blender.view_inputs import frame_inputs_for_camera
+    from c3rc_reflections.addon.dev.compare.passes import render_linear
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    for obj in list(bpy.data.objects):
+        bpy.data.objects.remove(obj)
+    sv, sf = shapes.uv_sphere(1.0, 96, 48)
+    sphere = make_mesh("Mirror", sv, sf, color=(0.9, 0.9, 0.9), metallic=1.0, roughness=0.0)
+    sphere.data.polygons.foreach_set("use_smooth", [True] * len(sphere.data.polygons))
+    sphere.data.update()
+    make_mesh("Cube", *shapes.box((0.4, 0.4, 0.4)), location=(1.8, 1.5, -0.6), color=(0.8, 0.2, 0.1))
+    sun = bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN"))
+    sun.data.energy, sun.data.angle = 4.0, math.radians(3.0)
+    sun.rotation_euler = (math.radians(50), 0.0, math.radians(-35))
+    sc = bpy.context.scene
+    sc.collection.objects.link(sun)
+    cam = bpy.data.objects.new("Cam", bpy.data.cameras.new("Cam"))
+    cam.location, cam.rotation_euler = (0.0, -5.0, 0.0), (math.radians(90), 0.0, 0.0)
+    sc.collection.objects.link(cam)
+    sc.camera = cam
+    size = (96, 96)
+    sc.render.resolution_x, sc.render.resolution_y, sc.render.resolution_percentage = *size, 100
+    sc.render.engine = "CYCLES"
+    sc.cycles.samples, sc.cycles.use_denoising = 32, False
+    sc.view_settings.view_transform = "Standard"
+    bpy.context.view_layer.update()
+    cycles, _ = render_linear(Path(tempfile.mkdtemp()))
+    inputs = frame_inputs_for_camera(sc, cam, size, ["Mirror"], ["Cube"], SceneCache())
+    inputs.srgb = False
+    r = ReflectionRenderer()
+    ours = r.render(inputs)["image"]
+    r.free()
+    lum = {
+        name: img[..., :3] @ [0.2126, 0.7152, 0.0722] for name, img in (("cycles", cycles), ("c3rc", ours))
+    }
+    at = {name: np.array(np.unravel_index(np.argmax(v), v.shape)) for name, v in lum.items()}
+    assert lum["c3rc"].max() > 10 * np.median(lum["c3rc"]), "no highlight"
+    assert np.linalg.norm(at["cycles"] - at["c3rc"]) <= 2.0, at
