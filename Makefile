@@ -50,7 +50,8 @@ test-vulkan: $(STAMP)
 # crashes bpy 5.3.1 on lavapipe; the benchmark figures are llvmpipe's OpenGL ones).
 demo bench: export VK_ICD_FILENAMES := $(NO_VULKAN_ICD)
 
-EXAMPLES := teapot_like concave_bowl planar_mirror intersecting_sphere sphere_over_floor concave_dish
+EXAMPLES := teapot_like concave_bowl planar_mirror intersecting_sphere sphere_over_floor concave_dish \
+  sphere_and_figure chrome_torus
 
 demo: $(STAMP)
 	$(PY) examples/scenes.py --out out/examples

@@ -162,6 +162,53 @@ def concave_dish() -> None:
     )  # far: rays meet near the focus
 
 
+def _lamp(
+    name: str, kind: str, loc: tuple, energy: float, radius: float = 0.1, color: tuple = (1.0, 1.0, 1.0)
+) -> None:
+    lamp = bpy.data.objects.new(name, bpy.data.lights.new(name, kind))
+    lamp.data.energy, lamp.data.color, lamp.location = energy, color, loc
+    lamp.data.shadow_soft_size = radius
+    bpy.context.scene.collection.objects.link(lamp)
+
+
+def _figure() -> tuple[np.ndarray, np.ndarray]:
+    """A figure-sized mesh (about 1.7 units tall): body, head and two arms, one object."""
+    parts = [
+        shapes.box((0.45, 0.3, 0.8), center=(0.0, 0.0, 1.0)),  # body
+        shapes.uv_sphere(0.17, 24, 12, center=(0.0, 0.0, 1.58)),  # head
+        shapes.box((0.12, 0.12, 0.7), center=(-0.32, 0.0, 1.05)),  # arms
+        shapes.box((0.12, 0.12, 0.7), center=(0.32, 0.0, 1.05)),
+        shapes.box((0.16, 0.18, 0.62), center=(-0.12, 0.0, 0.31)),  # legs
+        shapes.box((0.16, 0.18, 0.62), center=(0.12, 0.0, 0.31)),
+    ]
+    verts, faces, base = [], [], 0
+    for v, f in parts:
+        verts.append(v)
+        faces.append(f + base)
+        base += len(v)
+    return np.concatenate(verts), np.concatenate(faces)
+
+
+def sphere_and_figure() -> None:
+    """A sphere mirror beside a figure under a sun and a warm point lamp, on a floor."""
+    floor = Part("Floor", shapes.box((12.0, 12.0, 0.2)), (0.5, 0.5, 0.5), smooth=False, loc=(0.0, 0.0, -0.1))
+    figure = Part("Figure", _figure(), (0.75, 0.6, 0.45), smooth=False, loc=(1.5, -0.9, 0.0))
+    sphere = Part("Sphere", shapes.uv_sphere(0.8, 96, 48, center=(0.0, 0.0, 0.8)), MIRROR)
+    _build_parts([sphere, figure, floor], camera=((0.6, -5.5, 1.6), (0.4, 0.0, 0.8)))
+    _lamp("Lamp", "POINT", (2.5, -2.5, 2.2), 400.0, radius=0.15, color=(1.0, 0.8, 0.6))
+
+
+def chrome_torus() -> None:
+    """A chrome torus standing up, a rod through its hole and a cube beside it, under a sun and a lamp."""
+    tv, tf = shapes.torus(1.0, 0.35, 96, 32)
+    torus = Part("Torus", (tv[:, [0, 2, 1]], tf), MIRROR, loc=(0.0, 0.0, 1.35))
+    rod = Part("Rod", shapes.box((0.2, 2.4, 0.2)), (0.15, 0.35, 0.85), smooth=False, loc=(0.0, 0.0, 1.35))
+    cube = Part("Cube", shapes.box((0.6, 0.6, 0.6)), (0.85, 0.2, 0.1), smooth=False, loc=(1.9, -0.8, 0.3))
+    floor = Part("Floor", shapes.box((12.0, 12.0, 0.2)), (0.5, 0.5, 0.5), smooth=False, loc=(0.0, 0.0, -0.1))
+    _build_parts([torus, rod, cube, floor], camera=((1.2, -6.0, 2.2), (0.0, 0.0, 1.2)))
+    _lamp("Lamp", "POINT", (-2.0, -2.5, 3.0), 300.0, radius=0.2)
+
+
 SCENES: dict[str, Callable[[], None]] = {
     "teapot_like": teapot_like,
     "concave_bowl": concave_bowl,
@@ -169,6 +216,8 @@ SCENES: dict[str, Callable[[], None]] = {
     "intersecting_sphere": intersecting_sphere,
     "sphere_over_floor": sphere_over_floor,
     "concave_dish": concave_dish,
+    "sphere_and_figure": sphere_and_figure,
+    "chrome_torus": chrome_torus,
 }
 
 

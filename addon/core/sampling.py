@@ -37,6 +37,31 @@ class PointSet:
         return int(self.positions.shape[0])
 
 
+GOLDEN = 0.6180339887498949  # the golden ratio's fractional part: the Fibonacci lattice's second axis
+
+
+def _stratified(area: np.ndarray, n: int, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+    """Stratified area sampling: (face index (n,), r1 (n,), r2 (n,)) for the square-root map.
+
+    Faces are picked systematically along the area CDF (one random offset, n evenly spaced positions), so
+    each face gets the floor or the ceiling of its expected count; inside a face its k points take a
+    randomly shifted Fibonacci lattice ((j + 1/2) / k, j x golden) of the unit square. Pure random
+    sampling leaves Poisson gaps (a pixel that no splat of a given size reaches, with probability
+    exp(-points per splat)); this keeps the points about evenly spread at every scale.
+    """
+    cdf = np.cumsum(area)
+    u = (np.arange(n) + rng.random()) * (cdf[-1] / max(n, 1))
+    face = np.minimum(np.searchsorted(cdf, u, side="right"), len(area) - 1)
+    counts = np.bincount(face, minlength=len(area))
+    first = np.cumsum(counts) - counts
+    j = np.arange(n) - first[face]  # faces come out in order: each point's rank inside its face
+    k = counts[face]
+    shift = rng.random((len(area), 2))
+    r1 = np.mod((j + 0.5) / k + shift[face, 0], 1.0)
+    r2 = np.mod(j * GOLDEN + shift[face, 1], 1.0)
+    return face, r1, r2
+
+
 def sample_mesh(
     vertices: ArrayLike,
     faces: ArrayLike,
@@ -54,10 +79,11 @@ def sample_mesh(
 ) -> PointSet:
     """Sample points uniformly by area on a triangle mesh.
 
-    Faces are drawn with probability proportional to their area from ``np.random.default_rng(seed)``,
-    and a point is placed uniformly inside its face with the square-root trick
-    (``b = (1 - sqrt(r1), sqrt(r1) (1 - r2), sqrt(r1) r2)``). The result depends only on the inputs and
-    ``seed``. Zero-area faces are never sampled.
+    Stratified by area (see ``_stratified``): each face gets its share of the points (the floor or the
+    ceiling of area x density), spread over it by a randomly shifted lattice mapped with the square-root
+    trick (``b = (1 - sqrt(r1), sqrt(r1) (1 - r2), sqrt(r1) r2)``, which keeps the density uniform). The
+    result depends only on the inputs and ``seed`` (``np.random.default_rng``). Zero-area faces are never
+    sampled.
 
     Args:
         vertices: (V, 3) float positions.
@@ -138,13 +164,8 @@ def sample_mesh(
         cnorm = as_float_array(corner_normals, "corner_normals", (nf, 3, 3), dtype=np.float64)
 
     rng = np.random.default_rng(seed)
-    # Inverse-CDF face choice over positive-area faces only: a zero-area face has an empty interval.
-    cdf = np.cumsum(area[live])
-    u = rng.random(n) * cdf[-1]
-    pick = np.minimum(np.searchsorted(cdf, u, side="right"), live.size - 1)
-    face = live[pick]
-    r1 = rng.random(n)
-    r2 = rng.random(n)
+    face, r1, r2 = _stratified(area[live], n, rng)
+    face = live[face]
     s = np.sqrt(r1)
     bary = np.stack([1.0 - s, s * (1.0 - r2), s * r2], axis=1)  # (n, 3), uniform over the triangle
 

@@ -19,8 +19,12 @@ DEFAULT_LONG_SIDE = 256  # default frame: the scene's aspect ratio, longest side
 METHOD_NOTES = [
     "- Beauty: Cycles renders the scene's own materials and lights; both images are compared as display "
     "sRGB (linear values through the plain sRGB transfer, i.e. view transform 'Standard', which is what "
-    "the C3RC composite writes). C3RC points carry the base colour of their material, unlit, so FLIP also "
-    "measures that shading difference, not only geometry.",
+    "the C3RC composite writes). C3RC shades its points as Cycles' diffuse without shadows or "
+    "bounces: base colour x (world colour + every sun, point, spot and area lamp with Cycles' units and "
+    "falloff); the mirror shows the world and each lamp's highlight (the sun's disc, point and spot "
+    "lamps' spheres, area lamps), tinted by its metallic colour. Not modelled: shadows, specular on the "
+    "diffuse objects, world textures' irradiance (their mean colour is used), the mirror seeing itself. "
+    "FLIP measures those differences too, not only geometry.",
     "- Geometry: Cycles sees world-position-coded emission on the diffuse objects and perfect mirrors "
     "(Glossy, roughness 0); each mask pixel holds the world point the mirror shows (point-sampled at the "
     "pixel centre), compared with the C3RC position AOV.",
