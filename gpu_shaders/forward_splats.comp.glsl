@@ -165,7 +165,7 @@ void main()
     // 2 % of the scene so that two surfaces stay apart.
     float lmin = 0.5 * (S0.x + S0.z) - sqrt(max(0.25 * (S0.x - S0.z) * (S0.x - S0.z) + S0.y * S0.y, 0.0));
     float world = frame.footprint_k * sp * max(1.0, 2.0 * frame.r_min_px / sqrt(max(lmin, 1.0e-12)));
-    float eps = min(world * frame.depth_scale, 0.02) + 1.0e-6;
+    float eps = min(3.0 * world * frame.depth_scale, 0.1) + 1.0e-6;
     vec2 ext = sqrt(vec2(S.x, S.z));  // the ellipse's half extents in x and y
     write_record(vec4(xy, depth, norm), vec4(Si, eps), vec4(albedo, 0.0), vec4(P * frame.pos_scale + 0.5, 0.0));
     // Visibility from the splat's core only: next to a silhouette the surface behind decides. A

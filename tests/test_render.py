@@ -72,7 +72,12 @@ def test_sphere_mirror_matches_alhazen_within_a_pixel_without_holes(renderer):
     assert holes.sum() < 0.01 * expected.sum()
 
 
-def test_gpu_projections_match_the_numpy_reference(renderer):
+def test_gpu_projections_match_the_numpy_reference(gpu_info):
+    """The vertex path against its numpy model (core-accurate projections, fixed square splats, the
+    nearest point wins); the compute path has its own accuracy tests below."""
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    renderer = ReflectionRenderer(forward_path="vertex")
     inp = sphere_scene()
     out = renderer.render(inp, aov=True)
     plan, reused = renderer.plan(inp)
@@ -87,6 +92,7 @@ def test_gpu_projections_match_the_numpy_reference(renderer):
     assert both.sum() >= 0.98 * max(gpu_mask.sum(), np_mask.sum())
     diff = np.linalg.norm(out["position"][both] - img[both], axis=1)
     assert np.median(diff) < 1e-4  # the same winning point at (nearly) every pixel
+    renderer.free()
 
 
 def test_concave_reflector_shows_multiple_projections(renderer):

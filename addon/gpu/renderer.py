@@ -118,8 +118,8 @@ class ReflectionRenderer:
 
     def __init__(self, budget_mb: float = 512.0, forward_path: str = "auto") -> None:
         """``forward_path``: "compute" (where the GPU runs compute shaders with image atomics),
-        "vertex", or "auto" (the vertex path today; the environment variable C3RC_FORWARD_PATH
-        overrides "auto")."""
+        "vertex", or "auto" (compute where supported, else vertex; the environment variable
+        C3RC_FORWARD_PATH overrides "auto")."""
         if forward_path not in FORWARD_PATHS:
             raise ValueError(f"forward_path must be one of {FORWARD_PATHS}, not {forward_path!r}")
         self._asked_path = forward_path
@@ -150,9 +150,11 @@ class ReflectionRenderer:
                     raise ValueError(f"C3RC_FORWARD_PATH must be one of {FORWARD_PATHS}, not {asked!r}")
             if asked == "compute" and not supported():
                 raise RuntimeError("this GPU has no compute shaders with image atomics: use the vertex path")
-            # "auto" keeps the vertex path for now: the compute path's splats are sub-pixel accurate but
-            # leave more holes than the vertex path where the sampling is sparse (docs/BENCHMARKS.md).
-            self._forward_path = "vertex" if asked == "auto" else asked
+            # "auto": the compute path where the GPU has it (sub-pixel splats: on the teapot example
+            # FLIP 0.037 against the vertex path's 0.088, and faster on llvmpipe), else the vertex path.
+            if asked == "auto":
+                asked = "compute" if supported() else "vertex"
+            self._forward_path = asked
         return self._forward_path
 
     # -- GPU memory ---------------------------------------------------------------------------------
