@@ -23,22 +23,19 @@ def test_quick_bench_writes_table_rows(tmp_path, gpu_info):
     result = json.loads(out.read_text())
     assert result["machine"]["cores"] >= 1 and result["machine"]["gpu"]  # the machine is described
     rows = result["rows"]
-    # Every size with and without level of detail; the 37k scene on both forward paths (the compute path
-    # where Blender has it: 5.0 and newer).
+    # Every size on both forward paths with level of detail (the compute path where Blender has it: 5.0
+    # and newer) and on the vertex path without it; the compute path without it at 37k too.
     import bpy
 
-    runs = [
-        (10_000, "vertex", True),
-        (10_000, "vertex", False),
-        (37_000, "vertex", True),
-        (37_000, "vertex", False),
-    ]
-    runs += [(37_000, "compute", True), (37_000, "compute", False)] * (bpy.app.version >= (5, 0, 0))
+    compute = bpy.app.version >= (5, 0, 0)
+    runs = [(10_000, "compute", True)] * compute + [(10_000, "vertex", True), (10_000, "vertex", False)]
+    runs += [(37_000, "compute", True)] * compute + [(37_000, "vertex", True), (37_000, "vertex", False)]
+    runs += [(37_000, "compute", False)] * compute
     assert [(r["points"], r["forward_path"], r["lod"]) for r in rows] == runs
     by = {(r["points"], r["forward_path"], r["lod"]): r for r in rows}
     for n, path, lod in runs:
         if lod:  # representatives stand for many points: fewer (camera, point) pairs are projected
-            off = by[(n, path, False)]
+            off = by[(n, "vertex", False)]  # both paths draw the same plan
             assert by[(n, path, True)]["candidate_points"] < off["candidate_points"]
             assert by[(n, path, True)]["representatives"] > 0 and off["representatives"] == 0
     assert "x the 37,000-point frame" not in md.read_text()  # no larger size in a quick run

@@ -199,11 +199,12 @@ def bench_render(data_dir: str | None, sizes: tuple[int, ...], repeats: int, cyc
         scene = bench_core.bench_scene(data_dir, points=n)
         inputs, kd_ms = _frame_inputs(scene, scene["points"])
         cycles_ms = cycles_frame_ms(scene, scene["diffuse"]) if cycles else None
-        # Every size with level of detail (the default) and without (the paper's method); both forward
-        # paths at 37k points, and the compute path with LOD at the largest size too.
-        runs = [("vertex", DEFAULT_LOD_PX), ("vertex", None)]
-        if supported() and n in (COMPARE_PATHS_AT, max(sizes)):
-            runs += [("compute", DEFAULT_LOD_PX)] + ([("compute", None)] if n == COMPARE_PATHS_AT else [])
+        # Every size on both forward paths with level of detail (the default) and on the vertex path
+        # without it (the paper's method); the compute path without it at 37k points too.
+        runs = [("compute", DEFAULT_LOD_PX)] if supported() else []
+        runs += [("vertex", DEFAULT_LOD_PX), ("vertex", None)]
+        if supported() and n == COMPARE_PATHS_AT:
+            runs += [("compute", None)]
         for path, lod_px in runs:
             inputs.lod_px = lod_px
             r = ReflectionRenderer(budget_mb=2048, forward_path=path)
@@ -378,9 +379,9 @@ def markdown(result: dict) -> str:
             "Projection + raster runs on Mesa llvmpipe (software OpenGL on the CPU cores above); the total",
             "is construction + culling + upload + projection + raster + composite. Cycles: CPU, 1 sample, no",
             "denoiser, scene sync included. The issue's target for teapot + bunny at 37k points is a whole",
-            "frame under 150 ms here (the paper: 121 ms on its GPU). The 37k row is measured with both",
-            "forward paths: `vertex` (fixed splats, the default) and `compute` (compute shaders with",
-            "elliptical splats sized by the projection's magnification, `C3RC_FORWARD_PATH=compute`).",
+            "frame under 150 ms here (the paper: 121 ms on its GPU). The rows are measured with both",
+            "forward paths: `compute` (compute shaders with elliptical splats sized by the projection's",
+            "magnification; the default on Blender 5.0+) and `vertex` (fixed splats; Blender 4.5).",
             "`LOD`: level of detail (the default, `core/lod.py`): a kd-tree node whose error bound through a",
             f"camera is under {DEFAULT_LOD_PX:g} px is drawn as one representative splat; without it every",
             "point is drawn (the paper's method). `points projected` counts (camera, point) pairs drawn, a",
