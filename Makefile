@@ -4,6 +4,7 @@
 #   make test-vulkan           the GPU tests again on Vulkan (Mesa lavapipe: apt-get install mesa-vulkan-drivers)
 #   make demo                  the main job on the built-in example, written under out/
 #   make zip                   dist/c3rc_reflections-<version>.zip, built and validated by Blender's tool
+#   make compare-examples      every example against Cycles: docs/COMPARE.md
 #   make lint | format | bench | stability | clean
 
 BLENDER ?= 5.3
@@ -25,7 +26,7 @@ PYTEST_ARGS ?=
 NO_VULKAN_ICD := /nonexistent/c3rc-no-vulkan-icd.json
 LAVAPIPE_ICD ?= $(firstword $(wildcard /usr/share/vulkan/icd.d/lvp_icd.*.json))
 
-.PHONY: venv test test-vulkan demo zip lint format bench stability doctor clean
+.PHONY: venv test test-vulkan demo zip lint format bench stability doctor clean compare-examples
 
 venv: $(STAMP)
 
@@ -62,6 +63,15 @@ demo: $(STAMP)
 	$(VENV)/bin/c3rc compare out/examples/teapot_like.blend --out out/compare
 	@echo "demo: renders and stats in out/ (all of them in out/examples.png); the comparison with Cycles,"
 	@echo "      error against run time included, in out/compare/report.html and out/compare/report.md"
+
+# Every example against Cycles (about 25 minutes here), summed up in docs/COMPARE.md.
+compare-examples: export VK_ICD_FILENAMES := $(NO_VULKAN_ICD)
+compare-examples: $(STAMP)
+	$(PY) examples/scenes.py --out out/examples
+	@for s in $(EXAMPLES); do \
+	  $(VENV)/bin/c3rc compare out/examples/$$s.blend --out out/compare-examples/$$s --quick --no-eevee || exit 1; \
+	done
+	$(PY) tools/compare_table.py --out docs/COMPARE.md $(EXAMPLES:%=out/compare-examples/%)
 
 zip: $(STAMP)
 	$(PY) tools/build_zip.py --out dist
