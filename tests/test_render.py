@@ -313,9 +313,9 @@ def test_level_of_detail_keeps_the_reflection_accurate(gpu_info, path):
     assert stats[1.0].represented_points > 100_000
     assert abs(lod[0] - full[0]) <= 0.1, (lod, full)  # median geometric error, px
     assert lod[1] <= full[1] + 0.2, (lod, full)  # p95
-    # Measured: holes 0 -> 0.6 % on the compute path (4 of 643 pixels), 0 on the vertex path.
+    # Measured: holes 0 -> 0.3 % on the compute path (2 of 643 pixels), 0 on the vertex path.
     assert lod[2] <= full[2] + 0.01, (lod, full)
-    assert lod[3] <= full[3] + 0.02, (lod, full)  # spurious: 2.2 -> 3.4 % (compute)
+    assert lod[3] <= full[3] + 0.02, (lod, full)  # spurious: 1.9 -> 3.1 % (compute)
     r.free()
 
 

@@ -83,8 +83,9 @@ class Source:
     normals: np.ndarray | None = None  # (N, 3) float32 object-space unit normals, tree order
     key: object = None  # changes when the geometry or sampling changes, never on moves; None: the name
     area: float | None = None  # object-space surface area the points sample; None: estimated
-    _splats: NodeSplats | None = field(default=None, init=False, repr=False, compare=False)
-    _drawable: tuple | None = field(default=None, init=False, repr=False, compare=False)
+    # Built on first use and shared by the copies dataclasses.replace makes (instances, moves, far-origin
+    # shifts change the name or the matrix, never the points): one build per geometry, not per frame.
+    lod_cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.key is None:
@@ -92,9 +93,9 @@ class Source:
 
     def node_splats(self) -> NodeSplats:
         """The kd-tree nodes' representatives (level of detail), built on first use and kept."""
-        if self._splats is None:
-            self._splats = build_node_splats(self.tree, self.positions, self.normals, self.colors)
-        return self._splats
+        if "splats" not in self.lod_cache:
+            self.lod_cache["splats"] = build_node_splats(self.tree, self.positions, self.normals, self.colors)
+        return self.lod_cache["splats"]
 
     def drawable(self) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray, np.ndarray]:
         """What the GPU holds: the points then the node representatives (node ``j`` at ``N + j``).
@@ -103,8 +104,8 @@ class Source:
         (N + M,): 1 for a point, sqrt(points it stands for) for a representative, and reach (N + M,):
         0 for a point, a representative's radius in sample spacings).
         """
-        if self._drawable is not None:
-            return self._drawable
+        if "drawable" in self.lod_cache:
+            return self.lod_cache["drawable"]
         rep = self.node_splats()
         pos = np.concatenate([np.asarray(self.positions, np.float32), rep.position])
         col = nrm = None
@@ -115,8 +116,8 @@ class Source:
         scale = np.concatenate([np.ones(len(self.positions), np.float32), rep.scale])
         radius = np.where(np.isfinite(rep.radius), rep.radius, 0.0) / max(self.spacing, 1e-300)
         reach = np.concatenate([np.zeros(len(self.positions), np.float32), radius.astype(np.float32)])
-        self._drawable = (pos, col, nrm, scale, reach)
-        return self._drawable
+        self.lod_cache["drawable"] = (pos, col, nrm, scale, reach)
+        return self.lod_cache["drawable"]
 
     @property
     def spacing(self) -> float:
@@ -154,7 +155,8 @@ class FrameInputs:
     lod_px: float | None = DEFAULT_LOD_PX
     srgb: bool = True  # composite writes display (sRGB) values
     # Shading of the reflected points: a sun (unit direction towards it, and its radiance factor
-    # strength / pi x colour) plus a uniform ambient; None leaves the points' own colours.
+    # strength / pi x colour) plus a uniform ambient and ``lights``; with no sun, no lamp and a zero
+    # ambient the points keep their own colours.
     light_dir: np.ndarray | None = None
     # Cull reflected points whose normal faces away from the mirror (sources need normals; open
     # meshes then show their front side only).

@@ -56,11 +56,10 @@ class Light:
         return k * self.size[0], k * self.size[1]
 
     def corners(self) -> np.ndarray:
-        """(4, 3) an area lamp's outline, counter-clockwise seen from where it shines."""
+        """(4, 3) an area lamp's outline, corner after corner (the polygon formula takes |sum|)."""
         u = np.asarray(self.axis_u, np.float64)
         v = np.asarray(self.axis_v, np.float64)
         hx, hy = self.half_sizes()
-        # Counter-clockwise about +Z (u x v) is clockwise seen from -Z, where the lamp shines: reversed.
         pts = np.array([(-hx, hy), (hx, hy), (hx, -hy), (-hx, -hy)])
         return np.asarray(self.position, np.float64) + pts[:, :1] * u + pts[:, 1:] * v
 

@@ -19,7 +19,7 @@ the node (a fold of the view volume, a focus) the bound is infinite and the node
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -234,13 +234,7 @@ def camera_bounds(
         nxt[:, : BINS - width] = np.maximum(prev[:, : BINS - width], prev[:, width:])
         levels.append(nxt)
         width *= 2
-    return CameraBounds(
-        **{f: getattr(b, f) for f in ("u", "u_min", "u_max", "b_min", "b_max", "q", "n1", "n2", "pixels")},
-        t0=t_lo,
-        scale=scale,
-        log_ratio=log_ratio,
-        table=np.stack(levels, axis=1),
-    )
+    return replace(b, t0=t_lo, scale=scale, log_ratio=log_ratio, table=np.stack(levels, axis=1))
 
 
 def pixels_per_bary(v_world: np.ndarray, view_proj: np.ndarray, viewport: tuple[int, int]) -> np.ndarray:
@@ -295,7 +289,7 @@ def _t_range(
     return t_lo, np.where(ok, np.maximum(t_hi, t_lo), 0.0), ok
 
 
-def _min3(x: np.ndarray, op: np.ufunc) -> np.ndarray:
+def _over3(x: np.ndarray, op: np.ufunc) -> np.ndarray:
     """``op`` (np.minimum / np.maximum) over the last axis of length 3 (faster than a reduction)."""
     return op(op(x[..., 0], x[..., 1]), x[..., 2])
 
@@ -310,7 +304,7 @@ def interval_magnification(
     mid = 0.5 * (t_lo + t_hi)
     q_mid = q[..., 0] + q[..., 1] * mid[:, None] + q[..., 2] * (mid * mid)[:, None]
     sign = np.where(q_mid[:, 0] >= 0, 1.0, -1.0)[:, None, None]
-    det_min = _min3(_min_on(q * sign, t_lo, t_hi), np.minimum)
+    det_min = _over3(_min_on(q * sign, t_lo, t_hi), np.minimum)
     n1, n2 = bounds.n1[cam], bounds.n2[cam]
     hi2, lo2 = t_hi[:, None], t_lo[:, None]
 
@@ -318,7 +312,7 @@ def interval_magnification(
         return c[..., 0] + c[..., 1] * t + c[..., 2] * t * t
 
     # |C x d_i|^2 is a convex quadratic in t: its maximum on the interval is at an end.
-    num = _min3(np.maximum(at(n1, lo2), at(n1, hi2)), np.maximum) + _min3(
+    num = _over3(np.maximum(at(n1, lo2), at(n1, hi2)), np.maximum) + _over3(
         np.maximum(at(n2, lo2), at(n2, hi2)), np.maximum
     )
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):

@@ -274,6 +274,9 @@ def density_for_splats(
 
         density = k / h**2 = ln(1 / hole_fraction) * (f / (s (Z + D)))**2.
 
+    ``sample_mesh`` now stratifies its points (each face its share, on a shifted lattice), which leaves
+    far fewer gaps than this Poisson model, so the factor is conservative there.
+
     Doubling the distance quarters the density; doubling the splat size quarters it too. Concave
     reflectors magnify inside their quasi-convergence region, where this bound does not hold: objects
     placed there need a higher density or larger splats (the paper enlarges splats).

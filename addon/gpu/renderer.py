@@ -138,6 +138,7 @@ class ReflectionRenderer:
         self._batches_used: set[tuple] = set()
         self.batch_builds = 0  # mesh batches built for keyed geometry (tests count them)
         self._env: tuple[object, gpu.types.GPUTexture] | None = None
+        self._lights: dict[str, tuple[bytes, gpu.types.GPUTexture]] = {}  # lamp tables, by space
 
     @property
     def forward_path(self) -> str:
@@ -151,7 +152,7 @@ class ReflectionRenderer:
             if asked == "compute" and not supported():
                 raise RuntimeError("this GPU has no compute shaders with image atomics: use the vertex path")
             # "auto": the compute path where the GPU has it (sub-pixel splats: on the teapot example
-            # FLIP 0.037 against the vertex path's 0.088, and faster on llvmpipe), else the vertex path.
+            # FLIP 0.038 against the vertex path's 0.088), else the vertex path.
             if asked == "auto":
                 asked = "compute" if supported() else "vertex"
             self._forward_path = asked
@@ -186,6 +187,7 @@ class ReflectionRenderer:
         self._ubo = None
         self._batches.clear()
         self._env = None
+        self._lights.clear()
         if self._compute is not None:
             self._compute.free()
         self._plan = self._plan_key = None
@@ -428,7 +430,7 @@ class ReflectionRenderer:
         hole_radius = inputs.hole_radius if path == "vertex" else 0
         shader = gpu_shaders.get("reflector_composite")
         env_tex = self._environment_texture(inputs)
-        lights_tex = self._lights_texture(inputs.lights)  # referenced until the draws: else freed
+        lights_tex = self._lights_texture(inputs.lights)
         with saved_state():
             gpu.state.depth_test_set("LESS_EQUAL")
             gpu.state.depth_mask_set(False)
@@ -446,13 +448,18 @@ class ReflectionRenderer:
                 shader.uniform_float("tint", r.tint)
                 self._mesh_batch("reflector_composite", r.key, r.vertices, r.faces, r.normals).draw(shader)
 
-    @staticmethod
-    def _lights_texture(lights: list, origin: np.ndarray | None = None) -> gpu.types.GPUTexture:
-        """The lamp table (core.lights.pack_lights), positions relative to ``origin`` (default: world)."""
+    def _lights_texture(self, lights: list, origin: np.ndarray | None = None) -> gpu.types.GPUTexture:
+        """The lamp table (core.lights.pack_lights), positions relative to ``origin`` (default: world);
+        uploaded when the table changes (the forward phase's and the composite's are kept apart)."""
         if origin is not None:
             lights = [replace(li, position=np.asarray(li.position, np.float64) - origin) for li in lights]
         rows = pack_lights(lights).reshape(-1, 4) if lights else np.zeros((4, 4), np.float32)
-        return texture_rgba32f(rows, 4)[0]
+        slot = "world" if origin is None else "frame"
+        cached = self._lights.get(slot)
+        if cached is None or cached[0] != rows.tobytes():
+            cached = (rows.tobytes(), texture_rgba32f(rows, 4)[0])
+            self._lights[slot] = cached
+        return cached[1]
 
     def draw_depth(self, inputs: FrameInputs, meshes: list[Occluder], color: bool) -> None:
         """Depth (and, if ``color``, white) of ``meshes`` into the bound framebuffer."""

@@ -15,6 +15,8 @@ from bpy.props import (
     PointerProperty,
 )
 
+from ..core.lod import DEFAULT_LOD_PX
+
 ROLE_ITEMS = [
     ("AUTO", "Automatic", "Reflector if the material is metallic with low roughness, else a diffuse source"),
     ("REFLECTOR", "Reflector", "Show C3RC reflections of the diffuse sources on this mesh"),
@@ -119,7 +121,7 @@ class C3RC_PG_scene(bpy.types.PropertyGroup):
     lod_pixels: FloatProperty(
         name="LOD Error",
         description="Largest error, in pixels, a group's splat may have against its points",
-        default=1.0,
+        default=DEFAULT_LOD_PX,
         min=0.1,
         max=8.0,
         subtype="PIXEL",

@@ -2,6 +2,8 @@
 against the projection's exact Jacobian, a representative lands within its threshold of its points, and
 culling with LOD still covers every valid projection."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -171,6 +173,8 @@ def test_rigid_moves_need_no_rebuild():
     view_proj = VIEW_PROJ @ np.linalg.inv(move)
     second = plan_frame([moved], eye, view_proj, SIZE, [src], lod_px=1.0)
     assert src.node_splats() is built
+    # Copies made for instances and moves (dataclasses.replace) share them too: no rebuild per frame.
+    assert replace(src, name="instance", matrix_world=np.eye(4)).node_splats() is built
     a, b = first.sources[0], second.sources[0]
     key_a = set(zip(a.cam.tolist(), a.start.tolist(), strict=True))
     key_b = set(zip(b.cam.tolist(), b.start.tolist(), strict=True))
