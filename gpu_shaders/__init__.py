@@ -41,6 +41,7 @@ class ShaderSpec:
     smooth: tuple[tuple[str, str], ...] = ()  # interpolated varyings
     flat: tuple[tuple[str, str], ...] = ()  # not interpolated
     vertex_lib: tuple[str, ...] = ()
+    fragment_lib: tuple[str, ...] = ()  # files that come before the fragment source
     frame_block: bool = False  # the forward phase's C3RCFrame uniform block
     contract: bool = False  # the projection contract's macros (core.contract)
     images: tuple[tuple[str, str, str, str], ...] = ()  # compute: (format, type, name, READ/WRITE/RW)
@@ -84,7 +85,7 @@ class ShaderSpec:
             info.vertex_out(iface)
         info.fragment_out(0, "VEC4", "fragColor")
         info.vertex_source("".join(source(f) for f in (*self.vertex_lib, self.vertex)))
-        info.fragment_source(source(self.fragment))
+        info.fragment_source("".join(source(f) for f in (*self.fragment_lib, self.fragment)))
         return info
 
 
@@ -96,10 +97,26 @@ def _reflect_points(fragment: str) -> ShaderSpec:
         vertex_in=(("INT", "slot"),),
         # model: the source's object-to-world matrix; roots: root slots a pair draws (3 where several
         # projections may exist).
-        push=(("MAT4", "model"), ("INT", "roots")),
-        samplers=("points_tex", "colors_tex", "cams_tex", "pairs_tex", "normals_tex", "lights_tex"),
+        # mirror: 0 a diffuse source; 1 or 2 a reflector's own points, one- or two-sided (self-reflection),
+        # of reflector mirror_of.
+        push=(
+            ("MAT4", "model"),
+            ("INT", "roots"),
+            ("INT", "mirror"),
+            ("INT", "mirror_of"),
+            ("FLOAT", "spacing"),
+        ),
+        samplers=(
+            "points_tex",
+            "colors_tex",
+            "cams_tex",
+            "pairs_tex",
+            "normals_tex",
+            "lights_tex",
+            "env_tex",
+        ),
         smooth=(("VEC4", "v_color"), ("VEC3", "v_world")),
-        vertex_lib=(*SOLVER, "c3rc_shading.glsl"),
+        vertex_lib=(*SOLVER, "c3rc_lamps.glsl", "c3rc_shading.glsl", "c3rc_environment.glsl"),
         frame_block=True,
         contract=True,
     )
@@ -143,8 +160,9 @@ SPECS: dict[str, ShaderSpec] = {
         "reflector_composite.vert.glsl",
         "reflector_composite.frag.glsl",
         vertex_in=(("VEC3", "pos"), ("VEC3", "nrm")),
-        # env_color.w > 0.5: sample env_tex instead; params: x hole-fill radius, y linear->sRGB,
-        # z lamps in lights_tex (their highlights), w depth bias.
+        # tint: the base colour, w its metallic; env_color: the world colour (also the diffuse
+        # layer's ambient), w > 0.5: sample env_tex instead; eye: w the IOR of a non-metallic layer;
+        # params: x hole-fill radius, y linear->sRGB, z lamps in lights_tex, w depth bias.
         push=(
             ("MAT4", "viewproj"),
             ("VEC4", "tint"),
@@ -154,6 +172,7 @@ SPECS: dict[str, ShaderSpec] = {
         ),
         samplers=("reflection_tex", "env_tex", "lights_tex"),
         smooth=(("VEC3", "v_world"), ("VEC3", "v_normal")),
+        fragment_lib=("c3rc_lamps.glsl", "c3rc_environment.glsl"),
     ),
     "depth_only": ShaderSpec(
         "depth_only.vert.glsl",
@@ -171,6 +190,8 @@ SPECS: dict[str, ShaderSpec] = {
             ("INT", "record_capacity"),
             ("INT", "record_shift"),
             ("FLOAT", "spacing"),
+            ("INT", "mirror"),
+            ("INT", "mirror_of"),
         ),  # fmt: skip
         samplers=(
             "points_tex",
@@ -180,13 +201,14 @@ SPECS: dict[str, ShaderSpec] = {
             "pairs_tex",
             "prefix_tex",
             "lights_tex",
+            "env_tex",
         ),
         images=(
             ("R32UI", "UINT_2D_ATOMIC", "depth_img", "RW"),
             *_records("WRITE"),
             ("R32UI", "UINT_2D_ATOMIC", "counter_img", "RW"),
         ),  # fmt: skip
-        vertex_lib=(*SOLVER, "c3rc_shading.glsl"),
+        vertex_lib=(*SOLVER, "c3rc_lamps.glsl", "c3rc_shading.glsl", "c3rc_environment.glsl"),
         frame_block=True,
         contract=True,
         local_size=(64, 1, 1),

@@ -21,3 +21,10 @@ C3RC c3rc_load(sampler2D cams, int index, int shift, out bool planar)
   planar = t0.w > 0.5;
   return cam;
 }
+
+// The index of the reflector camera ``index`` belongs to (the renderer's order of reflectors).
+int c3rc_reflector_of(sampler2D cams, int index, int shift)
+{
+  ivec2 at = ivec2((index & ((1 << shift) - 1)) << 3, index >> shift);
+  return int(texelFetch(cams, at + ivec2(1, 0), 0).w + 0.5);
+}

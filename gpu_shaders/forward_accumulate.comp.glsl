@@ -19,7 +19,7 @@ void main()
   ivec2 at = ivec2(i & ((1 << record_shift) - 1), i >> record_shift);
   vec4 geo = imageLoad(rec_geo, at);  // centre (px), push-back depth, weight normalisation
   vec4 ell = imageLoad(rec_ell, at);  // the ellipse's inverse covariance (xx, xy, yy), depth tolerance
-  vec3 col = imageLoad(rec_col, at).rgb;
+  vec4 col = imageLoad(rec_col, at);  // alpha 1: a reflector's own point (self-reflection)
   vec3 pos = imageLoad(rec_pos, at).xyz;
   vec2 xy = geo.xy;
   vec3 Si = ell.xyz;
@@ -49,6 +49,9 @@ void main()
       imageAtomicAdd(accum_img, acc_at(x, y, 4), uint(w * clamp(pos.x, 0.0, 1.0) * FIXED + 0.5));
       imageAtomicAdd(accum_img, acc_at(x, y, 5), uint(w * clamp(pos.y, 0.0, 1.0) * FIXED + 0.5));
       imageAtomicAdd(accum_img, acc_at(x, y, 6), uint(w * clamp(pos.z, 0.0, 1.0) * FIXED + 0.5));
+      if (col.a > 0.5) {
+        imageAtomicAdd(accum_img, acc_at(x, y, 7), wq);
+      }
     }
   }
 }

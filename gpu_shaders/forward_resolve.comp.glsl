@@ -1,5 +1,6 @@
 // Compute forward phase, pass 3: normalise the weighted sums of each pixel into its reflected colour
-// (alpha 1 where the splats cover its centre, 0 elsewhere) and its world position (relative, as pass 1 wrote it).
+// (alpha 1 where the splats cover its centre, 0 elsewhere) and its world position (relative, as pass 1 wrote
+// it; w says whether the mirror's own points won there).
 #define FIXED 65536.0
 #define COLOR_FIXED 4096.0
 
@@ -30,5 +31,6 @@ void main()
   vec3 c = vec3(acc(px, 1), acc(px, 2), acc(px, 3)) * (FIXED / COLOR_FIXED) / w;
   vec3 p = vec3(acc(px, 4), acc(px, 5), acc(px, 6)) / w;
   imageStore(color_out, px, vec4(c, 1.0));
-  imageStore(position_out, px, vec4(p, 1.0));
+  // position w: 1 plus the share of the reflectors' own points (above 1.5 the pixel shows the mirror).
+  imageStore(position_out, px, vec4(p, 1.0 + acc(px, 7) / w));
 }

@@ -103,7 +103,8 @@ void main()
   // for a node longer than wide the square its radius (n_obj.w spacings) spans, whichever is more.
   float sp = spacing * max(p_obj.w, SQRT2 * n_obj.w);
   vec3 n = normalize(mat3(model) * n_obj.xyz);
-  vec3 albedo = c3rc_shade(fetch(colors_tex, point, frame.points_shift).rgb, n, P);
+  vec3 base = fetch(colors_tex, point, frame.points_shift).rgb;  // a mirror point's: the tint
+  vec3 albedo = mirror == 0 ? c3rc_shade(base, n, P) : base;
   // One solve gives every valid root (the sweeping analysis' flag caps them at one where it proved
   // no camera ray meets P twice).
   vec3 t3, b0, b1, b2;
@@ -124,8 +125,16 @@ void main()
     vec3 abc = k == 0 ? b0 : (k == 1 ? b1 : b2);
     float t = k == 0 ? t3.x : (k == 1 ? t3.y : t3.z);
     vec3 B = abc.x * cam.v1 + abc.y * cam.v2 + abc.z * cam.v3;
-    if (ok && frame.cull_backfacing == 1 && dot(n, P - B) > 0.0) {
-      ok = false;  // faces away from the mirror: the surface in front of it hides it
+    // A point facing away from the mirror is hidden by the surface in front of it (a two-sided
+    // mirror's points show either side).
+    bool one_sided = mirror == 0 ? frame.cull_backfacing == 1 : mirror == 1;
+    if (one_sided && dot(n, P - B) > 0.0) {
+      ok = false;
+    }
+    if (mirror != 0 && c3rc_reflector_of(cams_tex, int(pr.x), frame.cams_shift) == mirror_of &&
+        distance(P, B) < c3rc_self_gap(cam.v1, cam.v2, cam.v3, spacing))
+    {
+      ok = false;  // the camera's own surface or its neighbours', not its reflection
     }
     vec4 c = frame.viewproj * vec4(B, 1.0);
     if (!ok || !(c.w > 0.0)) {
@@ -167,7 +176,11 @@ void main()
     float world = frame.footprint_k * sp * max(1.0, 2.0 * frame.r_min_px / sqrt(max(lmin, 1.0e-12)));
     float eps = min(3.0 * world * frame.depth_scale, 0.1) + 1.0e-6;
     vec2 ext = sqrt(vec2(S.x, S.z));  // the ellipse's half extents in x and y
-    write_record(vec4(xy, depth, norm), vec4(Si, eps), vec4(albedo, 0.0), vec4(P * frame.pos_scale + 0.5, 0.0));
+    // A mirror point shows what it reflects of the ray that reached it (colour alpha 1 marks it).
+    vec3 shown = mirror == 0 ? albedo
+                             : c3rc_mirror_point(albedo, n, normalize(P - B), P, frame.env_color, frame.n_lights);
+    write_record(vec4(xy, depth, norm), vec4(Si, eps), vec4(shown, float(mirror != 0)),
+                 vec4(P * frame.pos_scale + 0.5, 0.0));
     // Visibility from the splat's core only: next to a silhouette the surface behind decides. A
     // representative stands for points up to its radius (n_obj.w spacings) farther: it hides only
     // what lies behind all of them, so its own points around it still reach the front surface.

@@ -43,9 +43,14 @@ void main()
   }
   vec3 B = abc.x * cam.v1 + abc.y * cam.v2 + abc.z * cam.v3;  // where the point shows on the reflector
   vec3 n = mat3(model) * fetch(normals_tex, point, frame.points_shift).xyz;
-  if (frame.cull_backfacing == 1 && dot(n, P - B) > 0.0) {
-    // The point faces away from the mirror: the surface in front of it hides it in the reflection,
-    // and culling it keeps it from showing through sampling gaps of that surface.
+  // The point faces away from the mirror: the surface in front of it hides it in the reflection, and
+  // culling it keeps it from showing through sampling gaps of that surface (a two-sided mirror's own
+  // points show either side).
+  bool one_sided = mirror == 0 ? frame.cull_backfacing == 1 : mirror == 1;
+  if ((one_sided && dot(n, P - B) > 0.0) ||
+      (mirror != 0 && c3rc_reflector_of(cams_tex, int(pr.x), frame.cams_shift) == mirror_of &&
+       distance(P, B) < c3rc_self_gap(cam.v1, cam.v2, cam.v3, spacing)))
+  {
     clip_away();
     return;
   }
@@ -56,6 +61,9 @@ void main()
   gl_Position.z = (2.0 * depth - 1.0) * gl_Position.w;
   gl_PointSize = frame.splat_px;
   vec4 albedo = fetch(colors_tex, point, frame.points_shift);
-  v_color = vec4(c3rc_shade(albedo.rgb, n, P), albedo.a);
+  // A reflector's own point (self-reflection) shows what it reflects of the ray that reached it; its
+  // alpha marks it (2, where a diffuse point has 1).
+  v_color = mirror == 0 ? vec4(c3rc_shade(albedo.rgb, n, P), 1.0)
+                        : vec4(c3rc_mirror_point(albedo.rgb, n, normalize(P - B), P, frame.env_color, frame.n_lights), 2.0);
   v_world = P;
 }

@@ -12,9 +12,9 @@ from c3rc_reflections.addon.core.views import look_at, perspective
 from c3rc_reflections.addon.dev import shapes
 
 
-def source(name, verts, faces, color, count, matrix=None, seed=0):
+def source(name, verts, faces, color, count, matrix=None, seed=0, vertex_normals=None):
     fc = np.tile(np.asarray([*color, 1.0], np.float32), (len(faces), 1))
-    pts = sample_mesh(verts, faces, count=count, face_colors=fc, seed=seed)
+    pts = sample_mesh(verts, faces, count=count, face_colors=fc, seed=seed, vertex_normals=vertex_normals)
     tree = build_kdtree(pts.positions, leaf_size=64)
     m = np.eye(4) if matrix is None else np.asarray(matrix, np.float64)
     p = np.asarray(verts, np.float64)[np.asarray(faces)]

@@ -112,8 +112,6 @@ def test_scene_lights_reads_the_visible_lamps(blank_file):
 def test_the_shaders_light_the_points_as_the_formulas_do(gpu_info):
     """A planar mirror shows a white square's underside lit by a point, a spot and an area lamp beneath
     it: every reflected pixel's colour is albedo x (ambient + E / pi) at the point the AOV says it shows."""
-    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
-
     pv, pf = shapes.plane(3.0, 2, center=(0.0, 0.0, 1.6))
     pf = pf[:, ::-1].copy()  # facing down, towards the mirror
     src = S.source("ceiling", pv, pf, (0.8, 0.8, 0.8), 60000)
@@ -124,20 +122,10 @@ def test_the_shaders_light_the_points_as_the_formulas_do(gpu_info):
         Light("AREA", (30.0, 40.0, 50.0), np.array([0.0, -0.5, 0.9]), up, axis_u=np.array([1.0, 0, 0]),
               axis_v=np.array([0, -1.0, 0]), size=(0.4, 0.2)),
     ]  # fmt: skip
-    mirror = S.plane_reflector(6.0, 4)
     ambient = (0.05, 0.04, 0.03)
-    inp = S.inputs(mirror, [(src, (pv, pf))], eye=(0, -4, 1.2), target=(0, 0.6, 0.3), splat_px=1.0,
-                   hole_radius=0, srgb=False, lights=lights, ambient=ambient)  # fmt: skip
-    inp.occluders = [Occluder(*mirror[:2])]  # the square's own faces do not hide its points
-    r = ReflectionRenderer(forward_path="vertex")
-    out = r.render(inp, aov=True)
-    r.free()
-    shown = np.isfinite(out["position"][..., 0])
-    assert shown.sum() > 2000
-    P = out["position"][shown].astype(np.float64)
+    P, got = _seen_in_a_floor_mirror(src, (pv, pf), (0, 0.6, 0.3), lights=lights, ambient=ambient)
     normals = np.tile(-up, (len(P), 1))
     want = 0.8 * (np.asarray(ambient) + diffuse_irradiance(lights, P, normals) / math.pi)
-    got = out["image"][shown][:, :3]
     rel = np.abs(got - want) / np.maximum(want, 1e-3)
     assert np.median(rel) < 0.01 and np.percentile(rel, 95) < 0.03, (np.median(rel), np.percentile(rel, 95))
     assert want[:, 0].max() > 5 * want[:, 0].min()  # the lamps make a real gradient, not a flat colour
@@ -185,3 +173,49 @@ def test_the_suns_highlight_is_where_cycles_puts_it(blank_file, gpu_info):
     at = {name: np.array(np.unravel_index(np.argmax(v), v.shape)) for name, v in lum.items()}
     assert lum["c3rc"].max() > 10 * np.median(lum["c3rc"]), "no highlight"
     assert np.linalg.norm(at["cycles"] - at["c3rc"]) <= 2.0, at
+
+
+@pytest.mark.gpu
+def test_the_world_images_irradiance_lights_the_points(gpu_info):
+    """A ball above a planar mirror under a world image that is warm towards +x and blue above: each
+    reflected pixel is albedo x E(n) / pi of the image's nine SH terms at the ball's normal there."""
+    from c3rc_reflections.addon.core.irradiance import (
+        equirect_directions,
+        eval_irradiance,
+        irradiance_coefficients,
+        radiance_sh,
+    )
+
+    d, _ = equirect_directions(64, 128)
+    env = np.concatenate(
+        [
+            np.exp(3.0 * (d[..., :1] - 1.0)) * [2.0, 1.2, 0.4] + [0.05, 0.1, 0.3] * (1 + d[..., 2:]),
+            np.ones((64, 128, 1)),
+        ],
+        axis=-1,
+    ).astype(np.float32)
+    bv, bf = shapes.uv_sphere(0.5, 48, 24)
+    centre = np.array([0.0, 0.4, 0.9])
+    src = S.source("ball", bv, bf, (0.8, 0.8, 0.8), 60000, S.translation(*centre), vertex_normals=bv / 0.5)
+    P, got = _seen_in_a_floor_mirror(src, (bv, bf), (0, 0.6, 0.0), environment=env, environment_key="env")
+    n = (P - centre) / np.linalg.norm(P - centre, axis=1, keepdims=True)
+    want = 0.8 * eval_irradiance(irradiance_coefficients(radiance_sh(env)), n)
+    rel = np.abs(got - want) / np.maximum(want, 1e-3)
+    assert np.median(rel) < 0.01 and np.percentile(rel, 95) < 0.04, (np.median(rel), np.percentile(rel, 95))
+    assert want[:, 0].max() > 3 * want[:, 0].min()  # the image lights the ball unevenly
+
+
+def _seen_in_a_floor_mirror(src, mesh, target, **kw):
+    """(world points, linear colours) of ``src`` where a planar mirror at z = 0 shows it (vertex path)."""
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    mirror = S.plane_reflector(6.0, 4)
+    inp = S.inputs(mirror, [(src, mesh)], eye=(0, -4, 1.2), target=target, splat_px=1.0, hole_radius=0,
+                   srgb=False, **kw)  # fmt: skip
+    inp.occluders = [Occluder(*mirror[:2])]  # the object's own faces do not hide its points
+    r = ReflectionRenderer(forward_path="vertex")
+    out = r.render(inp, aov=True)
+    r.free()
+    shown = np.isfinite(out["position"][..., 0])
+    assert shown.sum() > 2000
+    return out["position"][shown].astype(np.float64), out["image"][shown][:, :3]

@@ -19,6 +19,8 @@ COLUMNS = [
     ("holes", "hole_rate"),
     ("spurious", "spurious_rate"),
     ("mirror sees itself, C3RC shows an object", "reflector_occluded_shown_rate"),
+    ("mirror sees itself, C3RC shows anything else", "reflector_occluded_wrong_rate"),
+    ("self-reflection off FLIP", None),
     ("C3RC frame ms", None),
     ("Cycles 1 spp ms", None),
 ]
@@ -36,12 +38,14 @@ def row(report: dict) -> list[str]:
     by = {(r["method"], r["label"]): r for r in report["sweep"]}
     c3rc, env = by.get(("C3RC", "scene settings")), by.get(("env", "environment only"))
     cyc, lod_off = by.get(("Cycles", "1 spp")), by.get(("C3RC", "LOD off"))
+    one_bounce = by.get(("C3RC", "self-reflection off"))
     if c3rc is None:
         raise SystemExit(f"{report.get('scene')}: no 'scene settings' row (run compare with its sweep)")
     ratio = lambda a, b: a["flip"] / b["flip"] if a and b and b["flip"] else None  # noqa: E731
     values = {
         "scene": Path(str(report.get("scene", "?"))).stem,
         "LOD off FLIP": lod_off["flip"] if lod_off else None,
+        "self-reflection off FLIP": one_bounce["flip"] if one_bounce else None,
         "environment only FLIP": env["flip"] if env else None,
         "Cycles 1 spp FLIP": cyc["flip"] if cyc else None,
         "C3RC / environment": ratio(c3rc, env),

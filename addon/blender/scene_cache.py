@@ -273,7 +273,15 @@ def reflector_of(mesh: MeshData) -> Reflector:
     if np.linalg.det(mesh.matrix_world[:3, :3]) < 0:  # a mirroring scale reverses the winding in world space
         faces = faces[:, [0, 2, 1]]
     return Reflector(
-        mesh.name, mesh.world_vertices(), faces, mesh.world_normals(), tint, world_key(mesh), mesh.two_sided
+        mesh.name,
+        mesh.world_vertices(),
+        faces,
+        mesh.world_normals(),
+        tint,
+        world_key(mesh),
+        mesh.two_sided,
+        metallic=float(np.clip(mesh.metallic, 0.0, 1.0)),
+        ior=float(mesh.ior),
     )
 
 

@@ -37,6 +37,7 @@ class MeshData:
     texture: np.ndarray | None = None  # (H, W, 4) linear RGBA image on the base colour, row 0 at the bottom
     metallic: float = 0.0
     roughness: float = 0.5
+    ior: float = 1.5  # the Principled BSDF's IOR (a non-metallic reflector's Fresnel)
     base_color: tuple[float, float, float, float] = (0.8, 0.8, 0.8, 1.0)
     geometry_key: tuple = field(default=())  # changes when geometry or modifiers change, not on moves
     # (F, 3, 3) float64 normals at each triangle's corners as Blender shades them (flat faces, sharp
@@ -82,6 +83,14 @@ def material_params(material: bpy.types.Material | None) -> tuple[tuple[float, .
         float(node.inputs["Metallic"].default_value),
         float(node.inputs["Roughness"].default_value),
     )
+
+
+def material_ior(material: bpy.types.Material | None) -> float:
+    """The Principled BSDF's IOR (1.5, Blender's default, without one)."""
+    node = _principled(material)
+    if node is None or "IOR" not in node.inputs:
+        return 1.5
+    return float(node.inputs["IOR"].default_value)
 
 
 def base_color_image(material: bpy.types.Material | None) -> np.ndarray | None:
@@ -203,6 +212,7 @@ def read_mesh(
             texture=texture,
             metallic=metallic,
             roughness=roughness,
+            ior=material_ior(slots[0]),
             base_color=tuple(base),
             geometry_key=key,
             two_sided=two_sided,

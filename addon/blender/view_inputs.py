@@ -11,6 +11,7 @@ import numpy as np
 from ..core.budget import check_budget
 from ..core.frame import FrameInputs, Occluder, Source
 from ..core.lod import DEFAULT_LOD_PX
+from ..core.mirror_points import MirrorPointsJob, mirror_sources
 from ..core.orient import winding_number
 from . import prefs
 from .lights import scene_lights
@@ -152,8 +153,17 @@ def build_inputs(
         sources = [replace(src, matrix_world=move @ src.matrix_world) for src in sources]
         occluders = [Occluder(o.vertices - offset, o.faces, (o.key, moved)) for o in occluders]
         lights = [replace(li, position=li.position - offset) for li in lights]
+    self_reflection = bool(getattr(settings, "self_reflection", True)) if settings else True
+    mirror = None  # headless: the renderer samples the reflectors' own points when it needs them
+    if self_reflection and defer is not None:  # the viewport: never inside the draw callback
+        mirror = mirror_sources(reflectors, sources, build=False)
+        if mirror is None:
+            defer(MirrorPointsJob(reflectors, sources))
+            mirror = []
     return FrameInputs(
         view_matrix=view,
+        self_reflection=self_reflection,
+        mirror_sources=mirror,
         projection_matrix=np.asarray(projection_matrix, np.float64),
         viewport=tuple(int(x) for x in viewport),
         reflectors=reflectors,

@@ -60,6 +60,10 @@ class Reflector:
     key: object = None  # equal keys promise equal vertices, faces and normals (GPU batches are reused)
     # Open or inconsistently wound: each triangle mirrors on the eye's side, as Cycles shades it.
     two_sided: bool = False
+    # Its material as Cycles' Principled BSDF at roughness 0: 1 a metal (Schlick from the tint), 0 a
+    # dielectric of index ``ior`` over a diffuse layer of the tint; in between, a mix.
+    metallic: float = 1.0
+    ior: float = 1.5
 
 
 @dataclass
@@ -83,6 +87,10 @@ class Source:
     normals: np.ndarray | None = None  # (N, 3) float32 object-space unit normals, tree order
     key: object = None  # changes when the geometry or sampling changes, never on moves; None: the name
     area: float | None = None  # object-space surface area the points sample; None: estimated
+    # 0: a diffuse object; 1 or 2: a reflector's own points (core/mirror_points.py), one- or two-sided,
+    # coloured by what they reflect (self-reflection).
+    mirror: int = 0
+    reflector: str | None = None  # a reflector's own points: that reflector's name
     # Built on first use and shared by the copies dataclasses.replace makes (instances, moves, far-origin
     # shifts change the name or the matrix, never the points): one build per geometry, not per frame.
     lod_cache: dict = field(default_factory=dict, repr=False, compare=False)
@@ -162,10 +170,16 @@ class FrameInputs:
     # meshes then show their front side only).
     cull_backfacing_points: bool = False
     light_color: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # A uniform world's radiance on the points; with ``environment`` its irradiance is used instead.
     ambient: tuple[float, float, float] = (0.0, 0.0, 0.0)
     # Lamps (any kind, suns included) lighting the points as Cycles' diffuse does (core/lights.py);
     # with lamps or a non-zero ambient the points are shaded even without light_dir.
     lights: list[Light] = field(default_factory=list)
+    # The mirror in its own reflection: reflectors also sampled into points (core/mirror_points.py),
+    # left out where no reflector can see one (a single convex one).
+    self_reflection: bool = True
+    # Those points (core.mirror_points.mirror_sources); None: the renderer samples them when needed.
+    mirror_sources: list[Source] | None = None
     # Where the frame's world origin lies in the scene: a view far from the scene's origin is drawn
     # relative to its eye (float32 on the GPU), so a position in this frame is scene position - offset.
     world_offset: np.ndarray | None = None
@@ -285,6 +299,8 @@ def plan_frame(
         # fold far beyond every object (measured: 99.8 % of the flagged ones beyond 10 L).
         reach = np.zeros(cams.count)
         for src in sources:  # a handful of objects
+            if src.mirror:
+                continue  # a reflector's own points: its box holds the cameras; their first root suffices
             v_obj, d_obj = to_object_space(cams.v, cams.d, src.matrix_world)
             lo, hi = src.tree.node_lo[0], src.tree.node_hi[0]
             reach = np.maximum(reach, t_max_for_box(v_obj, d_obj, lo, hi))
@@ -382,7 +398,8 @@ def _representable(src: Source, v: np.ndarray, d: np.ndarray, ppb: np.ndarray, l
         if len(some):
             c = state["slot"][cam[some]]
             mag = node_magnification(state["bounds"], c, tree.node_lo[node[some]], tree.node_hi[node[some]])
-            out[some] = radius[some] * mag <= lod_px
+            with np.errstate(invalid="ignore"):  # 0 x inf (a point-sized node at a fold): not representable
+                out[some] = radius[some] * mag <= lod_px
         return out
 
     return test

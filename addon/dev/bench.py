@@ -135,10 +135,14 @@ def _valid_ratio(renderer: object, inputs: object) -> float:
     panel's statistic (``core.frame.sample_valid_ratio``, float32 like the GPU) with enough samples
     that its standard error is below 0.2 %."""
     plan, _ = renderer.plan(inputs)
+    sources = renderer.frame_sources(inputs)  # the diffuse ones, then the reflectors' own points
     ratio = sample_valid_ratio(
-        plan, [s.drawable()[0] for s in inputs.sources], [s.matrix_world for s in inputs.sources],
-        inputs.eye, samples=100_000,
-    )  # fmt: skip
+        plan,
+        [s.drawable()[0] for s in sources],
+        [s.matrix_world for s in sources],
+        inputs.eye,
+        samples=100_000,
+    )
     return 0.0 if ratio is None else ratio
 
 
@@ -231,6 +235,7 @@ def bench_render(data_dir: str | None, sizes: tuple[int, ...], repeats: int, cyc
                     "representatives": st["representatives"],
                     "represented_points": st["represented_points"],
                     "multi_cameras": st["multi_cameras"],
+                    "mirror_points": st["mirror_points"],  # the teapot in its own reflection
                     "valid_ratio": round(_valid_ratio(r, inputs), 3),
                     "cycles_1spp_ms": cycles_ms,
                     "paper_total_ms": paper[1],

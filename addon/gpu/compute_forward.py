@@ -66,6 +66,7 @@ class ComputeFrame:
     models: list[object]
     spacing: list[float]
     lights_tex: gpu.types.GPUTexture
+    env_tex: gpu.types.GPUTexture  # the world image (the reflectors' own points reflect it)
 
 
 @dataclass
@@ -76,6 +77,7 @@ class SourceWork:
     cloud: object  # renderer._Cloud: points, colours, normals textures
     pairs: SourcePairs
     multi: np.ndarray  # (n_pairs,) bool: the pair's camera may show a point more than once
+    mirror_of: int = -1  # a reflector's own points: that reflector's index (its cameras skip them nearby)
 
 
 def _groups(n: int, shader: str) -> tuple[int, int]:
@@ -165,7 +167,13 @@ class ComputeForward:
             bind(
                 splats,
                 blocks={"frame": frame.ubo},
-                ints={"total": total, "pair_count": pairs.n_pairs, **records_ints},
+                ints={
+                    "total": total,
+                    "pair_count": pairs.n_pairs,
+                    "mirror": item.source.mirror,
+                    "mirror_of": item.mirror_of,
+                    **records_ints,
+                },
                 floats={"model": model, "spacing": float(spacing)},
                 samplers={
                     "points_tex": item.cloud.points_tex,
@@ -175,6 +183,7 @@ class ComputeForward:
                     "pairs_tex": pairs_tex,
                     "prefix_tex": prefix_tex,
                     "lights_tex": frame.lights_tex,
+                    "env_tex": frame.env_tex,
                 },
                 images={"depth_img": depth, "counter_img": counter, **rec},
             )

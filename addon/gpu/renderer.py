@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import gpu
 import numpy as np
@@ -22,7 +22,9 @@ from ...gpu_shaders.blocks import C3RC_FRAME
 from ..core.budget import GPU_BYTES_PER_POINT, BudgetError
 from ..core.color import linear_to_srgb
 from ..core.frame import FrameInputs, FramePlan, Occluder, Source, SourcePairs, plan_frame, sample_valid_ratio
+from ..core.irradiance import irradiance_coefficients, radiance_sh, uniform_sh
 from ..core.lights import pack_lights
+from ..core.mirror_points import mirror_sources
 from ..core.stats import FrameStats
 from .compute_forward import ComputeForward, ComputeFrame, SourceWork, read_texture, supported, sync
 from .targets import (
@@ -111,6 +113,8 @@ class _FrameSetup:
     pos_scale: float  # relative position to [-0.5, 0.5] for the compute path's sums
     lights_tex: object = None  # the lamps table (core.lights.pack_lights), frame-relative positions
     upload_ms: float = 0.0
+    env_tex: object = None  # the world image for the reflectors' own points (self-reflection)
+    spacing: list[float] = field(default_factory=list)  # per work item: sample spacing, world units
 
 
 class ReflectionRenderer:
@@ -131,6 +135,7 @@ class ReflectionRenderer:
         self._clouds: dict[object, _Cloud] = {}
         self._plan_key: tuple | None = None
         self._plan: FramePlan | None = None
+        self._plan_sources: list[Source] = []  # the plan's sources: the diffuse ones, then mirror points
         self.uploads = 0  # point-cloud uploads so far (tests count them)
         self.last_stats: FrameStats | None = None
         self._ubo: gpu.types.GPUUniformBuf | None = None
@@ -138,6 +143,7 @@ class ReflectionRenderer:
         self._batches_used: set[tuple] = set()
         self.batch_builds = 0  # mesh batches built for keyed geometry (tests count them)
         self._env: tuple[object, gpu.types.GPUTexture] | None = None
+        self._world_sh: tuple[object, np.ndarray] | None = None  # the world image's SH, by its key
         self._lights: dict[str, tuple[bytes, gpu.types.GPUTexture]] = {}  # lamp tables, by space
 
     @property
@@ -191,8 +197,19 @@ class ReflectionRenderer:
         if self._compute is not None:
             self._compute.free()
         self._plan = self._plan_key = None
+        self._plan_sources = []
 
     # -- CPU phase ----------------------------------------------------------------------------------
+    def frame_sources(self, inputs: FrameInputs) -> list[Source]:
+        """The diffuse sources, then the reflectors' own points where a reflector can see one
+        (self-reflection; core/mirror_points.py)."""
+        if not inputs.self_reflection:
+            return list(inputs.sources)
+        mirror = inputs.mirror_sources
+        if mirror is None:
+            mirror = mirror_sources(inputs.reflectors, inputs.sources)
+        return [*inputs.sources, *mirror]
+
     def plan(self, inputs: FrameInputs) -> tuple[FramePlan, bool]:
         """The frame plan, reused when nothing that it depends on changed; returns (plan, reused)."""
         key = (
@@ -204,26 +221,27 @@ class ReflectionRenderer:
             inputs.lod_px,
             tuple((r.name, r.vertices.tobytes(), r.normals.tobytes()) for r in inputs.reflectors),
             tuple((s.key, np.asarray(s.matrix_world).tobytes()) for s in inputs.sources),
+            inputs.self_reflection,
+            None if inputs.mirror_sources is None else tuple(m.key for m in inputs.mirror_sources),
         )
         if key == self._plan_key and self._plan is not None:
             return self._plan, True
+        sources = self.frame_sources(inputs)
         plan = plan_frame(
             inputs.reflectors,
             inputs.eye,
             inputs.view_proj,
             inputs.viewport,
-            inputs.sources,
+            sources,
             min_footprint_px=inputs.min_footprint_px,
             multiple_projections=inputs.multiple_projections,
             lod_px=inputs.lod_px,
         )
         plan.stats.valid_ratio = sample_valid_ratio(
-            plan,
-            [s.drawable()[0] for s in inputs.sources],
-            [s.matrix_world for s in inputs.sources],
-            inputs.eye,
+            plan, [s.drawable()[0] for s in sources], [s.matrix_world for s in sources], inputs.eye
         )
-        self._plan, self._plan_key = plan, key
+        plan.stats.mirror_points = int(sum(len(s.positions) for s in sources if s.mirror))
+        self._plan, self._plan_key, self._plan_sources = plan, key, sources
         return plan, False
 
     # -- GPU phase ----------------------------------------------------------------------------------
@@ -252,25 +270,35 @@ class ReflectionRenderer:
         back = np.eye(4)
         back[:3, 3] = origin
         cams = plan.cams
-        cams_tex = camera_texture(cams.v - origin, cams.d, plan.planar)
-        live = {s.key for s in inputs.sources}
+        face_ends = np.cumsum([len(r.faces) for r in inputs.reflectors])
+        cams_tex = camera_texture(
+            cams.v - origin, cams.d, plan.planar, np.searchsorted(face_ends, cams.tri, side="right")
+        )
+        index = {r.name: i for i, r in enumerate(inputs.reflectors)}
+        sources = self._plan_sources if plan is self._plan else self.frame_sources(inputs)
+        live = {s.key for s in sources}
         for k in [k for k in self._clouds if k not in live]:
             del self._clouds[k]  # objects gone from the scene release their GPU memory
         work = []
-        for src, pairs in zip(inputs.sources, plan.sources, strict=True):
+        for src, pairs in zip(sources, plan.sources, strict=True):
             if pairs.n_pairs == 0:
                 continue  # no camera sees this object: its buffers stay untouched
             multi = plan.multi[pairs.cam]
-            work.append(SourceWork(src, self._cloud(src, live), pairs, multi))
+            mirror_of = index.get(src.reflector, -1) if src.mirror else -1
+            work.append(SourceWork(src, self._cloud(src, live), pairs, multi, mirror_of))
         depth_scale = self._depth_scale(inputs)
         shade = inputs.light_dir is not None or bool(inputs.lights) or any(inputs.ambient)
         lights_tex = self._lights_texture(inputs.lights, origin)
+        env_tex = self._environment_texture(inputs)
+        sh = self._world_light(inputs)
+        shade = shade or inputs.environment is not None
         block = C3RC_FRAME.pack(
+            **{f"sh{k}": (*sh[k], 0.0) for k in range(9)},
+            env_color=(*inputs.background, 1.0 if env_tex is not None else 0.0),
             viewproj=inputs.view_proj @ back,
             eye=(*(inputs.eye - origin), 1.0),
             light_dir=(*inputs.light_dir, 0.0) if inputs.light_dir is not None else (0.0, 0.0, 0.0, 0.0),
             light_color=(*inputs.light_color, 1.0),
-            ambient=(*inputs.ambient, 1.0),
             splat_px=inputs.splat_px,
             depth_scale=depth_scale,
             points_shift=POINTS_SHIFT,
@@ -291,6 +319,8 @@ class ReflectionRenderer:
         setup = _FrameSetup(
             origin, cams_tex, work, models, self._frame_ubo(block), 0.5 * depth_scale, lights_tex
         )
+        setup.env_tex = env_tex if env_tex is not None else lights_tex  # bound, never read, without one
+        setup.spacing = [world_spacing(w.source) for w in work]
         setup.upload_ms = 1000 * (time.perf_counter() - t0)
         return setup
 
@@ -320,7 +350,9 @@ class ReflectionRenderer:
             gpu.state.program_point_size_set(True)
             shader.bind()
             shader.uniform_block("frame", setup.ubo)
-            for item, model, (groups, pairs_tex) in zip(setup.work, setup.models, draws, strict=True):
+            for item, model, spacing, (groups, pairs_tex) in zip(
+                setup.work, setup.models, setup.spacing, draws, strict=True
+            ):
                 shader.uniform_float("model", model)
                 shader.uniform_sampler("points_tex", item.cloud.points_tex)
                 shader.uniform_sampler("colors_tex", item.cloud.colors_tex)
@@ -328,6 +360,10 @@ class ReflectionRenderer:
                 shader.uniform_sampler("pairs_tex", pairs_tex)
                 shader.uniform_sampler("normals_tex", item.cloud.normals_tex)
                 shader.uniform_sampler("lights_tex", setup.lights_tex)
+                shader.uniform_sampler("env_tex", setup.env_tex)
+                shader.uniform_int("mirror", item.source.mirror)
+                shader.uniform_int("mirror_of", item.mirror_of)
+                shader.uniform_float("spacing", spacing)
                 # Cameras that may show a point more than once draw three root slots, the others one.
                 for roots, slots, first, n in groups:
                     shader.uniform_int("roots", roots)
@@ -342,10 +378,6 @@ class ReflectionRenderer:
         setup = self._setup(inputs, plan)
         if self._compute is None:
             self._compute = ComputeForward()
-        spacing = [
-            w.source.spacing * float(np.cbrt(abs(np.linalg.det(np.asarray(w.source.matrix_world)[:3, :3]))))
-            for w in setup.work
-        ]  # world units: the object's (uniform part of its) scale applies
         color, position, info = self._compute.run(
             ComputeFrame(
                 setup.work,
@@ -353,8 +385,9 @@ class ReflectionRenderer:
                 setup.ubo,
                 inputs.viewport,
                 setup.models,
-                spacing,
+                setup.spacing,
                 setup.lights_tex,
+                setup.env_tex,
             )
         )
         self._origin, self._pos_scale = setup.origin, setup.pos_scale
@@ -420,6 +453,18 @@ class ReflectionRenderer:
             return tex
         return self._env[1]
 
+    def _world_light(self, inputs: FrameInputs) -> np.ndarray:
+        """(9, 3) the world's diffuse light on the points (core.irradiance): an environment image's
+        irradiance (projected once per image key), else the uniform ``ambient``."""
+        if inputs.environment is None:
+            return irradiance_coefficients(uniform_sh(inputs.ambient))
+        key = inputs.environment_key
+        if key is not None and self._world_sh is not None and self._world_sh[0] == key:
+            return self._world_sh[1]
+        sh = irradiance_coefficients(radiance_sh(inputs.environment))
+        self._world_sh = (key, sh) if key is not None else None
+        return sh
+
     def composite(
         self, inputs: FrameInputs, reflection_tex: gpu.types.GPUTexture, path: str = "vertex"
     ) -> None:
@@ -438,14 +483,15 @@ class ReflectionRenderer:
             shader.bind()
             shader.uniform_float("viewproj", _mat(inputs.view_proj))
             shader.uniform_float("env_color", (*inputs.background, 1.0 if env_tex is not None else 0.0))
-            shader.uniform_float("eye", (*inputs.eye, 0.0))
+            shader.uniform_float("eye", (*inputs.eye, 1.5))
             n_lamps = float(len(inputs.lights))
             shader.uniform_float("params", (float(hole_radius), float(inputs.srgb), n_lamps, DEPTH_BIAS))
             shader.uniform_sampler("reflection_tex", reflection_tex)
             shader.uniform_sampler("lights_tex", lights_tex)
             shader.uniform_sampler("env_tex", env_tex if env_tex is not None else reflection_tex)
             for r in inputs.reflectors:
-                shader.uniform_float("tint", r.tint)
+                shader.uniform_float("tint", (*r.tint[:3], r.metallic))
+                shader.uniform_float("eye", (*inputs.eye, r.ior))
                 self._mesh_batch("reflector_composite", r.key, r.vertices, r.faces, r.normals).draw(shader)
 
     def _lights_texture(self, lights: list, origin: np.ndarray | None = None) -> gpu.types.GPUTexture:
@@ -507,8 +553,10 @@ class ReflectionRenderer:
         return 1000 * (time.perf_counter() - t0)
 
     def render(self, inputs: FrameInputs, scene_image: np.ndarray | None = None, aov: bool = False) -> dict:
-        """Headless path: returns {"image": (H, W, 4) display RGBA, "position": (H, W, 3) or None,
-        "stats": dict}, rows with row 0 at the TOP. ``scene_image`` (H, W, 4, display values, row 0 at
+        """Headless path: returns {"image": (H, W, 4) display RGBA, "position": (H, W, 3) or None
+        (NaN where no diffuse point shows), "self_reflection": (H, W) bool or None (the mirror shows
+        its own points there), "stats": FrameStats}, rows with row 0 at the TOP; the last two with
+        ``aov``. ``scene_image`` (H, W, 4, display values, row 0 at
         the top) is the backdrop, else the background colour."""
         compile_ms = self.warm_up()
         t0 = time.perf_counter()
@@ -537,19 +585,29 @@ class ReflectionRenderer:
             self.composite(inputs, reflection, gpu_stats["forward_path"])
             image = final.read()
         t_comp = time.perf_counter()
-        position = self._position_aov(inputs, plan, occluders, position_tex) if aov else None
+        position = mirror = None
+        if aov or position_tex is not None:
+            position, mirror = self._position_aov(inputs, plan, occluders, position_tex)
         stats = self._stats(plan, reused, gpu_stats, t0)
+        stats.self_reflection_px = int(np.count_nonzero(mirror)) if mirror is not None else None
         stats.times_ms["projection_raster"] = 1000 * (t_proj - t0) - stats.times_ms["cpu_plan"]
         stats.times_ms["composite"] = 1000 * (t_comp - t_proj)
         stats.times_ms["total"] = 1000 * (t_comp - t0)
         stats.times_ms["shader_compile"] = compile_ms
         self.last_stats = stats
         self._end_frame()
-        return {"image": image, "position": position, "stats": stats}
+        return {
+            "image": image,
+            "position": position if aov else None,
+            "self_reflection": mirror if aov else None,
+            "stats": stats,
+        }
 
     def _position_aov(
         self, inputs: FrameInputs, plan: FramePlan, occluders: list, computed: object | None
-    ) -> np.ndarray:
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(world positions of the diffuse points shown, NaN elsewhere; where the mirror's own points
+        show), both within the visible reflectors, row 0 at the top."""
         w, h = inputs.viewport
         if computed is not None:  # the compute path's resolved sums: relative and scaled
             p = read_texture(computed)[::-1]
@@ -566,9 +624,11 @@ class ReflectionRenderer:
             self.draw_depth(inputs, occluders, color=False)
             self.draw_depth(inputs, _reflector_occluders(inputs), color=True)
             m = mask.read()
-        shown = (p[..., 3] > 0) & (m[..., 3] > 0)
+        visible = m[..., 3] > 0
+        mirror = visible & (p[..., 3] > 1.5)  # alpha / w: 1 a diffuse point, 2 a reflector's own point
+        shown = visible & (p[..., 3] > 0) & ~mirror
         world = p[..., :3].astype(np.float64) + self._origin  # the forward phase works relative to it
-        return np.where(shown[..., None], world, np.nan).astype(np.float32)
+        return np.where(shown[..., None], world, np.nan).astype(np.float32), mirror
 
     def _stats(self, plan: FramePlan, reused: bool, gpu_stats: dict, t0: float) -> FrameStats:
         s = replace(plan.stats, skipped=dict(plan.stats.skipped))
@@ -591,9 +651,15 @@ class ReflectionRenderer:
             "planar_pinhole": s.planar_cameras > 0,
             "single_root": s.single_root_cameras > 0,
             "untouched_sources": s.sources_untouched > 0,
+            "no_mirror_points": s.mirror_points == 0,  # no reflector can see one (or turned off)
         }
         s.uploads_total = self.uploads
         return s
+
+
+def world_spacing(src: Source) -> float:
+    """``src``'s sample spacing in world units: its object's (uniform part of its) scale applies."""
+    return src.spacing * float(np.cbrt(abs(np.linalg.det(np.asarray(src.matrix_world, np.float64)[:3, :3]))))
 
 
 def _reflector_occluders(inputs: FrameInputs) -> list[Occluder]:

@@ -27,13 +27,18 @@ def texture_rgba32f(data: np.ndarray, width: int) -> tuple[gpu.types.GPUTexture,
     return gpu.types.GPUTexture((width, height), format="RGBA32F", data=buf), padded.nbytes
 
 
-def camera_texture(v: np.ndarray, d: np.ndarray, planar: np.ndarray) -> gpu.types.GPUTexture:
-    """The camera table (c3rc_tables.glsl): per camera v1 (w: planar), v2, v3, d1, d2, d3, 2 unused."""
+def camera_texture(
+    v: np.ndarray, d: np.ndarray, planar: np.ndarray, reflector: np.ndarray | None = None
+) -> gpu.types.GPUTexture:
+    """The camera table (c3rc_tables.glsl): per camera v1 (w: planar), v2 (w: the index of its
+    reflector), v3, d1, d2, d3, 2 unused."""
     rows = np.zeros((max(len(v), 1), 8, 4), np.float32)
     if len(v):
         rows[:, 0:3, :3] = v
         rows[:, 3:6, :3] = d
         rows[:, 0, 3] = planar
+        if reflector is not None:
+            rows[:, 1, 3] = reflector
     return texture_rgba32f(rows.reshape(-1, 4), 8 << CAMS_SHIFT)[0]
 
 

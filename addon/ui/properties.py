@@ -109,6 +109,15 @@ class C3RC_PG_scene(bpy.types.PropertyGroup):
         default=True,
         update=_redraw,
     )
+    self_reflection: BoolProperty(
+        name="Self-Reflection",
+        description=(
+            "Show the mirror where it reflects itself (a spout on its body, a dish's far side): the "
+            "reflectors are sampled into points too. Left out where a lone reflector is convex"
+        ),
+        default=True,
+        update=_redraw,
+    )
     level_of_detail: BoolProperty(
         name="Level of Detail",
         description=(

@@ -135,10 +135,12 @@ def _pct(values: np.ndarray, q: float) -> float:
     return float(np.percentile(values, q)) if len(values) else math.nan
 
 
-def geometry_metrics(ref: Geometry, test_pos: np.ndarray) -> dict:
-    """Geometric error, hole and spurious rates of a position map (NaN = nothing) against ``ref``."""
+def geometry_metrics(ref: Geometry, test_pos: np.ndarray, mirror: np.ndarray | None = None) -> dict:
+    """Geometric error, hole and spurious rates of a position map (NaN = no diffuse point) against
+    ``ref``; ``mirror`` (H, W) bool: where the test shows the mirror's own points (self-reflection)."""
     m = ref.mask
     shows = np.isfinite(test_pos[..., 0]) & m
+    mirror = np.zeros(m.shape, bool) if mirror is None else (np.asarray(mirror, bool) & m & ~shows)
     obj = ref.kind == KIND_OBJECT
     both = obj & shows
     world = np.linalg.norm(test_pos[both] - ref.position[both], axis=-1)
@@ -165,8 +167,27 @@ def geometry_metrics(ref: Geometry, test_pos: np.ndarray) -> dict:
         "reflector_occluded_shown_rate": (
             float((shows & (ref.kind == KIND_REFLECTOR)).sum() / n_refl) if n_refl else math.nan
         ),
+        # Where the mirror sees itself, anything but the mirror is wrong (an object, or the world).
+        "reflector_occluded_wrong_rate": (
+            float((~mirror & (ref.kind == KIND_REFLECTOR)).sum() / n_refl) if n_refl else math.nan
+        ),
+        "self_reflection_px": int(mirror.sum()),
+        # The mirror's own points where Cycles shows the world (its silhouettes grown) or an object.
+        "self_reflection_spurious_rate": (
+            float((mirror & (ref.kind != KIND_REFLECTOR)).sum() / max(int(mirror.sum()), 1))
+        ),
         "_px_map": px_map,
         "_shows": shows,
+    }
+
+
+def flip_by_kind(fmap: np.ndarray, ref: Geometry) -> dict:
+    """FLIP's share of the mask from the pixels that reflect an object, the world only, or a reflector
+    first (the three add up to ``flip``): where the error comes from."""
+    n = max(int(ref.mask.sum()), 1)
+    kinds = {"object": KIND_OBJECT, "world": KIND_WORLD, "reflector": KIND_REFLECTOR}
+    return {
+        f"flip_from_{name}": float(fmap[ref.mask & (ref.kind == k)].sum() / n) for name, k in kinds.items()
     }
 
 

@@ -130,7 +130,9 @@ def _run(
         ctx.reference = sweep.reference(ctx)
         sweep.c3rc_frame(ctx)  # warm-up: GPU, shader compilation
         result, frame_s, cold_s = sweep.c3rc_frame(ctx)
-        scored = sweep.score(ctx.reference, result["image"], result["position"])
+        scored = sweep.score(
+            ctx.reference, result["image"], result["position"], result.get("self_reflection")
+        )
         c3 = sweep.add_row(
             ctx, "C3RC", "scene settings", sweep._c3rc_params(result, {}), frame_s, cold_s, scored
         )

@@ -35,6 +35,9 @@ SWEEP_COLUMNS = [
     "hole_rate",
     "spurious_rate",
     "reflector_occluded_shown_rate",
+    "reflector_occluded_wrong_rate",
+    "self_reflection_px",
+    "self_reflection_spurious_rate",
     "flip",
     "psnr_db",
     "ssim",
@@ -174,7 +177,7 @@ def markdown_table(rows: list[dict], columns: list[str]) -> str:
 TABLE_COLUMNS = [
     c
     for c in SWEEP_COLUMNS[: SWEEP_COLUMNS.index("ssim") + 1]
-    if c not in ("geom_err_world_p95", "reflector_occluded_shown_rate")
+    if c not in ("geom_err_world_p95", "reflector_occluded_shown_rate", "self_reflection_px")
 ]
 
 

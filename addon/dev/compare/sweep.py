@@ -65,11 +65,15 @@ def reference(ctx: Context, seed: int = 17) -> Reference:
     return Reference(passes.srgb(linear), passes.decode_geometry(raw, ctx.offset), beauty_s, geometry_s)
 
 
-def score(ref: Reference, image: np.ndarray, position: np.ndarray | None) -> dict:
-    """Image and geometric metrics of one frame; returns the public values plus the maps ('_...')."""
+def score(
+    ref: Reference, image: np.ndarray, position: np.ndarray | None, mirror: np.ndarray | None = None
+) -> dict:
+    """Image and geometric metrics of one frame (``mirror``: where it shows the mirror's own points);
+    returns the public values plus the maps ('_...')."""
     out = metrics.image_metrics(ref.beauty, image, ref.geometry.mask)
     pos = position if position is not None else np.full(image.shape[:2] + (3,), np.nan)
-    out.update(metrics.geometry_metrics(ref.geometry, pos))
+    out.update(metrics.geometry_metrics(ref.geometry, pos, mirror))
+    out.update(metrics.flip_by_kind(out["_flip_map"], ref.geometry))
     return out
 
 
@@ -145,6 +149,8 @@ def c3rc_sweep(ctx: Context, quick: bool) -> None:
     variants += [(f"splat {s:g} px", {"splat_size": s}, {"splat_px": s}) for s in splats]
     # The paper's method, every point drawn: the level of detail's accuracy cost, in the same run.
     variants += [("LOD off", {"level_of_detail": False}, {"lod": False})]
+    # One bounce only, as the paper: what the mirror's own points add where it sees itself.
+    variants += [("self-reflection off", {"self_reflection": False}, {"self_reflection": False})]
     for label, props, params in variants:
         with edits() as log:
             for k, v in props.items():
@@ -157,14 +163,14 @@ def c3rc_sweep(ctx: Context, quick: bool) -> None:
             _c3rc_params(result, params),
             frame_s,
             cold_s,
-            score(base, result["image"], result["position"]),
+            score(base, result["image"], result["position"], result.get("self_reflection")),
         )
     for label, mod in tessellations(quick):
         with edits() as log:
             tris = tessellate(log, ctx.view.reflectors, mod)
             ref = reference(ctx)  # the reflector changed: so does the truth
             result, frame_s, cold_s = c3rc_frame(ctx)
-        scored = score(ref, result["image"], result["position"])
+        scored = score(ref, result["image"], result["position"], result.get("self_reflection"))
         add_row(
             ctx, "C3RC", label, _c3rc_params(result, {"reflector_triangles": tris}), frame_s, cold_s, scored
         )

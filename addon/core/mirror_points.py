@@ -1,0 +1,181 @@
+"""The mirror in its own reflection: reflectors sampled into points that join the push-back visibility.
+
+C3RC shows one bounce; where a mirror sees itself (a teapot's body in its spout, a torus' inner wall, a
+concave dish) that bounce ends on the mirror, so Cycles shows the mirror and C3RC would show what lies
+behind it. A reflector's own points take part in the forward phase as a ``Source`` with ``mirror`` set:
+they hide what is behind them, and the shaders colour each with what it reflects one bounce further
+(the world along its own reflected direction and the lamps' highlights, times its tint).
+
+A scene whose only reflector is convex can never show it in itself: it gets no points (left out).
+Sampling is preprocessing, as for the diffuse objects: the points are kept by reflector geometry and
+spacing (a few entries), so a new frame or a new renderer reuses them.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from types import SimpleNamespace
+
+import numpy as np
+
+from .frame import Reflector, Source
+from .kdtree import build_kdtree
+from .sampling import sample_mesh
+
+MIRROR_MAX_POINTS = 200_000  # per reflector: the self-reflection's share of the frame stays small
+MIRROR_MIN_POINTS = 2_000
+CONVEX_TOL = 1e-4  # of the mesh's diagonal: a vertex this far outside a face's plane makes it non-convex
+CONVEX_FACES = 20_000  # faces and vertices the convexity test checks at most (a strided subset)
+CONVEX_VERTICES = 4_000
+
+
+def is_convex(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None) -> bool:
+    """Whether every vertex lies on the inner side of every face's plane (a convex closed mesh or a
+    plane), so no reflected ray from the mesh can meet it again.
+
+    The face normals are oriented by ``normals`` (the shading normals) when given. Large meshes are
+    checked on strided subsets of faces and vertices: a dent smaller than the strides may be missed,
+    which only leaves that dent's self-reflection out.
+    """
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    if len(f) == 0:
+        return True
+    diag = float(np.linalg.norm(np.ptp(v, axis=0)))
+    fs = f[:: max(1, len(f) // CONVEX_FACES)]
+    vs = v[:: max(1, len(v) // CONVEX_VERTICES)]
+    a = v[fs[:, 0]]
+    n = np.cross(v[fs[:, 1]] - a, v[fs[:, 2]] - a)
+    if normals is not None:  # the side the mirror faces: along its shading normals
+        sn = np.asarray(normals, np.float64)[fs].sum(axis=1)
+        n *= np.where(np.einsum("ij,ij->i", n, sn) < 0, -1.0, 1.0)[:, None]
+    length = np.linalg.norm(n, axis=1)
+    keep = length > 0
+    n, a = n[keep] / length[keep, None], a[keep]
+    tol = CONVEX_TOL * max(diag, 1e-300)
+    for lo in range(0, len(n), 512):  # chunks of faces bound the (faces x vertices) memory
+        h = np.einsum("fk,fvk->fv", n[lo : lo + 512], vs[None, :, :] - a[lo : lo + 512, None, :])
+        if np.any(h > tol):
+            return False
+    return True
+
+
+def needs_mirror_points(reflectors: list[Reflector]) -> list[bool]:
+    """Per reflector: whether its points can show (another reflector, or a non-convex one, exists)."""
+    if len(reflectors) > 1:
+        return [True] * len(reflectors)
+    return [not is_convex(r.vertices, r.faces, r.normals) for r in reflectors]
+
+
+def mirror_spacing(sources: list[Source]) -> float | None:
+    """The finest world-space sample spacing of the diffuse sources (None without any)."""
+    spacings = [
+        s.spacing * float(np.cbrt(abs(np.linalg.det(np.asarray(s.matrix_world, np.float64)[:3, :3]))))
+        for s in sources
+        if not s.mirror and len(s.positions)
+    ]
+    spacings = [x for x in spacings if np.isfinite(x) and x > 0]
+    return min(spacings) if spacings else None
+
+
+def mirror_source(reflector: Reflector, spacing: float, leaf_size: int = 64, seed: int = 0) -> Source:
+    """``reflector`` sampled into points at about ``spacing`` (world units; the count is clamped to
+    [MIRROR_MIN_POINTS, MIRROR_MAX_POINTS]), coloured by its tint, with its smooth normals."""
+    v = np.asarray(reflector.vertices, np.float64)
+    f = np.asarray(reflector.faces, np.int64)
+    area = float(
+        0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum()
+    )
+    if not (np.isfinite(spacing) and spacing > 0):
+        raise ValueError(f"spacing must be a positive number, got {spacing!r}")
+    count = int(np.clip(round(area / spacing**2), MIRROR_MIN_POINTS, MIRROR_MAX_POINTS))
+    tint = np.asarray(reflector.tint, np.float64)[:3]
+    pts = sample_mesh(
+        v,
+        f,
+        count=count,
+        seed=seed,
+        face_colors=np.broadcast_to(np.r_[tint, 1.0], (len(f), 4)),
+        vertex_normals=reflector.normals,
+    )
+    tree = build_kdtree(pts.positions, leaf_size=leaf_size)
+    return Source(
+        name=f"{reflector.name} (own points)",
+        tree=tree,
+        matrix_world=np.eye(4),
+        positions=pts.positions[tree.order],
+        colors=pts.colors[tree.order],
+        normals=pts.normals[tree.order],
+        key=("mirror points", _geometry_key(reflector), count, seed),
+        area=area,
+        mirror=2 if reflector.two_sided else 1,
+        reflector=reflector.name,
+    )
+
+
+def _geometry_key(r: Reflector) -> object:
+    """Equal for equal geometry: the reflector's key, or without one its arrays' bytes."""
+    if r.key is not None:
+        return r.key
+    return hash((r.name, np.asarray(r.vertices).tobytes(), np.asarray(r.faces).tobytes(), r.tint))
+
+
+CACHE_ENTRIES = 8  # reflector geometries whose points are kept (each at most MIRROR_MAX_POINTS)
+_cache: OrderedDict = OrderedDict()
+
+
+def _cached(key: object, make: object) -> object:
+    if key in _cache:
+        _cache.move_to_end(key)
+        return _cache[key]
+    if make is None:
+        return None
+    value = _cache[key] = make()
+    while len(_cache) > CACHE_ENTRIES:
+        _cache.popitem(last=False)
+    return value
+
+
+def mirror_sources(
+    reflectors: list[Reflector], sources: list[Source], build: bool = True
+) -> list[Source] | None:
+    """The reflectors' own points for a frame of ``sources``: for each reflector that can show in a
+    reflector, sampled at the diffuse sources' finest spacing; [] without diffuse sources. With
+    ``build`` False, None when some still need sampling (the viewport samples them on a timer)."""
+    spacing = mirror_spacing(sources)
+    if spacing is None or not reflectors:
+        return []
+    spacing = float(np.float32(spacing))  # spacing noise below float32 must not resample
+    geo = tuple(_geometry_key(r) for r in reflectors)
+    needs = _cached(("needs", geo), (lambda: needs_mirror_points(reflectors)) if build else None)
+    if needs is None:
+        return None
+    out = []
+    for r, g, need in zip(reflectors, geo, needs, strict=True):
+        if need:
+            src = _cached(("points", g, spacing), (lambda r=r: mirror_source(r, spacing)) if build else None)
+            if src is None:
+                return None
+            out.append(src)
+    return out
+
+
+MIRROR_JOB_NAME = "(reflectors' own points)"
+
+
+class MirrorPointsJob:
+    """The viewport's deferred sampling of the reflectors' own points, one step (see blender/live)."""
+
+    def __init__(self, reflectors: list[Reflector], sources: list[Source]) -> None:
+        self.reflectors, self.sources = reflectors, sources
+        self.mesh = SimpleNamespace(name=MIRROR_JOB_NAME)
+        spacing = mirror_spacing(sources)
+        self.key = (
+            tuple(_geometry_key(r) for r in reflectors),
+            None if spacing is None else float(np.float32(spacing)),
+        )
+        self.steps = 1
+
+    def step(self) -> bool:
+        mirror_sources(self.reflectors, self.sources)
+        return True

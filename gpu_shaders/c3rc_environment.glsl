@@ -1,0 +1,90 @@
+// What a perfect mirror shows along a reflected ray, shared by the composite (the first bounce) and
+// the forward phase (the mirror's own points, one bounce further): the world and the lamps.
+// Needs the samplers env_tex and lights_tex.
+
+vec3 c3rc_environment(vec3 dir, vec4 env_color)
+{
+  if (env_color.w < 0.5) {
+    return env_color.rgb;
+  }
+  // Equirectangular world image as Cycles maps it: +x at the centre column, +z at the top row
+  // (the image is uploaded bottom row first, as Blender stores pixels).
+  float u = fract(0.5 - atan(dir.y, dir.x) / (2.0 * 3.14159265));
+  float v = 1.0 - acos(clamp(dir.z, -1.0, 1.0)) / 3.14159265;
+  return textureLod(env_tex, vec2(u, v), 0.0).rgb;
+}
+
+// What a perfect mirror shows of lamp i along the reflected ray X + s R: a sun as a disc of its angle,
+// a point or spot lamp as a sphere of its radius, an area lamp as the disc of its solid angle (lamp
+// table: core.lights.pack_lights). A source smaller than the pixel's cone of reflected directions
+// (half angle sigma) spreads over that cone with the same energy, as a pixel filter would.
+vec3 c3rc_lamp_highlight(int i, vec3 X, vec3 R, float sigma)
+{
+  vec4 a = texelFetch(lights_tex, ivec2(0, i), 0), b = texelFetch(lights_tex, ivec2(1, i), 0);
+  vec4 c = texelFetch(lights_tex, ivec2(2, i), 0), d = texelFetch(lights_tex, ivec2(3, i), 0);
+  int kind = int(a.w + 0.5);
+  vec3 toward;
+  float rho, power;  // angular radius; radiance x solid angle (the irradiance it gives facing it)
+  if (kind == 0) {
+    toward = -b.xyz;
+    rho = 0.5 * d.y;
+    power = 1.0;  // a sun's strength is its irradiance
+  }
+  else {
+    vec3 to = a.xyz - X;
+    float dist2 = max(dot(to, to), 1.0e-30);
+    toward = to * inversesqrt(dist2);
+    if (kind == 3) {
+      float cos_l = dot(-toward, b.xyz);
+      if (!(cos_l > 0.0)) {
+        return vec3(0.0);  // area lamps shine one way
+      }
+      float area = 4.0 * length(d.xyz) * d.w;
+      float omega = area * cos_l / dist2;
+      rho = sqrt(omega / 3.14159265);
+      power = omega / (3.14159265 * max(area, 1.0e-30));  // radiance P / (pi A)
+    }
+    else {
+      if (!(d.x > 0.0)) {
+        return vec3(0.0);  // a point lamp of radius 0 is invisible to rays, as in Cycles
+      }
+      rho = asin(min(d.x * inversesqrt(dist2), 1.0));
+      power = 1.0 / (4.0 * 3.14159265 * dist2);  // intensity P / (4 pi) over the squared distance
+      if (kind == 2) {
+        float cos_a = dot(-toward, b.xyz);
+        float x = c.w > 0.0 ? clamp((cos_a - b.w) / c.w, 0.0, 1.0) : (cos_a > b.w ? 1.0 : 0.0);
+        power *= x * x * (3.0 - 2.0 * x);
+      }
+    }
+  }
+  float r_eff = max(rho, sigma);
+  if (!(dot(R, toward) > cos(r_eff))) {
+    return vec3(0.0);
+  }
+  float omega_eff = 2.0 * 3.14159265 * (1.0 - cos(r_eff));
+  return c.rgb * power / max(omega_eff, 1.0e-30);
+}
+
+// A reflector's own point P seen in a mirror (self-reflection) along the unit direction D, from the
+// mirror towards P: what it reflects one bounce further, the world and the lamps, weighted by a
+// metal's Fresnel (Schlick from its tint, as the composite's). The lamps spread over a fixed cone
+// (half angle C3RC_MIRROR_POINT_SIGMA): a point has no pixel footprint.
+#define C3RC_MIRROR_POINT_SIGMA 0.01
+vec3 c3rc_mirror_point(vec3 tint, vec3 n, vec3 D, vec3 P, vec4 env_color, int n_lamps)
+{
+  vec3 nn = normalize(n);
+  vec3 R = reflect(D, nn);  // either side of a two-sided mirror reflects alike
+  vec3 c = c3rc_environment(R, env_color);
+  for (int i = 0; i < n_lamps; i++) {
+    c += c3rc_lamp_highlight(i, P, R, C3RC_MIRROR_POINT_SIGMA);
+  }
+  return (tint + (1.0 - tint) * pow(1.0 - min(abs(dot(D, nn)), 1.0), 5.0)) * c;
+}
+
+// A reflector's own points nearer its camera's base than this are its own surface or its neighbours'
+// (the faceted mesh against its smooth normals): they never show as its reflection.
+float c3rc_self_gap(vec3 v1, vec3 v2, vec3 v3, float sp)
+{
+  float edge = max(distance(v1, v2), max(distance(v2, v3), distance(v3, v1)));
+  return 2.0 * edge + 2.0 * sp;
+}

@@ -1,0 +1,148 @@
+"""The mirror in its own reflection (core/mirror_points.py), checked on the GPU against exact rays."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import raytrace
+import scenes_numpy as S
+
+from c3rc_reflections.addon.core.color import linear_to_srgb
+from c3rc_reflections.addon.core.frame import FrameInputs, Occluder, Reflector
+from c3rc_reflections.addon.core.views import look_at, perspective
+from c3rc_reflections.addon.dev import shapes
+
+pytestmark = pytest.mark.gpu
+
+A_AT, A_R = np.array([0.0, 0.0, 0.0]), 1.0
+B_AT, B_R = np.array([1.7, 0.5, 0.0]), 0.8
+BOX = shapes.box((0.6, 0.6, 0.6))
+BOX_AT = np.array([-1.6, 0.8, 0.2])
+SKY = (0.2, 0.4, 0.9)
+B_TINT = (1.0, 0.5, 0.2, 1.0)
+
+
+def _sphere(center, radius):
+    v, f = shapes.uv_sphere(radius, 96, 48)
+    return v + center, f, v / radius
+
+
+def two_spheres(size=(256, 192), **kw) -> FrameInputs:
+    """Sphere A beside sphere B (each sees the other) and a box, under a uniform sky."""
+    a, b = _sphere(A_AT, A_R), _sphere(B_AT, B_R)
+    src = S.source("box", *BOX, (0.1, 0.8, 0.1), 40000, S.translation(*BOX_AT))
+    box_w = BOX[0] + BOX_AT
+    return FrameInputs(
+        view_matrix=look_at((0.3, -4.5, 1.0), (0.3, 0.3, 0.1)),
+        projection_matrix=perspective(np.radians(45.0), size[0] / size[1], 0.05, 100.0),
+        viewport=size,
+        reflectors=[Reflector("A", *a), Reflector("B", *b, tint=B_TINT)],
+        sources=[src],
+        occluders=[Occluder(a[0], a[1]), Occluder(b[0], b[1]), Occluder(box_w, BOX[1])],
+        background=SKY,
+        hole_radius=0,
+        **kw,
+    )
+
+
+def exact_kinds(inp: FrameInputs) -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel: (a reflector is seen, what its reflected ray meets: 0 sky, 1 box, 2 a sphere)."""
+    o, d = raytrace.pixel_rays(inp.view_proj, inp.viewport)
+    lo, hi = BOX_AT - 0.6, BOX_AT + 0.6
+    ta, tb = raytrace.hit_sphere(o, d, A_AT, A_R), raytrace.hit_sphere(o, d, B_AT, B_R)
+    t_box = raytrace.hit_box(o, d, lo, hi)
+    t = np.minimum(ta, tb)
+    seen = np.isfinite(t) & (t < t_box)
+    centre = np.where((ta <= tb)[..., None], A_AT, B_AT)
+    other, other_r = np.where((ta <= tb)[..., None], B_AT, A_AT), np.where(ta <= tb, B_R, A_R)
+    x = o + np.where(np.isfinite(t), t, 0.0)[..., None] * d
+    n = (x - centre) / np.linalg.norm(x - centre, axis=-1, keepdims=True)
+    r = d - 2 * np.sum(d * n, -1, keepdims=True) * n
+    x2 = x + 1e-6 * r
+    oc = x2 - other
+    b = np.sum(oc * r, -1)
+    c = np.sum(oc * oc, -1) - other_r**2
+    near = -b - np.sqrt(np.maximum(b * b - c, 0))
+    t_other = np.where((b * b - c >= 0) & (near > 0), near, np.inf)
+    t_box2 = raytrace.hit_box(x2, r, lo, hi)
+    kind = np.where(t_other < t_box2, 2, np.where(np.isfinite(t_box2), 1, 0))
+    return seen, np.where(seen, kind, -1)
+
+
+@pytest.fixture
+def renderer(gpu_info):
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    made = []
+
+    def make(path):
+        made.append(ReflectionRenderer(forward_path=path))
+        return made[-1]
+
+    yield make
+    for r in made:
+        r.free()
+
+
+# Splats dilate by about a pixel on the vertex path (fixed 2-px squares), not on the compute path.
+SPURIOUS_BAR = {"compute": 0.1, "vertex": 0.5}
+
+
+@pytest.mark.parametrize("path", ["compute", "vertex"])
+def test_each_mirror_shows_the_other_where_exact_rays_meet_it(renderer, path):
+    if path == "compute" and not _compute_supported():
+        pytest.skip("Blender 4.5 draws with the vertex path only (compute images store one channel)")
+    inp = two_spheres()
+    out = renderer(path).render(inp, aov=True)
+    seen, kind = exact_kinds(inp)
+    expected = seen & (kind == 2)
+    mirror = out["self_reflection"]
+    assert expected.sum() > 600
+    assert out["stats"].mirror_points > 0 and out["stats"].self_reflection_px == int(mirror.sum())
+    recall = (mirror & expected).sum() / expected.sum()
+    spurious = (mirror & ~expected).sum() / expected.sum()
+    assert recall >= 0.95, recall
+    assert spurious <= SPURIOUS_BAR[path], spurious
+    # What it shows is the other mirror's reflection of the sky, tinted by B (A is white): the second
+    # bounce's colour, not a diffuse point's and not the environment of the first bounce.
+    want = linear_to_srgb(np.asarray(SKY) * np.asarray(B_TINT[:3]))
+    got = np.median(out["image"][mirror & expected][:, :3], axis=0)
+    assert np.abs(got - want).max() < 0.02, (got, want)
+    sky = linear_to_srgb(np.asarray(SKY))
+    assert np.abs(want - sky).max() > 0.1  # distinguishable from the first bounce's sky
+    assert np.abs(np.median(out["image"][seen & (kind == 0) & ~mirror][:, :3], axis=0) - sky).max() < 0.02
+    # The mirror's own points never stand where the box shows, and take none of its pixels (many of
+    # them lie on the spheres' rims, where tiny cameras fall back to the environment either way).
+    box = seen & (kind == 1)
+    assert (mirror & box).sum() <= 0.05 * box.sum()
+    alone = renderer(path).render(replace(inp, self_reflection=False), aov=True)
+    box_px = np.isfinite(out["position"][box][:, 0]).sum()
+    assert box_px >= 0.95 * np.isfinite(alone["position"][box][:, 0]).sum() > 10
+
+
+def test_self_reflection_off_draws_one_bounce(renderer):
+    out = renderer("vertex").render(two_spheres(self_reflection=False), aov=True)
+    assert out["stats"].mirror_points == 0 and out["stats"].self_reflection_px == 0
+    assert out["stats"].leave_out["no_mirror_points"]
+
+
+def test_a_lone_convex_mirror_gets_no_points(renderer):
+    inp = two_spheres()
+    inp = replace(inp, reflectors=inp.reflectors[:1], occluders=inp.occluders[::2])
+    out = renderer("vertex").render(inp, aov=True)
+    assert out["stats"].mirror_points == 0 and out["stats"].self_reflection_px == 0
+
+
+def test_a_concave_bowl_shows_itself(renderer):
+    v, f, n = S.bowl_reflector()
+    src = S.source("box", *BOX, (0.1, 0.8, 0.1), 20000, S.translation(0.0, 0.0, 1.5))
+    inp = S.inputs((v, f, n), [(src, BOX)], eye=(0, -3.5, 3.0), target=(0, 0, 0), background=SKY)
+    out = renderer("vertex").render(inp, aov=True)
+    assert out["stats"].mirror_points > 0
+    assert out["stats"].self_reflection_px > 200
+
+
+def _compute_supported() -> bool:
+    from c3rc_reflections.addon.gpu.compute_forward import supported
+
+    return supported()
