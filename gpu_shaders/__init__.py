@@ -44,6 +44,7 @@ class ShaderSpec:
     fragment_lib: tuple[str, ...] = ()  # files that come before the fragment source
     frame_block: bool = False  # the forward phase's C3RCFrame uniform block
     contract: bool = False  # the projection contract's macros (core.contract)
+    view_lut: bool = False  # the view table's range macros (core.view_lut)
     images: tuple[tuple[str, str, str, str], ...] = ()  # compute: (format, type, name, READ/WRITE/RW)
     local_size: tuple[int, int, int] | None = None  # set: a compute shader
 
@@ -60,6 +61,11 @@ class ShaderSpec:
 
             for macro, value in glsl_defines().items():
                 info.define(macro, value)
+        if self.view_lut:
+            from ..addon.core.view_lut import LOG2_MAX, LOG2_MIN
+
+            info.define("C3RC_LUT_LOG2_MIN", f"{LOG2_MIN:.6f}")
+            info.define("C3RC_LUT_LOG2_MAX", f"{LOG2_MAX:.6f}")
         if self.frame_block:
             info.typedef_source(C3RC_FRAME.glsl())
             info.uniform_buf(0, C3RC_FRAME.name, "frame")
@@ -114,6 +120,7 @@ def _reflect_points(fragment: str) -> ShaderSpec:
             "normals_tex",
             "lights_tex",
             "env_tex",
+            "shadow_tex",
         ),
         smooth=(("VEC4", "v_color"), ("VEC3", "v_world")),
         vertex_lib=(*SOLVER, "c3rc_lamps.glsl", "c3rc_shading.glsl", "c3rc_environment.glsl"),
@@ -162,7 +169,8 @@ SPECS: dict[str, ShaderSpec] = {
         vertex_in=(("VEC3", "pos"), ("VEC3", "nrm")),
         # tint: the base colour, w its metallic; env_color: the world colour (also the diffuse
         # layer's ambient), w > 0.5: sample env_tex instead; eye: w the IOR of a non-metallic layer;
-        # params: x hole-fill radius, y linear->sRGB, z lamps in lights_tex, w depth bias.
+        # params: x hole-fill radius, y output (0 linear, 1 sRGB, 2 the scene's view table in
+        # view_lut_tex), z lamps in lights_tex, w depth bias.
         push=(
             ("MAT4", "viewproj"),
             ("VEC4", "tint"),
@@ -170,9 +178,17 @@ SPECS: dict[str, ShaderSpec] = {
             ("VEC4", "eye"),
             ("VEC4", "params"),
         ),
-        samplers=("reflection_tex", "env_tex", "lights_tex"),
+        samplers=("reflection_tex", "env_tex", "lights_tex", "view_lut_tex"),
         smooth=(("VEC3", "v_world"), ("VEC3", "v_normal")),
         fragment_lib=("c3rc_lamps.glsl", "c3rc_environment.glsl"),
+        view_lut=True,
+    ),
+    # The sun's shadow map: each occluder's depth along the light (core/shadows.py).
+    "shadow_depth": ShaderSpec(
+        "shadow_depth.vert.glsl",
+        "shadow_depth.frag.glsl",
+        vertex_in=(("VEC3", "pos"),),
+        push=(("MAT4", "viewproj"),),
     ),
     "depth_only": ShaderSpec(
         "depth_only.vert.glsl",
@@ -202,6 +218,7 @@ SPECS: dict[str, ShaderSpec] = {
             "prefix_tex",
             "lights_tex",
             "env_tex",
+            "shadow_tex",
         ),
         images=(
             ("R32UI", "UINT_2D_ATOMIC", "depth_img", "RW"),

@@ -25,6 +25,7 @@ from .scene_cache import (
     world_key,
 )
 from .scene_data import MeshData, SceneDataError, is_reflector, read_mesh, scene_roles, uses_nodes
+from .view_transform import scene_lut
 
 
 def world_background(
@@ -163,6 +164,8 @@ def build_inputs(
     return FrameInputs(
         view_matrix=view,
         self_reflection=self_reflection,
+        view_lut=scene_lut(scene),
+        shadows=bool(getattr(settings, "shadows", True)) if settings else True,
         mirror_sources=mirror,
         projection_matrix=np.asarray(projection_matrix, np.float64),
         viewport=tuple(int(x) for x in viewport),

@@ -161,7 +161,9 @@ class FrameInputs:
     # Level of detail: a kd-tree node whose error bound through a camera is at most this many pixels is
     # drawn as its representative splat; None draws every point (the paper's method).
     lod_px: float | None = DEFAULT_LOD_PX
-    srgb: bool = True  # composite writes display (sRGB) values
+    srgb: bool = True  # composite writes display values: sRGB, or through ``view_lut``
+    # The scene's view transform, look, exposure and gamma (core/view_lut.py); None: plain sRGB.
+    view_lut: np.ndarray | None = None
     # Shading of the reflected points: a sun (unit direction towards it, and its radiance factor
     # strength / pi x colour) plus a uniform ambient and ``lights``; with no sun, no lamp and a zero
     # ambient the points keep their own colours.
@@ -178,6 +180,8 @@ class FrameInputs:
     # The mirror in its own reflection: reflectors also sampled into points (core/mirror_points.py),
     # left out where no reflector can see one (a single convex one).
     self_reflection: bool = True
+    # The brightest sun casts shadows of every occluder on the points (core/shadows.py).
+    shadows: bool = True
     # Those points (core.mirror_points.mirror_sources); None: the renderer samples them when needed.
     mirror_sources: list[Source] | None = None
     # Where the frame's world origin lies in the scene: a view far from the scene's origin is drawn

@@ -67,6 +67,7 @@ class ComputeFrame:
     spacing: list[float]
     lights_tex: gpu.types.GPUTexture
     env_tex: gpu.types.GPUTexture  # the world image (the reflectors' own points reflect it)
+    shadow_tex: gpu.types.GPUTexture  # the shadow-casting sun's depth map
 
 
 @dataclass
@@ -184,6 +185,7 @@ class ComputeForward:
                     "prefix_tex": prefix_tex,
                     "lights_tex": frame.lights_tex,
                     "env_tex": frame.env_tex,
+                    "shadow_tex": frame.shadow_tex,
                 },
                 images={"depth_img": depth, "counter_img": counter, **rec},
             )

@@ -19,12 +19,14 @@ from mathutils import Matrix
 
 from ... import gpu_shaders
 from ...gpu_shaders.blocks import C3RC_FRAME
+from ..core import view_lut
 from ..core.budget import GPU_BYTES_PER_POINT, BudgetError
 from ..core.color import linear_to_srgb
 from ..core.frame import FrameInputs, FramePlan, Occluder, Source, SourcePairs, plan_frame, sample_valid_ratio
 from ..core.irradiance import irradiance_coefficients, radiance_sh, uniform_sh
 from ..core.lights import pack_lights
 from ..core.mirror_points import mirror_sources
+from ..core.shadows import SHADOW_MAP_PX, shadow_sun, sun_projection
 from ..core.stats import FrameStats
 from .compute_forward import ComputeForward, ComputeFrame, SourceWork, read_texture, supported, sync
 from .targets import (
@@ -104,6 +106,18 @@ FOOTPRINT_SPACINGS = 2.5  # compute path: splat radius in sample spacings (see d
 
 
 @dataclass
+class _Shadow:
+    """The shadow-casting sun's depth map (core/shadows.py); lamp -1: no shadows this frame."""
+
+    lamp: int = -1
+    proj: np.ndarray = field(default_factory=lambda: np.eye(4))  # frame-relative to the map's clip
+    texture: object = None
+    bias: float = 0.0
+    offset: float = 0.0
+    target: object = None  # keeps the map's framebuffer alive with its texture
+
+
+@dataclass
 class _FrameSetup:
     origin: np.ndarray  # world position of the frame's origin (the reflectors' centre)
     cams_tex: object
@@ -114,6 +128,7 @@ class _FrameSetup:
     lights_tex: object = None  # the lamps table (core.lights.pack_lights), frame-relative positions
     upload_ms: float = 0.0
     env_tex: object = None  # the world image for the reflectors' own points (self-reflection)
+    shadow_tex: object = None  # the shadow-casting sun's depth map (core/shadows.py)
     spacing: list[float] = field(default_factory=list)  # per work item: sample spacing, world units
 
 
@@ -144,6 +159,8 @@ class ReflectionRenderer:
         self.batch_builds = 0  # mesh batches built for keyed geometry (tests count them)
         self._env: tuple[object, gpu.types.GPUTexture] | None = None
         self._world_sh: tuple[object, np.ndarray] | None = None  # the world image's SH, by its key
+        self._shadow: tuple[object, _Shadow] | None = None  # the sun's shadow map, by what it shows
+        self._view_lut: tuple[int, gpu.types.GPUTexture] | None = None  # the scene's view table
         self._lights: dict[str, tuple[bytes, gpu.types.GPUTexture]] = {}  # lamp tables, by space
 
     @property
@@ -193,6 +210,8 @@ class ReflectionRenderer:
         self._ubo = None
         self._batches.clear()
         self._env = None
+        self._shadow = None
+        self._view_lut = None
         self._lights.clear()
         if self._compute is not None:
             self._compute.free()
@@ -292,7 +311,13 @@ class ReflectionRenderer:
         env_tex = self._environment_texture(inputs)
         sh = self._world_light(inputs)
         shade = shade or inputs.environment is not None
+        shadow = self._shadow_map(inputs, origin)
         block = C3RC_FRAME.pack(
+            shadow_lamp=shadow.lamp,
+            shadow_proj=shadow.proj,
+            shadow_bias=shadow.bias,
+            shadow_offset=shadow.offset,
+            shadow_texel=1.0 / SHADOW_MAP_PX,
             **{f"sh{k}": (*sh[k], 0.0) for k in range(9)},
             env_color=(*inputs.background, 1.0 if env_tex is not None else 0.0),
             viewproj=inputs.view_proj @ back,
@@ -320,6 +345,7 @@ class ReflectionRenderer:
             origin, cams_tex, work, models, self._frame_ubo(block), 0.5 * depth_scale, lights_tex
         )
         setup.env_tex = env_tex if env_tex is not None else lights_tex  # bound, never read, without one
+        setup.shadow_tex = shadow.texture if shadow.texture is not None else lights_tex
         setup.spacing = [world_spacing(w.source) for w in work]
         setup.upload_ms = 1000 * (time.perf_counter() - t0)
         return setup
@@ -361,6 +387,7 @@ class ReflectionRenderer:
                 shader.uniform_sampler("normals_tex", item.cloud.normals_tex)
                 shader.uniform_sampler("lights_tex", setup.lights_tex)
                 shader.uniform_sampler("env_tex", setup.env_tex)
+                shader.uniform_sampler("shadow_tex", setup.shadow_tex)
                 shader.uniform_int("mirror", item.source.mirror)
                 shader.uniform_int("mirror_of", item.mirror_of)
                 shader.uniform_float("spacing", spacing)
@@ -388,6 +415,7 @@ class ReflectionRenderer:
                 setup.spacing,
                 setup.lights_tex,
                 setup.env_tex,
+                setup.shadow_tex,
             )
         )
         self._origin, self._pos_scale = setup.origin, setup.pos_scale
@@ -453,6 +481,44 @@ class ReflectionRenderer:
             return tex
         return self._env[1]
 
+    def _shadow_map(self, inputs: FrameInputs, origin: np.ndarray) -> _Shadow:
+        """The shadow-casting sun's depth map of every occluder (frame-relative), drawn again only
+        when the sun, the occluders or the frame's origin change (a camera move reuses it)."""
+        lamp = shadow_sun(inputs.lights) if inputs.shadows else -1
+        if lamp < 0:
+            return _Shadow()
+        occluders = inputs.occluders or _reflector_occluders(inputs)
+        sun = np.asarray(inputs.lights[lamp].direction, np.float64)
+        keys = tuple(o.key for o in occluders)
+        key = (sun.tobytes(), origin.tobytes(), keys)
+        if self._shadow is not None and self._shadow[0] == key and None not in keys:
+            return self._shadow[1]
+        pts = [np.asarray(o.vertices, np.float64) - origin for o in occluders]
+        for s in self.frame_sources(inputs):  # what receives shadows lies inside the map too
+            lo, hi = s.tree.node_lo[0], s.tree.node_hi[0]
+            box = np.array(
+                [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+            )
+            pts.append(box @ s.matrix_world[:3, :3].T + s.matrix_world[:3, 3] - origin)
+        proj, texel, depth_range = sun_projection(sun, np.concatenate(pts))
+        shift = np.eye(4)
+        shift[:3, 3] = -origin
+        target = RenderTarget(SHADOW_MAP_PX, SHADOW_MAP_PX, format="R32F")
+        shader = gpu_shaders.get("shadow_depth")
+        with target.bind(), saved_state():
+            target.clear((1.0, 1.0, 1.0, 1.0))
+            gpu.state.depth_test_set("LESS")
+            gpu.state.depth_mask_set(True)
+            gpu.state.blend_set("NONE")
+            shader.bind()
+            shader.uniform_float("viewproj", _mat(proj @ shift))
+            for o in occluders:
+                self._mesh_batch("shadow_depth", o.key, o.vertices, o.faces, None).draw(shader)
+        # Against self-shadowing: a step of 1.5 texels along the normal, and 1.5 texels of depth.
+        shadow = _Shadow(lamp, proj, target.color, 1.5 * texel / depth_range, 1.5 * texel, target)
+        self._shadow = (key, shadow)
+        return shadow
+
     def _world_light(self, inputs: FrameInputs) -> np.ndarray:
         """(9, 3) the world's diffuse light on the points (core.irradiance): an environment image's
         irradiance (projected once per image key), else the uniform ``ambient``."""
@@ -485,7 +551,9 @@ class ReflectionRenderer:
             shader.uniform_float("env_color", (*inputs.background, 1.0 if env_tex is not None else 0.0))
             shader.uniform_float("eye", (*inputs.eye, 1.5))
             n_lamps = float(len(inputs.lights))
-            shader.uniform_float("params", (float(hole_radius), float(inputs.srgb), n_lamps, DEPTH_BIAS))
+            output = 0.0 if not inputs.srgb else (2.0 if inputs.view_lut is not None else 1.0)
+            shader.uniform_float("params", (float(hole_radius), output, n_lamps, DEPTH_BIAS))
+            shader.uniform_sampler("view_lut_tex", self._view_lut_texture(inputs.view_lut) or lights_tex)
             shader.uniform_sampler("reflection_tex", reflection_tex)
             shader.uniform_sampler("lights_tex", lights_tex)
             shader.uniform_sampler("env_tex", env_tex if env_tex is not None else reflection_tex)
@@ -493,6 +561,21 @@ class ReflectionRenderer:
                 shader.uniform_float("tint", (*r.tint[:3], r.metallic))
                 shader.uniform_float("eye", (*inputs.eye, r.ior))
                 self._mesh_batch("reflector_composite", r.key, r.vertices, r.faces, r.normals).draw(shader)
+
+    def _view_lut_texture(self, lut: np.ndarray | None) -> gpu.types.GPUTexture | None:
+        """The scene's view table (core/view_lut.py) as a texture, uploaded when it changes."""
+        if lut is None:
+            return None
+        key = hash(np.asarray(lut).tobytes())
+        if self._view_lut is None or self._view_lut[0] != key:
+            size = lut.shape[0]
+            img = np.asarray(lut, np.float32).transpose(1, 0, 2, 3).reshape(size, size * size, 3)
+            rgba = np.concatenate([img, np.ones((size, size * size, 1), np.float32)], axis=-1)
+            tex = gpu.types.GPUTexture(
+                (size * size, size), format="RGBA32F", data=gpu.types.Buffer("FLOAT", rgba.size, rgba.ravel())
+            )
+            self._view_lut = (key, tex)
+        return self._view_lut[1]
 
     def _lights_texture(self, lights: list, origin: np.ndarray | None = None) -> gpu.types.GPUTexture:
         """The lamp table (core.lights.pack_lights), positions relative to ``origin`` (default: world);
@@ -577,7 +660,7 @@ class ReflectionRenderer:
             reflection = refl.color
         t_proj = time.perf_counter()
         with final.bind():
-            bg = _display(np.asarray(inputs.background), inputs.srgb)
+            bg = _display(np.asarray(inputs.background), inputs.srgb, inputs.view_lut)
             final.clear((*bg, 1.0))
             if scene_image is not None:
                 _draw_image(scene_image)
@@ -666,8 +749,11 @@ def _reflector_occluders(inputs: FrameInputs) -> list[Occluder]:
     return [Occluder(r.vertices, r.faces, r.key) for r in inputs.reflectors]
 
 
-def _display(rgb: np.ndarray, srgb: bool) -> np.ndarray:
-    return linear_to_srgb(rgb) if srgb else rgb
+def _display(rgb: np.ndarray, srgb: bool, lut: np.ndarray | None = None) -> np.ndarray:
+    """What the composite writes for linear ``rgb``: linear, sRGB, or the scene's view table."""
+    if not srgb:
+        return rgb
+    return linear_to_srgb(rgb) if lut is None else view_lut.apply(lut, rgb)
 
 
 def _draw_image(image: np.ndarray) -> None:

@@ -136,6 +136,7 @@ class C3RC_PT_sampling(_Section, bpy.types.Panel):
         col.prop(settings, "splat_size")
         col.prop(settings, "multiple_projections")
         col.prop(settings, "self_reflection")
+        col.prop(settings, "shadows")
         col.prop(settings, "level_of_detail")
         sub = col.row()
         sub.active = settings.level_of_detail

@@ -109,6 +109,12 @@ class C3RC_PG_scene(bpy.types.PropertyGroup):
         default=True,
         update=_redraw,
     )
+    shadows: BoolProperty(
+        name="Sun Shadows",
+        description="The brightest sun casts the scene's shadows on what the mirror shows (a depth map)",
+        default=True,
+        update=_redraw,
+    )
     self_reflection: BoolProperty(
         name="Self-Reflection",
         description=(

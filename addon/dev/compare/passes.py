@@ -238,6 +238,14 @@ def decode_geometry(rgba: np.ndarray, offset: np.ndarray, mask: np.ndarray | Non
     return Geometry(mask=m, position=pos, kind=kind)
 
 
-def srgb(linear: np.ndarray) -> np.ndarray:
-    """Linear -> display sRGB in [0, 1], the transfer the C3RC composite uses (view transform 'Standard')."""
-    return linear_to_srgb(linear)
+def display(linear: np.ndarray) -> np.ndarray:
+    """Linear -> display values under the scene's view transform, look, exposure and gamma, as the C3RC
+    composite writes them (the same table, blender/view_transform.py; plain sRGB for 'Standard')."""
+    from ...blender.view_transform import scene_lut
+    from ...core.view_lut import apply
+
+    lut = scene_lut(bpy.context.scene)
+    if lut is None:
+        return linear_to_srgb(linear)
+    rgb = apply(lut, linear[..., :3])
+    return np.concatenate([rgb, linear[..., 3:]], axis=-1) if linear.shape[-1] == 4 else rgb

@@ -18,13 +18,17 @@ DEFAULT_LONG_SIDE = 256  # default frame: the scene's aspect ratio, longest side
 
 METHOD_NOTES = [
     "- Beauty: Cycles renders the scene's own materials and lights; both images are compared as display "
-    "sRGB (linear values through the plain sRGB transfer, i.e. view transform 'Standard', which is what "
-    "the C3RC composite writes). C3RC shades its points as Cycles' diffuse without shadows or "
-    "bounces: base colour x (world colour + every sun, point, spot and area lamp with Cycles' units and "
-    "falloff); the mirror shows the world and each lamp's highlight (the sun's disc, point and spot "
-    "lamps' spheres, area lamps), tinted by its metallic colour. Not modelled: shadows, specular on the "
-    "diffuse objects, world textures' irradiance (their mean colour is used), the mirror seeing itself. "
-    "FLIP measures those differences too, not only geometry.",
+    "values under the scene's view transform, look, exposure and gamma (one table made by Blender's own "
+    "colour management, used by the C3RC composite and applied to Cycles' linear render). C3RC shades its "
+    "points as Cycles' diffuse: base colour x (the world's irradiance: its colour, or an environment "
+    "image in nine spherical harmonics; every sun, point, spot and area lamp with Cycles' units and "
+    "falloff), with the brightest sun's shadows from a depth map of every object. The mirror shows the "
+    "world and each lamp's highlight (the sun's disc, point and spot lamps' spheres, area lamps) through "
+    "the Principled BSDF's Fresnel at roughness 0 (a metal's Schlick curve from its base colour; a "
+    "dielectric's Fresnel of its IOR over a lit diffuse layer), and itself where it reflects itself: the "
+    "reflectors are sampled into points coloured by what they reflect one bounce further. Not modelled: "
+    "specular on the diffuse objects, shadows of other lamps, light bounced between diffuse objects, "
+    "more than two bounces. FLIP measures those differences too, not only geometry.",
     "- Geometry: Cycles sees world-position-coded emission on the diffuse objects and perfect mirrors "
     "(Glossy, roughness 0); each mask pixel holds the world point the mirror shows (point-sampled at the "
     "pixel centre), compared with the C3RC position AOV.",
@@ -33,8 +37,9 @@ METHOD_NOTES = [
     f"counts as {SEARCH_PX + 1} px.",
     "- Hole rate: of the mask pixels that reflect an object in the reference, the share where C3RC shows "
     "none. Spurious rate: of the mask pixels that reflect only the world, the share where C3RC shows a "
-    "point. Pixels whose reflected ray meets a reflector first (one bounce is all C3RC models) are "
-    "counted apart.",
+    "point. Pixels whose reflected ray meets a reflector first are counted apart: there C3RC should "
+    "show the mirror's own points (`reflector_occluded_wrong_rate`: the share where it shows anything "
+    "else; `self_reflection_spurious_rate`: the share of its mirror pixels where Cycles shows no reflector).",
     "- Cycles at N spp: beauty timed with scene sync and scored against the converged reference (another "
     "seed). Its geometric error comes from the position-coded pass at N spp, point-sampled like the "
     "reference: a perfect-mirror path is deterministic, so Cycles' geometry is exact at any N and its 1 spp "

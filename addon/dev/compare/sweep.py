@@ -62,7 +62,7 @@ def reference(ctx: Context, seed: int = 17) -> Reference:
         passes.cycles_settings(log, 1, filter_width=0.01)
         passes.geometry_setup(log, ctx.view, ctx.offset, cycles=True)
         raw, geometry_s = passes.render_linear(ctx.scratch)
-    return Reference(passes.srgb(linear), passes.decode_geometry(raw, ctx.offset), beauty_s, geometry_s)
+    return Reference(passes.display(linear), passes.decode_geometry(raw, ctx.offset), beauty_s, geometry_s)
 
 
 def score(
@@ -258,7 +258,7 @@ def cycles_sweep(ctx: Context, quick: bool) -> None:
             ctx, lambda log, n=n: passes.cycles_settings(log, n, seed=0, filter_width=0.01)
         )
         add_row(
-            ctx, "Cycles", f"{n} spp", {"spp": n}, frame_s, None, score(ref, passes.srgb(linear), geometry)
+            ctx, "Cycles", f"{n} spp", {"spp": n}, frame_s, None, score(ref, passes.display(linear), geometry)
         )
 
 
@@ -306,7 +306,9 @@ def eevee(ctx: Context, samples: int = 4) -> None:
         linear, frame_s = passes.render_linear(ctx.scratch)
     geometry = _geometry_pass(ctx, lambda log: eevee_setup(log, ctx, samples), cycles=False)
     label = f"ray tracing + probe, {samples} spp"
-    add_row(ctx, "EEVEE", label, {"spp": samples}, frame_s, cold_s, score(ref, passes.srgb(linear), geometry))
+    add_row(
+        ctx, "EEVEE", label, {"spp": samples}, frame_s, cold_s, score(ref, passes.display(linear), geometry)
+    )
 
 
 # -- the goal --------------------------------------------------------------------------------------------
