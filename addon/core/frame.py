@@ -33,6 +33,7 @@ from .lod import (
 from .orient import face_eye
 from .planar import planar_cameras, project_planar
 from .projection import project
+from .reflector_lod import coarse_cameras_mesh
 from .stats import FrameStats
 from .sweeping import multi_projection_intervals
 
@@ -235,6 +236,8 @@ class FramePlan:
     sources: list[SourcePairs]
     stats: FrameStats = field(default_factory=FrameStats)
     construction_ms: float = 0.0
+    # (N,) the index of each camera's reflector (in the frame's order); None: every camera is the first's
+    cam_reflector: np.ndarray | None = None
     culling_ms: float = 0.0
 
 
@@ -280,19 +283,28 @@ def plan_frame(
     t0 = time.perf_counter()
     if not reflectors:
         raise ValueError("plan_frame needs at least one reflector")
-    offs = np.cumsum([0] + [len(r.vertices) for r in reflectors])
-    vertices = np.concatenate([np.asarray(r.vertices, np.float64) for r in reflectors])
-    normals = np.concatenate([np.asarray(r.normals, np.float64) for r in reflectors])
+    vp = np.asarray(view_proj, np.float64)
+    # The meshes the cameras are built on: each reflector's own, or a coarser copy where its triangles
+    # are too small on screen to hold a camera (core/reflector_lod.py).
+    meshes, coarse = [], 0
+    for r in reflectors:  # a handful of reflectors
+        copy = coarse_cameras_mesh(r.key, r.vertices, r.faces, r.normals, eye, vp, viewport, min_footprint_px)
+        coarse += copy is not None
+        meshes.append(copy if copy is not None else (r.vertices, r.faces, r.normals))
+    offs = np.cumsum([0] + [len(m[0]) for m in meshes])
+    vertices = np.concatenate([np.asarray(m[0], np.float64) for m in meshes])
+    normals = np.concatenate([np.asarray(m[2], np.float64) for m in meshes])
     faces = np.concatenate(
         [
-            (face_eye(r.vertices, r.faces, eye) if r.two_sided else np.asarray(r.faces, np.int64)) + o
-            for r, o in zip(reflectors, offs, strict=False)
+            (face_eye(m[0], m[1], eye) if r.two_sided else np.asarray(m[1], np.int64)) + o
+            for r, m, o in zip(reflectors, meshes, offs, strict=False)
         ]
     )
-    vp = np.asarray(view_proj, np.float64)
+    owner = np.repeat(np.arange(len(meshes)), [len(m[1]) for m in meshes])
     all_cams = build_c3rcs(vertices, faces, np.asarray(eye, np.float64), normals, dtype=np.float64)
     off, small = _screen_filter(all_cams, vp, viewport, min_footprint_px)
     cams = all_cams.subset(~off & ~small)
+    cam_reflector = owner[cams.tri]
     f = faces[cams.tri]
     fn = np.cross(cams.v[:, 1] - cams.v[:, 0], cams.v[:, 2] - cams.v[:, 0])
     planar = planar_cameras(normals[f], fn)
@@ -369,11 +381,13 @@ def plan_frame(
         representatives=int(sum(p.n_representatives for p in pairs)),
         represented_points=int(sum(p.represented_points for p in pairs)),
     )
+    stats.coarse_reflectors = int(coarse)
     return FramePlan(
         cams=cams,
         planar=planar,
         multi=multi,
         sources=pairs,
+        cam_reflector=cam_reflector,
         stats=stats,
         construction_ms=1000 * (t1 - t0),
         culling_ms=1000 * (t2 - t1),

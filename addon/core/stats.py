@@ -38,6 +38,8 @@ class FrameStats:
     forward_path: str = ""  # "compute" or "vertex": which forward phase drew the frame
     splat_records: int = 0  # compute path: root slots written (3 per candidate point)
     points: int = 0  # sampled points of the sources drawn
+    # reflectors whose cameras were built on a coarser copy (their triangles too small on screen)
+    coarse_reflectors: int = 0
     mirror_points: int = 0  # the reflectors' own points (self-reflection; 0 where left out)
     self_reflection_px: int | None = None  # pixels where the mirror shows itself (headless render)
     leave_out: dict[str, bool] = field(default_factory=dict)  # which leave-out paths fired

@@ -289,10 +289,8 @@ class ReflectionRenderer:
         back = np.eye(4)
         back[:3, 3] = origin
         cams = plan.cams
-        face_ends = np.cumsum([len(r.faces) for r in inputs.reflectors])
-        cams_tex = camera_texture(
-            cams.v - origin, cams.d, plan.planar, np.searchsorted(face_ends, cams.tri, side="right")
-        )
+        owner = plan.cam_reflector if plan.cam_reflector is not None else np.zeros(cams.count, np.int64)
+        cams_tex = camera_texture(cams.v - origin, cams.d, plan.planar, owner)
         index = {r.name: i for i, r in enumerate(inputs.reflectors)}
         sources = self._plan_sources if plan is self._plan else self.frame_sources(inputs)
         live = {s.key for s in sources}
@@ -731,6 +729,7 @@ class ReflectionRenderer:
             "backfacing": s.skipped.get("backfacing", 0) > 0,
             "off_screen": s.skipped["off_screen"] > 0,
             "environment_fallback": s.skipped["small_footprint"] > 0,
+            "coarse_reflector": s.coarse_reflectors > 0,  # cameras on clustered patches (reflector_lod)
             "planar_pinhole": s.planar_cameras > 0,
             "single_root": s.single_root_cameras > 0,
             "untouched_sources": s.sources_untouched > 0,
