@@ -67,3 +67,16 @@ def addon(blank_file: object) -> Iterator[object]:
         yield c3rc_reflections
     finally:
         c3rc_reflections.unregister()
+
+
+@pytest.fixture(params=["compute", "vertex"])
+def path_renderer(request: pytest.FixtureRequest, gpu_info: object) -> Iterator[object]:
+    """A ReflectionRenderer on each forward path (the compute path where this Blender has one: 5.0+)."""
+    from c3rc_reflections.addon.gpu.compute_forward import supported
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    if request.param == "compute" and not supported():
+        pytest.skip("Blender 4.5 draws with the vertex path only (its compute images store one channel)")
+    r = ReflectionRenderer(forward_path=request.param)
+    yield r
+    r.free()

@@ -56,17 +56,9 @@ def test_the_camera_count_follows_the_screen_not_the_mesh():
 
 
 @pytest.mark.gpu
-@pytest.mark.parametrize("path", ["compute", "vertex"])
-def test_a_200k_triangle_sphere_at_128px_reflects_the_box_as_a_coarse_one_does(gpu_info, path):
-    from c3rc_reflections.addon.gpu.compute_forward import supported
-    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
-
-    if path == "compute" and not supported():
-        pytest.skip("Blender 4.5 draws with the vertex path only")
-    r = ReflectionRenderer(forward_path=path)
-    dense = r.render(_inputs(448), aov=True)
-    coarse = r.render(_inputs(64), aov=True)
-    r.free()
+def test_a_200k_triangle_sphere_at_128px_reflects_the_box_as_a_coarse_one_does(path_renderer):
+    dense = path_renderer.render(_inputs(448), aov=True)
+    coarse = path_renderer.render(_inputs(64), aov=True)
     assert len(_inputs(448).reflectors[0].faces) > 190_000
     assert dense["stats"].leave_out["coarse_reflector"] and not coarse["stats"].leave_out["coarse_reflector"]
     a, b = np.isfinite(dense["position"][..., 0]), np.isfinite(coarse["position"][..., 0])

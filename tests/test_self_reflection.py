@@ -73,27 +73,19 @@ def exact_kinds(inp: FrameInputs) -> tuple[np.ndarray, np.ndarray]:
 def renderer(gpu_info):
     from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
 
-    made = []
-
-    def make(path):
-        made.append(ReflectionRenderer(forward_path=path))
-        return made[-1]
-
-    yield make
-    for r in made:
-        r.free()
+    r = ReflectionRenderer(forward_path="vertex")
+    yield r
+    r.free()
 
 
 # Splats dilate by about a pixel on the vertex path (fixed 2-px squares), not on the compute path.
 SPURIOUS_BAR = {"compute": 0.1, "vertex": 0.5}
 
 
-@pytest.mark.parametrize("path", ["compute", "vertex"])
-def test_each_mirror_shows_the_other_where_exact_rays_meet_it(renderer, path):
-    if path == "compute" and not _compute_supported():
-        pytest.skip("Blender 4.5 draws with the vertex path only (compute images store one channel)")
+def test_each_mirror_shows_the_other_where_exact_rays_meet_it(path_renderer):
+    path = path_renderer.forward_path
     inp = two_spheres()
-    out = renderer(path).render(inp, aov=True)
+    out = path_renderer.render(inp, aov=True)
     seen, kind = exact_kinds(inp)
     expected = seen & (kind == 2)
     mirror = out["self_reflection"]
@@ -115,13 +107,13 @@ def test_each_mirror_shows_the_other_where_exact_rays_meet_it(renderer, path):
     # them lie on the spheres' rims, where tiny cameras fall back to the environment either way).
     box = seen & (kind == 1)
     assert (mirror & box).sum() <= 0.05 * box.sum()
-    alone = renderer(path).render(replace(inp, self_reflection=False), aov=True)
+    alone = path_renderer.render(replace(inp, self_reflection=False), aov=True)
     box_px = np.isfinite(out["position"][box][:, 0]).sum()
     assert box_px >= 0.95 * np.isfinite(alone["position"][box][:, 0]).sum() > 10
 
 
 def test_self_reflection_off_draws_one_bounce(renderer):
-    out = renderer("vertex").render(two_spheres(self_reflection=False), aov=True)
+    out = renderer.render(two_spheres(self_reflection=False), aov=True)
     assert out["stats"].mirror_points == 0 and out["stats"].self_reflection_px == 0
     assert out["stats"].leave_out["no_mirror_points"]
 
@@ -129,7 +121,7 @@ def test_self_reflection_off_draws_one_bounce(renderer):
 def test_a_lone_convex_mirror_gets_no_points(renderer):
     inp = two_spheres()
     inp = replace(inp, reflectors=inp.reflectors[:1], occluders=inp.occluders[::2])
-    out = renderer("vertex").render(inp, aov=True)
+    out = renderer.render(inp, aov=True)
     assert out["stats"].mirror_points == 0 and out["stats"].self_reflection_px == 0
 
 
@@ -137,12 +129,6 @@ def test_a_concave_bowl_shows_itself(renderer):
     v, f, n = S.bowl_reflector()
     src = S.source("box", *BOX, (0.1, 0.8, 0.1), 20000, S.translation(0.0, 0.0, 1.5))
     inp = S.inputs((v, f, n), [(src, BOX)], eye=(0, -3.5, 3.0), target=(0, 0, 0), background=SKY)
-    out = renderer("vertex").render(inp, aov=True)
+    out = renderer.render(inp, aov=True)
     assert out["stats"].mirror_points > 0
     assert out["stats"].self_reflection_px > 200
-
-
-def _compute_supported() -> bool:
-    from c3rc_reflections.addon.gpu.compute_forward import supported
-
-    return supported()

@@ -47,17 +47,9 @@ def _in_shadow(p):
 
 
 @pytest.mark.gpu
-@pytest.mark.parametrize("path", ["compute", "vertex"])
-def test_the_box_shadows_the_floor_where_rays_to_the_sun_meet_it(gpu_info, path):
-    from c3rc_reflections.addon.gpu.compute_forward import supported
-    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
-
-    if path == "compute" and not supported():
-        pytest.skip("Blender 4.5 draws with the vertex path only")
-    r = ReflectionRenderer(forward_path=path)
-    out = r.render(_scene(), aov=True)
-    off = r.render(_scene(shadows=False), aov=True)
-    r.free()
+def test_the_box_shadows_the_floor_where_rays_to_the_sun_meet_it(path_renderer):
+    out = path_renderer.render(_scene(), aov=True)
+    off = path_renderer.render(_scene(shadows=False), aov=True)
     p = out["position"]
     floor = np.isfinite(p[..., 0]) & (np.abs(p[..., 2]) < 1e-3)
     pts = p[floor].astype(np.float64)
