@@ -20,7 +20,9 @@ void main()
   vec4 geo = imageLoad(rec_geo, at);  // centre (px), push-back depth, weight normalisation
   vec4 ell = imageLoad(rec_ell, at);  // the ellipse's inverse covariance (xx, xy, yy), depth tolerance
   vec4 col = imageLoad(rec_col, at);  // alpha 1: a reflector's own point (self-reflection)
-  vec3 pos = imageLoad(rec_pos, at).xyz;
+  vec4 pos_eps = imageLoad(rec_pos, at);  // relative position, tolerance against the other kind
+  vec3 pos = pos_eps.xyz;
+  uint kind = col.a > 0.5 ? 1u : 0u;
   vec2 xy = geo.xy;
   vec3 Si = ell.xyz;
   float det = Si.x * Si.z - Si.y * Si.y;
@@ -33,8 +35,9 @@ void main()
       if (d2 >= 1.0) {
         continue;
       }
-      float front = uintBitsToFloat(imageLoad(depth_img, ivec2(x, y)).r);
-      if (abs(geo.z - front) > ell.w) {
+      uint front_bits = imageLoad(depth_img, ivec2(x, y)).r;
+      float front = uintBitsToFloat(front_bits);
+      if (abs(geo.z - front) > ((front_bits & 1u) == kind ? ell.w : pos_eps.w)) {
         continue;  // not the front surface at this pixel (behind it, or a nearer one's fringe)
       }
       float w = geo.w * (1.0 - d2) * (1.0 - d2);

@@ -179,12 +179,16 @@ void main()
     // A mirror point shows what it reflects of the ray that reached it (colour alpha 1 marks it).
     vec3 shown = mirror == 0 ? albedo
                              : c3rc_mirror_point(albedo, n, normalize(P - B), P, frame.env_color, frame.n_lights);
+    // Against a surface of the other kind (the mirror's own points against a diffuse object's) only
+    // the splat's own extent counts: the nearer one hides the other instead of blending with it.
+    float eps_other = min(world * frame.depth_scale, 0.005) + 1.0e-6;
     write_record(vec4(xy, depth, norm), vec4(Si, eps), vec4(shown, float(mirror != 0)),
-                 vec4(P * frame.pos_scale + 0.5, 0.0));
+                 vec4(P * frame.pos_scale + 0.5, eps_other));
     // Visibility from the splat's core only: next to a silhouette the surface behind decides. A
     // representative stands for points up to its radius (n_obj.w spacings) farther: it hides only
     // what lies behind all of them, so its own points around it still reach the front surface.
     uint bits = floatBitsToUint(depth + spacing * n_obj.w * frame.depth_scale);
+    bits = (bits & ~1u) | uint(mirror != 0);  // the lowest bit (one ulp of depth) says which kind won
     ivec2 lo = max(ivec2(floor(xy - CORE * ext)), ivec2(0));
     ivec2 hi = min(ivec2(ceil(xy + CORE * ext)), ivec2(frame.width, frame.height) - 1);
     for (int y = lo.y; y <= hi.y; y++) {

@@ -27,18 +27,29 @@ def _sphere(center, radius):
     return v + center, f, v / radius
 
 
-def two_spheres(size=(256, 192), **kw) -> FrameInputs:
-    """Sphere A beside sphere B (each sees the other) and a box, under a uniform sky."""
+# Just behind B as A sees it: where B hides it, B's own points must win (no blending of the two).
+BEHIND_B = np.array([2.75, 0.9, 0.0])
+
+
+def _boxes(behind_b: bool) -> list[np.ndarray]:
+    return [BOX_AT, BEHIND_B] if behind_b else [BOX_AT]
+
+
+def two_spheres(size=(256, 192), behind_b=False, **kw) -> FrameInputs:
+    """Sphere A beside sphere B (each sees the other) and a box (two: one just behind B), under a sky."""
     a, b = _sphere(A_AT, A_R), _sphere(B_AT, B_R)
-    src = S.source("box", *BOX, (0.1, 0.8, 0.1), 40000, S.translation(*BOX_AT))
-    box_w = BOX[0] + BOX_AT
+    srcs = [
+        S.source(f"box{i}", *BOX, (0.1, 0.8, 0.1), 40000, S.translation(*at))
+        for i, at in enumerate(_boxes(behind_b))
+    ]
     return FrameInputs(
         view_matrix=look_at((0.3, -4.5, 1.0), (0.3, 0.3, 0.1)),
         projection_matrix=perspective(np.radians(45.0), size[0] / size[1], 0.05, 100.0),
         viewport=size,
         reflectors=[Reflector("A", *a), Reflector("B", *b, tint=B_TINT)],
-        sources=[src],
-        occluders=[Occluder(a[0], a[1]), Occluder(b[0], b[1]), Occluder(box_w, BOX[1])],
+        sources=srcs,
+        occluders=[Occluder(a[0], a[1]), Occluder(b[0], b[1])]
+        + [Occluder(BOX[0] + at, BOX[1]) for at in _boxes(behind_b)],
         background=SKY,
         hole_radius=0,
         **kw,
@@ -46,9 +57,9 @@ def two_spheres(size=(256, 192), **kw) -> FrameInputs:
 
 
 def exact_kinds(inp: FrameInputs) -> tuple[np.ndarray, np.ndarray]:
-    """Per pixel: (a reflector is seen, what its reflected ray meets: 0 sky, 1 box, 2 a sphere)."""
+    """Per pixel: (a reflector is seen, what its reflected ray meets: 0 sky, 1 the box, 2 a sphere)."""
+    lo, hi = BOX_AT - 0.3, BOX_AT + 0.3  # the box is 0.6 wide
     o, d = raytrace.pixel_rays(inp.view_proj, inp.viewport)
-    lo, hi = BOX_AT - 0.6, BOX_AT + 0.6
     ta, tb = raytrace.hit_sphere(o, d, A_AT, A_R), raytrace.hit_sphere(o, d, B_AT, B_R)
     t_box = raytrace.hit_box(o, d, lo, hi)
     t = np.minimum(ta, tb)
@@ -132,3 +143,45 @@ def test_a_concave_bowl_shows_itself(renderer):
     out = renderer.render(inp, aov=True)
     assert out["stats"].mirror_points > 0
     assert out["stats"].self_reflection_px > 200
+
+
+@pytest.mark.cycles
+@pytest.mark.slow
+def test_the_torus_shows_its_inner_wall_where_cycles_does(blank_file, gpu_info, tmp_path):
+    """The chrome torus example against Cycles' geometry pass: where the torus' reflected ray meets the
+    torus again, C3RC shows the torus' own points, and the rod through its hole does not show through
+    them (the mirror's points and a diffuse object's do not blend: measured 19 % of those pixels
+    before, against 0.5 % now)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from c3rc_reflections.addon.cli.render import open_scene, render_scene
+    from c3rc_reflections.addon.dev.compare import passes
+    from c3rc_reflections.addon.dev.compare.pipeline import resolve_view
+    from c3rc_reflections.addon.dev.compare.scene_state import edits
+    from c3rc_reflections.addon.ui import properties
+    from conftest import ROOT
+
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "scenes.py"), "--out", str(tmp_path), "chrome_torus"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    with properties.registered():
+        open_scene(str(tmp_path / "chrome_torus.blend"))
+        view = resolve_view(None, None, None, None)
+        with edits() as log:
+            passes.common_settings(log, view)
+            offset = passes.position_offset(view)
+            passes.cycles_settings(log, 1, filter_width=0.01)
+            passes.geometry_setup(log, view, offset, cycles=True)
+            raw, _ = passes.render_linear(Path(tmp_path))
+        geo = passes.decode_geometry(raw, offset)
+        args = {"camera": view.camera.name, "resolution": f"{view.size[0]}x{view.size[1]}"}
+        out = render_scene(**args, aov=True)
+    sees_itself = geo.kind == passes.KIND_REFLECTOR
+    assert sees_itself.sum() > 200
+    mirror, obj = out["self_reflection"], np.isfinite(out["position"][..., 0])
+    assert (mirror & sees_itself).sum() >= 0.85 * sees_itself.sum()
+    assert (obj & sees_itself).sum() <= 0.03 * sees_itself.sum()
