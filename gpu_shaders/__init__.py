@@ -121,6 +121,7 @@ def _reflect_points(fragment: str) -> ShaderSpec:
             "lights_tex",
             "env_tex",
             "shadow_tex",
+            "shadow_tab",
         ),
         smooth=(("VEC4", "v_color"), ("VEC3", "v_world")),
         vertex_lib=(*SOLVER, "c3rc_lamps.glsl", "c3rc_shading.glsl", "c3rc_environment.glsl"),
@@ -183,12 +184,14 @@ SPECS: dict[str, ShaderSpec] = {
         fragment_lib=("c3rc_lamps.glsl", "c3rc_environment.glsl"),
         view_lut=True,
     ),
-    # The sun's shadow map: each occluder's depth along the light (core/shadows.py).
+    # A tile of the shadow atlas: each occluder's distance to a lamp, or depth along a sun's light
+    # (lamp.w 1 or 0; core/shadows.py).
     "shadow_depth": ShaderSpec(
         "shadow_depth.vert.glsl",
         "shadow_depth.frag.glsl",
         vertex_in=(("VEC3", "pos"),),
-        push=(("MAT4", "viewproj"),),
+        push=(("MAT4", "viewproj"), ("VEC4", "lamp")),
+        smooth=(("VEC3", "v_world"),),
     ),
     "depth_only": ShaderSpec(
         "depth_only.vert.glsl",
@@ -219,6 +222,7 @@ SPECS: dict[str, ShaderSpec] = {
             "lights_tex",
             "env_tex",
             "shadow_tex",
+            "shadow_tab",
         ),
         images=(
             ("R32UI", "UINT_2D_ATOMIC", "depth_img", "RW"),

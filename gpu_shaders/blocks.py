@@ -103,10 +103,6 @@ C3RC_FRAME = UniformBlock(
         ("float", "pos_scale", "compute path: world offset to [-0.5, 0.5] for the position sums"),
         ("float", "lod_px", "level of detail: a representative lands within this many pixels of its points"),
         ("int", "n_lights", "rows of lights_tex (core.lights.pack_lights)"),
-        ("int", "shadow_lamp", "the lamp (row of lights_tex) whose shadows shadow_tex holds; -1: none"),
-        ("mat4", "shadow_proj", "frame-relative position to the shadow map's clip space (core.shadows)"),
-        ("float", "shadow_bias", "depth (0..1) a point may lie behind the map and still be lit"),
-        ("float", "shadow_offset", "world distance a point moves along its normal before the lookup"),
-        ("float", "shadow_texel", "one texel of the shadow map in its uv units"),
+        ("int", "shadow_tiles", "tiles in the shadow atlas shadow_tex (core.shadows); 0: no shadows"),
     ),
 )

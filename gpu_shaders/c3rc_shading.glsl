@@ -13,23 +13,43 @@ vec3 c3rc_world_light(vec3 n)
   return max(e, vec3(0.0));
 }
 
-// How much of the shadow-casting sun reaches P (normal n): a 3 x 3 percentage-closer lookup in its
-// depth map (core/shadows.py), after a small step along the normal against self-shadowing.
-float c3rc_sun_visibility(vec3 P, vec3 n)
+// How much of lamp i reaches P (normal n): a 3 x 3 percentage-closer lookup in the tile of the shadow
+// atlas (core/shadows.py: table shadow_tab, atlas shadow_tex) whose view holds P, after a step of 1.5
+// texels along the normal against self-shadowing. 1 for a lamp without tiles.
+float c3rc_lamp_visibility(int i, vec3 P, vec3 n)
 {
-  vec4 c = frame.shadow_proj * vec4(P + n * frame.shadow_offset, 1.0);
-  vec2 uv = c.xy * 0.5 + 0.5;
-  if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) {
-    return 1.0;  // outside every caster's bounds
-  }
-  float depth = c.z * 0.5 + 0.5 - frame.shadow_bias;
-  float lit = 0.0;
-  for (int dy = -1; dy <= 1; dy++) {
-    for (int dx = -1; dx <= 1; dx++) {
-      lit += depth <= textureLod(shadow_tex, uv + vec2(dx, dy) * frame.shadow_texel, 0.0).r ? 1.0 : 0.0;
+  vec4 lamp = texelFetch(shadow_tab, ivec2(0, i), 0);
+  int first = int(lamp.x + 0.5), count = int(lamp.y + 0.5);
+  for (int k = first; k < first + count; k++) {
+    int row = frame.n_lights + k;
+    mat4 m = mat4(texelFetch(shadow_tab, ivec2(0, row), 0), texelFetch(shadow_tab, ivec2(1, row), 0),
+                  texelFetch(shadow_tab, ivec2(2, row), 0), texelFetch(shadow_tab, ivec2(3, row), 0));
+    vec4 where = texelFetch(shadow_tab, ivec2(4, row), 0);  // lamp position or light direction, kind
+    vec4 size = texelFetch(shadow_tab, ivec2(5, row), 0);  // texel, orthographic depth range
+    bool persp = where.w > 0.5;
+    float step_world = 1.5 * size.x * (persp ? distance(P, where.xyz) : 1.0);
+    vec3 Q = P + n * step_world;
+    vec4 c = m * vec4(Q, 1.0);
+    if (!(c.w > 0.0)) {
+      continue;
     }
+    vec3 ndc = c.xyz / c.w;
+    if (any(greaterThan(abs(ndc.xy), vec2(1.0)))) {
+      continue;  // another tile (a cube's other face) holds it
+    }
+    float depth = persp ? distance(Q, where.xyz) - step_world : ndc.z * 0.5 + 0.5 - step_world / size.y;
+    vec2 uv = clamp(ndc.xy * 0.5 + 0.5, vec2(0.0), vec2(1.0));
+    vec2 texel = 1.0 / vec2(float(frame.shadow_tiles), 1.0) / float(textureSize(shadow_tex, 0).y);
+    float lit = 0.0;
+    for (int dy = -1; dy <= 1; dy++) {
+      for (int dx = -1; dx <= 1; dx++) {
+        vec2 at = clamp(uv + vec2(dx, dy) / float(textureSize(shadow_tex, 0).y), vec2(0.0), vec2(1.0));
+        lit += depth <= textureLod(shadow_tex, vec2((float(k) + at.x) / float(frame.shadow_tiles), at.y), 0.0).r ? 1.0 : 0.0;
+      }
+    }
+    return lit / 9.0;
   }
-  return lit / 9.0;
+  return 1.0;  // outside every tile: no caster there
 }
 
 vec3 c3rc_shade(vec3 albedo, vec3 n, vec3 P)
@@ -40,8 +60,8 @@ vec3 c3rc_shade(vec3 albedo, vec3 n, vec3 P)
     vec3 lamps = vec3(0.0);
     for (int i = 0; i < frame.n_lights; i++) {
       vec3 e = c3rc_lamp(i, P, nn);
-      if (i == frame.shadow_lamp && any(greaterThan(e, vec3(0.0)))) {
-        e *= c3rc_sun_visibility(P, nn);
+      if (frame.shadow_tiles > 0 && any(greaterThan(e, vec3(0.0)))) {
+        e *= c3rc_lamp_visibility(i, P, nn);
       }
       lamps += e;
     }

@@ -1,4 +1,4 @@
-"""Sun shadows on the reflected points (core/shadows.py), checked on the GPU against exact rays."""
+"""Lamp shadows on the reflected points (core/shadows.py), checked on the GPU against exact rays."""
 
 import numpy as np
 import pytest
@@ -21,67 +21,104 @@ def _wall_mirror():
     return v, f, np.tile([0.0, -1.0, 0.0], (len(v), 1))
 
 
-def _scene(**kw):
+LAMP_AT = np.array([0.8, -0.4, 2.6])
+SPOT_AIM = np.array([-0.5, 1.0, -2.6]) / np.linalg.norm([-0.5, 1.0, -2.6])
+LAMPS = {
+    "sun": Light("SUN", (3.0, 3.0, 3.0), np.zeros(3), SUN),
+    # 400 W at about 2.7 m: the floor under the box is lit about as much as by the sun
+    "point": Light("POINT", (400.0, 400.0, 400.0), LAMP_AT, np.array([0.0, 0.0, -1.0])),
+    # a cone of 100 degrees towards the box: one perspective tile
+    "spot": Light("SPOT", (400.0,) * 3, LAMP_AT, SPOT_AIM, spot_size=np.radians(100.0), spot_blend=0.2),
+}  # fmt: skip
+
+
+def _scene(lamp="sun", **kw):
     fv, ff = shapes.plane(8.0, 8)
     floor = S.source("floor", fv, ff, (0.8, 0.8, 0.8), 120000)
     bv, bf = shapes.box(tuple(BOX_HI - BOX_LO), tuple(0.5 * (BOX_LO + BOX_HI)))
     box = S.source("box", bv, bf, (0.8, 0.2, 0.2), 20000)
-    sun = Light("SUN", (3.0, 3.0, 3.0), np.zeros(3), SUN)
     mirror = _wall_mirror()
     inp = S.inputs(
         mirror, [(floor, (fv, ff)), (box, (bv, bf))], eye=(0.5, -3.0, 3.0), target=(0.0, 2.0, 1.0),
-        splat_px=1.0, hole_radius=0, srgb=False, lights=[sun], ambient=AMBIENT, self_reflection=False, **kw,
+        splat_px=1.0, hole_radius=0, srgb=False, lights=[LAMPS[lamp]], ambient=AMBIENT, self_reflection=False,
+        **kw,
     )  # fmt: skip
     inp.occluders = [Occluder(*mirror[:2]), Occluder(bv, bf)]  # the floor hides nothing from the eye here
     return inp
 
 
-def _in_shadow(p):
-    """Whether the ray from p towards the sun meets the box (exact slab test)."""
-    o, d = p, -SUN
+def _in_shadow(p, lamp="sun"):
+    """Whether the segment from p towards the lamp meets the box (exact slab test)."""
+    o = p
+    d = np.broadcast_to(-SUN, p.shape) if lamp == "sun" else LAMP_AT - p
     with np.errstate(divide="ignore", invalid="ignore"):
         t1, t2 = (BOX_LO - o) / d, (BOX_HI - o) / d
     near = np.nanmax(np.minimum(t1, t2), axis=-1)
     far = np.nanmin(np.maximum(t1, t2), axis=-1)
-    return far >= np.maximum(near, 0.0)
+    reach = np.inf if lamp == "sun" else 1.0
+    return (far >= np.maximum(near, 0.0)) & (near <= reach)
+
+
+def _lit(points, lamp):
+    """Linear red of the lit floor: 0.8 x (ambient + E / pi), E from the lamp formulas."""
+    from c3rc_reflections.addon.core.lights import diffuse_irradiance
+
+    e = diffuse_irradiance([LAMPS[lamp]], points, np.tile([0.0, 0.0, 1.0], (len(points), 1)))[:, 0]
+    return 0.8 * (AMBIENT[0] + e / np.pi)
 
 
 @pytest.mark.gpu
-def test_the_box_shadows_the_floor_where_rays_to_the_sun_meet_it(path_renderer):
-    out = path_renderer.render(_scene(), aov=True)
-    off = path_renderer.render(_scene(shadows=False), aov=True)
+@pytest.mark.parametrize("lamp", ["sun", "point", "spot"])
+def test_the_box_shadows_the_floor_where_rays_to_the_lamp_meet_it(path_renderer, lamp):
+    out = path_renderer.render(_scene(lamp), aov=True)
+    off = path_renderer.render(_scene(lamp, shadows=False), aov=True)
     p = out["position"]
     floor = np.isfinite(p[..., 0]) & (np.abs(p[..., 2]) < 1e-3)
     pts = p[floor].astype(np.float64)
-    dark = _in_shadow(pts)
-    assert dark.sum() > 300 and (~dark).sum() > 300
-    lit_value = 0.8 * (np.asarray(AMBIENT) + 3.0 * -SUN[2] / np.pi)
-    shade_value = 0.8 * np.asarray(AMBIENT)
+    dark = _in_shadow(pts, lamp)
+    lit_value, shade_value = _lit(pts, lamp), 0.8 * AMBIENT[0]
+    assert dark.sum() > 300 and (~dark & (lit_value > shade_value + 0.1)).sum() > 300
     got = out["image"][floor][:, 0]
-    says_dark = np.abs(got - shade_value[0]) < np.abs(got - lit_value[0])
-    assert (says_dark == dark).mean() > 0.99, (says_dark == dark).mean()
+    says_dark = np.abs(got - shade_value) < np.abs(got - lit_value)
+    lamp_reaches = lit_value > shade_value + 0.1  # inside a spot's cone: lit and shadowed differ
+    assert lamp_reaches.sum() > 1000
+    assert (says_dark == dark)[lamp_reaches].mean() > 0.99, (says_dark == dark)[lamp_reaches].mean()
     # Away from the shadow's edge (map texels, splats blending) and the mirror's foot it is exact.
     edge = np.abs(pts[:, 1] - 2.0) < 0.05
     for dx, dy in ((-0.1, -0.1), (-0.1, 0.1), (0.1, -0.1), (0.1, 0.1)):
-        edge |= _in_shadow(pts + [dx, dy, 0.0]) != dark
-    err = np.abs(got[~edge] - np.where(dark[~edge], shade_value[0], lit_value[0]))
-    assert np.percentile(err, 99.5) < 0.01, np.percentile(err, 99.5)
+        edge |= _in_shadow(pts + [dx, dy, 0.0], lamp) != dark
+    err = np.abs(got[~edge] - np.where(dark[~edge], shade_value, lit_value[~edge]))
+    assert np.percentile(err, 99.5) < 0.01 * max(1.0, lit_value.max()), np.percentile(err, 99.5)
     # Without shadows the same floor is lit everywhere.
     q = off["position"]
     floor_off = np.isfinite(q[..., 0]) & (np.abs(q[..., 2]) < 1e-3)
-    assert np.abs(off["image"][floor_off][:, 0] - lit_value[0]).max() < 0.01
+    lit_off = _lit(q[floor_off].astype(np.float64), lamp)
+    assert np.percentile(np.abs(off["image"][floor_off][:, 0] - lit_off), 99.5) < 0.01 * max(
+        1.0, lit_off.max()
+    )
 
 
-def test_the_brightest_sun_casts_and_its_map_holds_the_scene():
-    weak = Light("SUN", (1.0, 1.0, 1.0), np.zeros(3), np.array([0.0, 0.0, -1.0]))
-    strong = Light("SUN", (5.0, 4.0, 3.0), np.zeros(3), SUN)
-    lamp = Light("POINT", (900.0, 900.0, 900.0), np.ones(3), np.array([0.0, 0.0, -1.0]))
-    assert shadows.shadow_sun([lamp, weak, strong]) == 2 and shadows.shadow_sun([lamp]) == -1
+def test_each_lamp_gets_its_tiles_and_each_tile_holds_the_scene():
     pts = np.random.default_rng(0).normal(size=(500, 3)) * [3.0, 1.0, 0.5]
-    m, texel, depth = shadows.sun_projection(SUN, pts)
-    clip = np.c_[pts, np.ones(len(pts))] @ m.T
-    assert np.abs(clip[:, :3]).max() < 1.0  # every point inside the map
-    # Depth grows along the light: a point moved towards where the sun shines is deeper.
-    deeper = np.c_[pts + SUN, np.ones(len(pts))] @ m.T
-    assert np.all(deeper[:, 2] > clip[:, 2])
-    assert texel > 0 and depth > 0
+    weak = Light("SUN", (1.0, 1.0, 1.0), np.zeros(3), np.array([0.0, 0.0, -1.0]))
+    off = Light(
+        "POINT", (90.0, 90.0, 90.0), np.array([0.0, 0.0, 4.0]), np.array([0.0, 0.0, -1.0]), shadow=False
+    )
+    wide = Light("SPOT", (300.0, 300.0, 300.0), LAMP_AT, SPOT_AIM, spot_size=np.radians(150.0))
+    tiles, left = shadows.shadow_tiles([LAMPS["point"], weak, off, LAMPS["sun"], wide], pts)
+    # Suns first, the strongest first; a point lamp's cube; a spot wider than a tile's cone is a cube too.
+    assert [t.lamp for t in tiles] == [3, 1, *[0] * 6] and left == 1  # the wide spot's cube did not fit
+    sun = tiles[0]
+    clip = np.c_[pts, np.ones(len(pts))] @ sun.matrix.T
+    assert np.abs(clip[:, :3]).max() < 1.0  # every point inside the sun's tile
+    deeper = np.c_[pts + SUN, np.ones(len(pts))] @ sun.matrix.T
+    assert np.all(deeper[:, 2] > clip[:, 2])  # depth grows along the light
+    # Every direction from the point lamp falls in one of its six faces.
+    cube = tiles[2:]
+    c = np.stack([np.c_[pts, np.ones(len(pts))] @ t.matrix.T for t in cube])
+    inside = (c[..., 3] > 0) & (np.abs(c[..., 0] / c[..., 3]) <= 1) & (np.abs(c[..., 1] / c[..., 3]) <= 1)
+    assert np.all(inside.any(axis=0))
+    narrow = Light("SPOT", (9.0, 9.0, 9.0), LAMP_AT, np.array([0.0, 0.0, -1.0]), spot_size=np.radians(60.0))
+    assert len(shadows.lamp_tiles(narrow, 0, pts)) == 1
+    table = shadows.shadow_table(tiles, 5)
+    assert table[3, 0, :2].tolist() == [0, 1] and table[0, 0, :2].tolist() == [2, 6] and table[2, 0, 1] == 0

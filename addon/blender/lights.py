@@ -17,7 +17,13 @@ def light_of(obj: bpy.types.Object) -> Light | None:
     if max(color) <= 0.0:
         return None
     kind = data.type
-    common = {"kind": kind, "color": color, "position": m[:3, 3].copy(), "direction": -axes[:, 2]}
+    common = {
+        "kind": kind,
+        "color": color,
+        "position": m[:3, 3].copy(),
+        "direction": -axes[:, 2],
+        "shadow": bool(getattr(data, "use_shadow", True)),
+    }
     if kind == "SUN":
         return Light(**common, angle=float(getattr(data, "angle", 0.00918)))
     if kind in ("POINT", "SPOT"):

@@ -181,7 +181,7 @@ class FrameInputs:
     # The mirror in its own reflection: reflectors also sampled into points (core/mirror_points.py),
     # left out where no reflector can see one (a single convex one).
     self_reflection: bool = True
-    # The brightest sun casts shadows of every occluder on the points (core/shadows.py).
+    # Every shadow-casting lamp shadows the points by every occluder (core/shadows.py).
     shadows: bool = True
     # Those points (core.mirror_points.mirror_sources); None: the renderer samples them when needed.
     mirror_sources: list[Source] | None = None

@@ -49,6 +49,7 @@ class Light:
     size: tuple[float, float] = (0.0, 0.0)
     disk: bool = False
     angle: float = 0.00918  # Blender's default sun angle
+    shadow: bool = True  # casts shadows (Blender's per-lamp Shadow switch)
 
     def half_sizes(self) -> tuple[float, float]:
         """An area lamp's half extents along its X and Y; a disk or ellipse as the rectangle of its area."""

@@ -67,7 +67,8 @@ class ComputeFrame:
     spacing: list[float]
     lights_tex: gpu.types.GPUTexture
     env_tex: gpu.types.GPUTexture  # the world image (the reflectors' own points reflect it)
-    shadow_tex: gpu.types.GPUTexture  # the shadow-casting sun's depth map
+    shadow_tex: gpu.types.GPUTexture  # the lamps' shadow atlas (core/shadows.py)
+    shadow_tab: gpu.types.GPUTexture  # its table
 
 
 @dataclass
@@ -186,6 +187,7 @@ class ComputeForward:
                     "lights_tex": frame.lights_tex,
                     "env_tex": frame.env_tex,
                     "shadow_tex": frame.shadow_tex,
+                    "shadow_tab": frame.shadow_tab,
                 },
                 images={"depth_img": depth, "counter_img": counter, **rec},
             )

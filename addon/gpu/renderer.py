@@ -26,7 +26,7 @@ from ..core.frame import FrameInputs, FramePlan, Occluder, Source, SourcePairs, 
 from ..core.irradiance import irradiance_coefficients, radiance_sh, uniform_sh
 from ..core.lights import pack_lights
 from ..core.mirror_points import mirror_sources
-from ..core.shadows import SHADOW_MAP_PX, shadow_sun, sun_projection
+from ..core.shadows import PERSPECTIVE, TILE_PX, shadow_table, shadow_tiles
 from ..core.stats import FrameStats
 from .compute_forward import ComputeForward, ComputeFrame, SourceWork, read_texture, supported, sync
 from .targets import (
@@ -107,14 +107,13 @@ FOOTPRINT_SPACINGS = 2.5  # compute path: splat radius in sample spacings (see d
 
 @dataclass
 class _Shadow:
-    """The shadow-casting sun's depth map (core/shadows.py); lamp -1: no shadows this frame."""
+    """The shadow atlas of the frame's lamps and its table (core/shadows.py); no tiles: no shadows."""
 
-    lamp: int = -1
-    proj: np.ndarray = field(default_factory=lambda: np.eye(4))  # frame-relative to the map's clip
-    texture: object = None
-    bias: float = 0.0
-    offset: float = 0.0
-    target: object = None  # keeps the map's framebuffer alive with its texture
+    tiles: int = 0
+    texture: object = None  # the atlas, TILE_PX x (tiles x TILE_PX)
+    table: object = None  # shadow_table's rows
+    left_out: int = 0  # shadow-casting lamps that got no tiles
+    target: object = None  # keeps the atlas' framebuffer alive with its texture
 
 
 @dataclass
@@ -128,7 +127,8 @@ class _FrameSetup:
     lights_tex: object = None  # the lamps table (core.lights.pack_lights), frame-relative positions
     upload_ms: float = 0.0
     env_tex: object = None  # the world image for the reflectors' own points (self-reflection)
-    shadow_tex: object = None  # the shadow-casting sun's depth map (core/shadows.py)
+    shadow_tex: object = None  # the lamps' shadow atlas (core/shadows.py)
+    shadow_tab: object = None  # its table: each lamp's tiles, each tile's view
     spacing: list[float] = field(default_factory=list)  # per work item: sample spacing, world units
 
 
@@ -311,11 +311,7 @@ class ReflectionRenderer:
         shade = shade or inputs.environment is not None
         shadow = self._shadow_map(inputs, origin)
         block = C3RC_FRAME.pack(
-            shadow_lamp=shadow.lamp,
-            shadow_proj=shadow.proj,
-            shadow_bias=shadow.bias,
-            shadow_offset=shadow.offset,
-            shadow_texel=1.0 / SHADOW_MAP_PX,
+            shadow_tiles=shadow.tiles,
             **{f"sh{k}": (*sh[k], 0.0) for k in range(9)},
             env_color=(*inputs.background, 1.0 if env_tex is not None else 0.0),
             viewproj=inputs.view_proj @ back,
@@ -344,6 +340,7 @@ class ReflectionRenderer:
         )
         setup.env_tex = env_tex if env_tex is not None else lights_tex  # bound, never read, without one
         setup.shadow_tex = shadow.texture if shadow.texture is not None else lights_tex
+        setup.shadow_tab = shadow.table if shadow.table is not None else lights_tex
         setup.spacing = [world_spacing(w.source) for w in work]
         setup.upload_ms = 1000 * (time.perf_counter() - t0)
         return setup
@@ -386,6 +383,7 @@ class ReflectionRenderer:
                 shader.uniform_sampler("lights_tex", setup.lights_tex)
                 shader.uniform_sampler("env_tex", setup.env_tex)
                 shader.uniform_sampler("shadow_tex", setup.shadow_tex)
+                shader.uniform_sampler("shadow_tab", setup.shadow_tab)
                 shader.uniform_int("mirror", item.source.mirror)
                 shader.uniform_int("mirror_of", item.mirror_of)
                 shader.uniform_float("spacing", spacing)
@@ -414,6 +412,7 @@ class ReflectionRenderer:
                 setup.lights_tex,
                 setup.env_tex,
                 setup.shadow_tex,
+                setup.shadow_tab,
             )
         )
         self._origin, self._pos_scale = setup.origin, setup.pos_scale
@@ -480,40 +479,49 @@ class ReflectionRenderer:
         return self._env[1]
 
     def _shadow_map(self, inputs: FrameInputs, origin: np.ndarray) -> _Shadow:
-        """The shadow-casting sun's depth map of every occluder (frame-relative), drawn again only
-        when the sun, the occluders or the frame's origin change (a camera move reuses it)."""
-        lamp = shadow_sun(inputs.lights) if inputs.shadows else -1
-        if lamp < 0:
+        """The shadow atlas of every shadow-casting lamp over every occluder (frame-relative), drawn
+        again only when the lamps, the occluders or the frame's origin change (not on a camera move)."""
+        lights = [replace(li, position=np.asarray(li.position, np.float64) - origin) for li in inputs.lights]
+        if not inputs.shadows or not any(li.shadow for li in lights):
             return _Shadow()
         occluders = inputs.occluders or _reflector_occluders(inputs)
-        sun = np.asarray(inputs.lights[lamp].direction, np.float64)
         keys = tuple(o.key for o in occluders)
-        key = (sun.tobytes(), origin.tobytes(), keys)
+        key = (pack_lights(lights).tobytes(), origin.tobytes(), keys)
         if self._shadow is not None and self._shadow[0] == key and None not in keys:
             return self._shadow[1]
         pts = [np.asarray(o.vertices, np.float64) - origin for o in occluders]
-        for s in self.frame_sources(inputs):  # what receives shadows lies inside the map too
+        for s in self.frame_sources(inputs):  # what receives shadows lies inside the tiles too
             lo, hi = s.tree.node_lo[0], s.tree.node_hi[0]
             box = np.array(
                 [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
             )
             pts.append(box @ s.matrix_world[:3, :3].T + s.matrix_world[:3, 3] - origin)
-        proj, texel, depth_range = sun_projection(sun, np.concatenate(pts))
+        tiles, left = shadow_tiles(lights, np.concatenate(pts))
+        if not tiles:
+            return _Shadow(left_out=left)
         shift = np.eye(4)
         shift[:3, 3] = -origin
-        target = RenderTarget(SHADOW_MAP_PX, SHADOW_MAP_PX, format="R32F")
+        target = RenderTarget(TILE_PX * len(tiles), TILE_PX, format="R32F")
         shader = gpu_shaders.get("shadow_depth")
+        viewport = gpu.state.viewport_get()
         with target.bind(), saved_state():
-            target.clear((1.0, 1.0, 1.0, 1.0))
+            target.clear((3.0e38, 3.0e38, 3.0e38, 1.0))  # farther than anything
             gpu.state.depth_test_set("LESS")
             gpu.state.depth_mask_set(True)
             gpu.state.blend_set("NONE")
             shader.bind()
-            shader.uniform_float("viewproj", _mat(proj @ shift))
-            for o in occluders:
-                self._mesh_batch("shadow_depth", o.key, o.vertices, o.faces, None).draw(shader)
-        # Against self-shadowing: a step of 1.5 texels along the normal, and 1.5 texels of depth.
-        shadow = _Shadow(lamp, proj, target.color, 1.5 * texel / depth_range, 1.5 * texel, target)
+            for k, tile in enumerate(tiles):  # at most MAX_TILES
+                gpu.state.viewport_set(k * TILE_PX, 0, TILE_PX, TILE_PX)
+                shader.uniform_float("viewproj", _mat(tile.matrix @ shift))
+                # The lamp in world space: distances are taken to the shifted-back lamp position.
+                lamp = (*(tile.position + origin), 1.0) if tile.kind == PERSPECTIVE else (0.0, 0.0, 0.0, 0.0)
+                shader.uniform_float("lamp", lamp)
+                for o in occluders:
+                    self._mesh_batch("shadow_depth", o.key, o.vertices, o.faces, None).draw(shader)
+        gpu.state.viewport_set(*viewport)
+        rows = shadow_table(tiles, len(lights))
+        table = texture_rgba32f(rows.reshape(-1, 4), rows.shape[1])[0]
+        shadow = _Shadow(len(tiles), target.color, table, left, target)
         self._shadow = (key, shadow)
         return shadow
 
