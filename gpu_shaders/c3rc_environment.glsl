@@ -16,8 +16,7 @@ vec3 c3rc_environment(vec3 dir, vec4 env_color)
 
 // What a perfect mirror shows of lamp i along the reflected ray X + s R: a sun as a disc of its angle,
 // a point or spot lamp as a sphere of its radius, an area lamp as the disc of its solid angle (lamp
-// table: core.lights.pack_lights). A source smaller than the pixel's cone of reflected directions
-// (half angle sigma) spreads over that cone with the same energy, as a pixel filter would.
+// table: core.lights.pack_lights). sigma is half the pixel's angle of reflected directions.
 vec3 c3rc_lamp_highlight(int i, vec3 X, vec3 R, float sigma)
 {
   vec4 a = texelFetch(lights_tex, ivec2(0, i), 0), b = texelFetch(lights_tex, ivec2(1, i), 0);
@@ -57,12 +56,23 @@ vec3 c3rc_lamp_highlight(int i, vec3 X, vec3 R, float sigma)
       }
     }
   }
-  float r_eff = max(rho, sigma);
-  if (!(dot(R, toward) > cos(r_eff))) {
+  float p = 2.0 * sigma;  // the pixel's angle
+  if (rho >= 0.75 * p) {  // resolved: a disc of uniform radiance
+    if (!(dot(R, toward) > cos(rho))) {
+      return vec3(0.0);
+    }
+    return c.rgb * power / max(2.0 * 3.14159265 * (1.0 - cos(rho)), 1.0e-30);
+  }
+  // Smaller than Cycles' pixel filter (Blackman-Harris, 1.5 px wide): the lamp's energy spread over
+  // the pixels by that filter, as Cycles' samples spread it (radial profile, normalised to 1 over its
+  // 0.75 px radius), so a bright point lamp or sun shows as large a spot as Cycles shows.
+  float x = 2.0 * asin(min(0.5 * length(R - toward), 1.0)) / max(p, 1.0e-12);  // pixels from its image
+  if (x >= 0.75) {
     return vec3(0.0);
   }
-  float omega_eff = 2.0 * 3.14159265 * (1.0 - cos(r_eff));
-  return c.rgb * power / max(omega_eff, 1.0e-30);
+  float u = 2.0 * 3.14159265 * x / 1.5;
+  float w = 0.35875 + 0.48829 * cos(u) + 0.14128 * cos(2.0 * u) + 0.01168 * cos(3.0 * u);
+  return c.rgb * power * w / (0.2833222 * p * p);
 }
 
 // A reflector's own point P seen in a mirror (self-reflection) along the unit direction D, from the

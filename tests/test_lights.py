@@ -8,6 +8,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 import pytest
+import raytrace
 import scenes_numpy as S
 from blend_helpers import make_mesh
 
@@ -219,3 +220,47 @@ def _seen_in_a_floor_mirror(src, mesh, target, **kw):
     shown = np.isfinite(out["position"][..., 0])
     assert shown.sum() > 2000
     return out["position"][shown].astype(np.float64), out["image"][shown][:, :3]
+
+
+@pytest.mark.gpu
+def test_a_tiny_lamps_highlight_is_spread_by_cycles_pixel_filter(gpu_info):
+    """A point lamp far smaller than a pixel, seen in a planar mirror: each pixel near its image holds
+    the lamp's irradiance x the Blackman-Harris filter (1.5 px, Cycles' default) at the pixel's offset
+    from the image, over the filter's integral, as Cycles' filtered samples give it."""
+    from c3rc_reflections.addon.core.views import to_pixels
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    lamp_at, eye = np.array([0.3, 1.0, 2.0]), np.array([0.0, -3.0, 2.0])
+    lamp = Light("POINT", (50.0, 50.0, 50.0), lamp_at, np.array([0.0, 0.0, -1.0]), radius=1e-4)
+    box = shapes.box((0.2, 0.2, 0.2))
+    src = S.source("box", *box, (0.5, 0.5, 0.5), 2000, S.translation(-2.0, 2.0, 0.3))
+    size = (160, 160)
+    inp = S.inputs(S.plane_reflector(6.0, 4), [(src, box)], eye=tuple(eye), target=(0.2, 0.9, -1.0),
+                   size=size, fov_deg=40.0, srgb=False, lights=[lamp], background=(0.0, 0.0, 0.0),
+                   self_reflection=False, shadows=False)  # fmt: skip
+    r = ReflectionRenderer(forward_path="vertex")
+    img = r.render(inp)["image"][..., 0].astype(np.float64)
+    r.free()
+    # Per pixel near the lamp's image: the reflected ray through its centre, its angle to the lamp
+    # from the mirror point, in pixels (the angle between neighbouring pixels' rays).
+    at = to_pixels((lamp_at * [1, 1, -1])[None], inp.view_proj, inp.viewport)[0]  # its mirror image
+    row, col = int(at[1]), int(at[0])
+    o, d = raytrace.pixel_rays(inp.view_proj, inp.viewport)
+    rows, cols = np.meshgrid(np.arange(row - 3, row + 4), np.arange(col - 3, col + 4), indexing="ij")
+    o, d = o[rows, cols], d[rows, cols]
+    hit = o - (o[..., 2:] / d[..., 2:]) * d  # on z = 0
+    refl = d * [1, 1, -1]
+    to_lamp = lamp_at - hit
+    dist2 = np.sum(to_lamp**2, axis=-1)
+    angle = np.arccos(np.clip(np.sum(refl * to_lamp, -1) / np.sqrt(dist2), -1, 1))
+    p = np.arccos(np.clip(np.dot(d[3, 3], d[3, 4]), -1, 1))
+    x = angle / p
+    u = 2 * np.pi * np.minimum(x, 0.75) / 1.5
+    w = np.where(
+        x < 0.75, 0.35875 + 0.48829 * np.cos(u) + 0.14128 * np.cos(2 * u) + 0.01168 * np.cos(3 * u), 0
+    )
+    want = 50.0 / (4 * np.pi * dist2) * w / (0.2833222 * p * p)  # irradiance facing it x the filter
+    got = img[rows, cols]
+    assert want.max() > 0 and got.max() > 0
+    assert np.abs(got - want).max() < 0.05 * want.max(), (np.round(got[2:5, 2:5]), np.round(want[2:5, 2:5]))
+    assert np.count_nonzero(img > 1e-3) == np.count_nonzero(want > 1e-3)  # nothing outside the filter
