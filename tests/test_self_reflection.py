@@ -185,3 +185,18 @@ def test_the_torus_shows_its_inner_wall_where_cycles_does(blank_file, gpu_info, 
     mirror, obj = out["self_reflection"], np.isfinite(out["position"][..., 0])
     assert (mirror & sees_itself).sum() >= 0.85 * sees_itself.sum()
     assert (obj & sees_itself).sum() <= 0.03 * sees_itself.sum()
+
+
+def test_mirror_points_over_the_gpu_budget_leave_one_bounce_not_an_error(gpu_info):
+    from c3rc_reflections.addon.core.budget import GPU_BYTES_PER_POINT
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    inp = two_spheres()
+    box = inp.sources[0]
+    need = GPU_BYTES_PER_POINT * (len(box.positions) + box.tree.n_nodes)
+    r = ReflectionRenderer(budget_mb=1.5 * need / 2**20, forward_path="vertex")  # the box fits, mirrors not
+    out = r.render(inp, aov=True)
+    r.free()
+    assert out["stats"].mirror_points_over_budget == 2
+    assert out["stats"].self_reflection_px == 0
+    assert np.isfinite(out["position"][..., 0]).sum() > 50  # the box still shows

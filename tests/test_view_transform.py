@@ -124,3 +124,37 @@ def test_the_composite_shows_the_mirror_through_the_scenes_transform(blank_file,
     assert np.abs(want - np.clip(linear_to_srgb(np.asarray(sky)), 0, 1)).max() > 0.05  # not Standard
     corner = out["image"][1, 1, :3]  # the backdrop: the world colour through the same transform
     assert np.abs(corner - want).max() < 1.5 / 255
+
+
+def test_the_viewport_bakes_the_table_on_its_timer_not_in_its_draw(blank_file):
+    """A draw callback may not create the image the bake saves: the viewport's inputs queue the bake
+    and draw plain sRGB until the job has run, then carry the table."""
+    import bpy
+
+    from c3rc_reflections.addon.blender import view_inputs
+    from c3rc_reflections.addon.blender.scene_cache import SceneCache
+    from c3rc_reflections.addon.blender.view_transform import ViewTableJob, cached_lut, scene_lut
+    from c3rc_reflections.addon.core.views import look_at, perspective
+
+    scene = blank_file.scene
+    scene.view_settings.view_transform = "Filmic"
+    scene.view_settings.exposure = 0.37  # settings no earlier test baked
+    assert cached_lut(scene) == (False, None)
+    v, f = shapes.uv_sphere(1.0, 32, 16)
+    make_mesh("Mirror", v, f, color=(0.9, 0.9, 0.9), metallic=1.0, roughness=0.05)
+    make_mesh("Box", *shapes.box((0.5, 0.5, 0.5)), location=(1.5, 0.0, 0.0), color=(0.2, 0.8, 0.2))
+    bpy.context.evaluated_depsgraph_get()
+    jobs, cache = [], SceneCache()
+    view, proj = look_at((0.0, -5.0, 1.0), (0.0, 0.0, 0.0)), perspective(0.8, 1.0, 0.1, 100.0)
+
+    def inputs():
+        return view_inputs.build_inputs(
+            scene, bpy.context.view_layer, view, proj, (64, 64), cache, defer=jobs.append
+        )
+
+    assert inputs().view_lut is None
+    tables = [j for j in jobs if isinstance(j, ViewTableJob)]
+    assert len(tables) >= 1
+    for job in tables:
+        assert job.step()
+    assert np.array_equal(inputs().view_lut, scene_lut(scene))

@@ -25,7 +25,7 @@ from .scene_cache import (
     world_key,
 )
 from .scene_data import MeshData, SceneDataError, is_reflector, read_mesh, scene_roles, uses_nodes
-from .view_transform import scene_lut
+from .view_transform import ViewTableJob, cached_lut, scene_lut
 
 
 def world_background(
@@ -164,7 +164,7 @@ def build_inputs(
     return FrameInputs(
         view_matrix=view,
         self_reflection=self_reflection,
-        view_lut=scene_lut(scene),
+        view_lut=_view_table(scene, defer),
         shadows=bool(getattr(settings, "shadows", True)) if settings else True,
         mirror_sources=mirror,
         projection_matrix=np.asarray(projection_matrix, np.float64),
@@ -184,6 +184,17 @@ def build_inputs(
         multiple_projections=bool(settings.multiple_projections) if settings else True,
         lod_px=_lod_px(settings),
     )
+
+
+def _view_table(scene: bpy.types.Scene, defer: Callable[[object], None] | None) -> np.ndarray | None:
+    """The scene's view-transform table; the viewport (``defer``) bakes it on its timer, drawing
+    plain sRGB until it is ready, since a draw callback may not create the image the bake saves."""
+    if defer is None:
+        return scene_lut(scene)
+    ready, lut = cached_lut(scene)
+    if not ready:
+        defer(ViewTableJob(scene))
+    return lut
 
 
 def _lod_px(settings: object) -> float | None:

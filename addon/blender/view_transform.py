@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import tempfile
 from pathlib import Path
+from types import SimpleNamespace
 
 import bpy
 import numpy as np
@@ -50,6 +51,31 @@ def scene_lut(scene: bpy.types.Scene) -> np.ndarray | None:
     if key not in _cache:
         _cache[key] = _bake(scene)
     return _cache[key]
+
+
+def cached_lut(scene: bpy.types.Scene) -> tuple[bool, np.ndarray | None]:
+    """(ready, table) without making one: a draw callback may not create images (the viewport bakes
+    the table on its timer with ``ViewTableJob`` and draws plain sRGB until then)."""
+    if is_standard(scene):
+        return True, None
+    key = settings_key(scene)
+    return (True, _cache[key]) if key in _cache else (False, None)
+
+
+class ViewTableJob:
+    """The viewport's deferred bake of the view table, one step on the live timer (blender/live)."""
+
+    def __init__(self, scene: bpy.types.Scene) -> None:
+        self.scene_name = scene.name
+        self.mesh = SimpleNamespace(name="(view transform)")
+        self.key = settings_key(scene)
+        self.steps = 1
+
+    def step(self) -> bool:
+        scene = bpy.data.scenes.get(self.scene_name)
+        if scene is not None:
+            scene_lut(scene)
+        return True
 
 
 def _bake(scene: bpy.types.Scene) -> np.ndarray:

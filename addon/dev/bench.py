@@ -408,7 +408,30 @@ def markdown(result: dict) -> str:
                 ],
             ),  # fmt: skip
         ]
+    out += _compare_section()
     return "\n".join(out) + "\n"
+
+
+COMPARE_MD = Path(__file__).resolve().parents[2] / "docs" / "COMPARE.md"
+
+
+def _compare_section() -> list[str]:
+    """The examples against Cycles (FLIP, geometry, self-reflection), from the last ``make
+    compare-examples`` (docs/COMPARE.md), so this page carries the error beside the time."""
+    if not COMPARE_MD.is_file():
+        return []
+    table = [line for line in COMPARE_MD.read_text().splitlines() if line.startswith("|")]
+    if not table:
+        return []
+    return [
+        "",
+        "## Against Cycles, every example (from docs/COMPARE.md, `make compare-examples`)",
+        "",
+        "FLIP inside the reflector mask against a converged Cycles reference, under the scene's view",
+        "transform, in that run (its machine and times: docs/COMPARE.md).",
+        "",
+        *table,
+    ]
 
 
 def _lod_summary(rows: list[dict]) -> list[str]:

@@ -297,12 +297,21 @@ class ReflectionRenderer:
         for k in [k for k in self._clouds if k not in live]:
             del self._clouds[k]  # objects gone from the scene release their GPU memory
         work = []
+        over_budget = 0
         for src, pairs in zip(sources, plan.sources, strict=True):
             if pairs.n_pairs == 0:
                 continue  # no camera sees this object: its buffers stay untouched
             multi = plan.multi[pairs.cam]
             mirror_of = index.get(src.reflector, -1) if src.mirror else -1
-            work.append(SourceWork(src, self._cloud(src, live), pairs, multi, mirror_of))
+            try:
+                cloud = self._cloud(src, live)
+            except BudgetError:
+                if not src.mirror:
+                    raise
+                over_budget += 1  # the diffuse objects keep the budget; this mirror draws one bounce
+                continue
+            work.append(SourceWork(src, cloud, pairs, multi, mirror_of))
+        plan.stats.mirror_points_over_budget = over_budget
         depth_scale = self._depth_scale(inputs)
         shade = inputs.light_dir is not None or bool(inputs.lights) or any(inputs.ambient)
         lights_tex = self._lights_texture(inputs.lights, origin)

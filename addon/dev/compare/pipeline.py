@@ -22,13 +22,14 @@ METHOD_NOTES = [
     "colour management, used by the C3RC composite and applied to Cycles' linear render). C3RC shades its "
     "points as Cycles' diffuse: base colour x (the world's irradiance: its colour, or an environment "
     "image in nine spherical harmonics; every sun, point, spot and area lamp with Cycles' units and "
-    "falloff), with the brightest sun's shadows from a depth map of every object. The mirror shows the "
+    "falloff), with every lamp's shadows from depth maps of every object. The mirror shows the "
     "world and each lamp's highlight (the sun's disc, point and spot lamps' spheres, area lamps) through "
     "the Principled BSDF's Fresnel at roughness 0 (a metal's Schlick curve from its base colour; a "
     "dielectric's Fresnel of its IOR over a lit diffuse layer), and itself where it reflects itself: the "
     "reflectors are sampled into points coloured by what they reflect one bounce further. Not modelled: "
-    "specular on the diffuse objects, shadows of other lamps, light bounced between diffuse objects, "
-    "more than two bounces. FLIP measures those differences too, not only geometry.",
+    "specular on the diffuse objects, light bounced between diffuse objects, light the mirror throws "
+    "onto them (a cube's underside lit by the sun's reflection in a planar mirror), more than two "
+    "bounces. FLIP measures those differences too, not only geometry.",
     "- Geometry: Cycles sees world-position-coded emission on the diffuse objects and perfect mirrors "
     "(Glossy, roughness 0); each mask pixel holds the world point the mirror shows (point-sampled at the "
     "pixel centre), compared with the C3RC position AOV.",
