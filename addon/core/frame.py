@@ -49,6 +49,12 @@ __all__ = [
 ]
 
 
+# Self-reflection: a reflector's own points nearer its camera's base than this many base edges along
+# the rays are not candidates (its own surface and its neighbours'; a grazing ray meets a concave
+# neighbour a little farther, which still shows).
+MIRROR_T_MIN = 0.5
+
+
 @dataclass
 class Reflector:
     """A reflector mesh in world space with its metallic tint (linear RGBA)."""
@@ -338,6 +344,11 @@ def plan_frame(
         n_rep = n_represented = 0
         if cams.count:
             v_obj, d_obj = to_object_space(cams.v, cams.d, src.matrix_world)
+            if src.mirror:
+                # A reflector's own points: the view volume starts MIRROR_T_MIN base edges along the
+                # rays (the same rays, so the same projections), or every camera would keep the points
+                # of its own surface around it (measured: 27x the candidates of the diffuse objects).
+                v_obj = v_obj + (MIRROR_T_MIN * cams.L)[:, None, None] * d_obj
             rep_test = None if ppb is None else _representable(src, v_obj, d_obj, ppb, lod_px)
             res = cull(tree, v_obj, d_obj, None, representable=rep_test)
             prefilter += res.stats["prefilter_pairs"]

@@ -22,7 +22,7 @@ from .frame import Reflector, Source
 from .kdtree import build_kdtree
 from .sampling import sample_mesh
 
-MIRROR_MAX_POINTS = 200_000  # per reflector: the self-reflection's share of the frame stays small
+MIRROR_MAX_POINTS = 30_000  # per reflector: the frame pays about 3x on the teapot bench at 30k (9x at 200k)
 MIRROR_MIN_POINTS = 2_000
 CONVEX_TOL = 1e-4  # of the mesh's diagonal: a vertex this far outside a face's plane makes it non-convex
 CONVEX_FACES = 20_000  # faces and vertices the convexity test checks at most (a strided subset)

@@ -46,7 +46,7 @@ def test_a_dent_makes_a_sphere_non_convex():
 def test_points_lie_on_the_mirror_with_its_tint_and_normals():
     v, f = shapes.uv_sphere(1.0, 48, 24)
     r = Reflector("S", v, f, v.copy(), tint=(0.9, 0.6, 0.3, 1.0))
-    src = M.mirror_source(r, spacing=0.02)
+    src = M.mirror_source(r, spacing=0.03)
     assert src.mirror == 1 and M.MIRROR_MIN_POINTS <= len(src.positions) <= M.MIRROR_MAX_POINTS
     radius = np.linalg.norm(src.positions, axis=1)
     assert np.abs(radius - 1.0).max() < 5e-3  # on the faceted sphere
@@ -54,7 +54,7 @@ def test_points_lie_on_the_mirror_with_its_tint_and_normals():
     cos = np.sum(src.normals * src.positions / radius[:, None], axis=1)
     assert cos.min() > 0.999  # the smooth normals, pointing out
     # The count follows the spacing: area / spacing^2, within the clamp.
-    assert abs(len(src.positions) - 4 * np.pi / 0.02**2) < 0.02 * len(src.positions)
+    assert abs(len(src.positions) - 4 * np.pi / 0.03**2) < 0.02 * len(src.positions)
     two = M.mirror_source(Reflector("T", v, f, v.copy(), two_sided=True), spacing=0.05)
     assert two.mirror == 2
 
