@@ -78,7 +78,7 @@ def measure() -> dict:
     # The first frame samples nothing inside the draw callback: it queues the sampling on a timer.
     _draw(context, area, region, space, with_overlay=True)
     first_frame_points = viewport.cache().total_points()
-    queued = len(runtime.get().jobs)
+    queued = sorted(type(job).__name__ for _name, job in runtime.get().jobs)
     while live.step_jobs() is not None:  # what the timer does between frames
         pass
     after = _draw(context, area, region, space, with_overlay=True)
@@ -107,7 +107,9 @@ def test_draw_handler_draws_the_reflection_into_the_viewport(gpu_info):
     assert done.returncode == 0 and line, done.stdout[-2000:] + done.stderr[-3000:]
     r = json.loads(line[0].split(" ", 1)[1])
     assert r["error"] is None and r["cameras"] > 0
-    assert r["first_frame_points"] == 0 and r["queued"] == 1  # the box is sampled on a timer
+    # The box is sampled on a timer, and so is the view transform's table (the file's AgX): a draw
+    # callback may not create the image Blender's colour management bakes it through.
+    assert r["first_frame_points"] == 0 and r["queued"] == ["SamplingJob", "ViewTableJob"]
     assert r["blue"] > 200  # the box's reflection appeared on the mirror ...
     (r0, r1), (c0, c1) = r["rows"], r["cols"]
     (i0, i1), (j0, j1) = r["image_rows"], r["image_cols"]
