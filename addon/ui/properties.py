@@ -110,8 +110,11 @@ class C3RC_PG_scene(bpy.types.PropertyGroup):
         update=_redraw,
     )
     shadows: BoolProperty(
-        name="Sun Shadows",
-        description="The brightest sun casts the scene's shadows on what the mirror shows (a depth map)",
+        name="Shadows",
+        description=(
+            "Every lamp with Shadow on casts the scene's shadows on what the mirror shows (depth maps; the "
+            "strongest lamps while the atlas' 13 tiles last)"
+        ),
         default=True,
         update=_redraw,
     )
