@@ -1,7 +1,8 @@
-// Shading of a reflected point, shared by both forward paths: Cycles' diffuse without shadows, under
-// the frame's sun (light_dir, light_color = strength / pi x colour), the lamps of lights_tex and the
-// world (a uniform colour, or an image's irradiance in spherical harmonics). The lamp formulas are addon/core/lights.py's, checked against Cycles
-// (tests/test_lights.py). frame.shade == 0 keeps the points' own colours.
+// Shading of a reflected point, shared by both forward paths: Cycles' diffuse under the frame's sun
+// (light_dir, light_color = strength / pi x colour), the lamps of lights_tex, each shadowed through the
+// shadow atlas, and the world (a uniform colour, or an image's irradiance in spherical harmonics). The
+// lamp formulas are addon/core/lights.py's, checked against Cycles (tests/test_lights.py).
+// frame.shade == 0 keeps the points' own colours.
 
 // The world's diffuse light at normal n (unit): E(n) / pi from its nine SH terms (core/irradiance.py).
 vec3 c3rc_world_light(vec3 n)
@@ -39,11 +40,11 @@ float c3rc_lamp_visibility(int i, vec3 P, vec3 n)
     }
     float depth = persp ? distance(Q, where.xyz) - step_world : ndc.z * 0.5 + 0.5 - step_world / size.y;
     vec2 uv = clamp(ndc.xy * 0.5 + 0.5, vec2(0.0), vec2(1.0));
-    vec2 texel = 1.0 / vec2(float(frame.shadow_tiles), 1.0) / float(textureSize(shadow_tex, 0).y);
+    float tile_px = float(textureSize(shadow_tex, 0).y);  // the atlas is one tile high
     float lit = 0.0;
     for (int dy = -1; dy <= 1; dy++) {
       for (int dx = -1; dx <= 1; dx++) {
-        vec2 at = clamp(uv + vec2(dx, dy) / float(textureSize(shadow_tex, 0).y), vec2(0.0), vec2(1.0));
+        vec2 at = clamp(uv + vec2(dx, dy) / tile_px, vec2(0.0), vec2(1.0));
         lit += depth <= textureLod(shadow_tex, vec2((float(k) + at.x) / float(frame.shadow_tiles), at.y), 0.0).r ? 1.0 : 0.0;
       }
     }

@@ -80,6 +80,25 @@ def test_geometric_error_in_pixels_recovers_a_known_sub_pixel_shift():
     assert exact["geom_err_px_p95"] == 0.0 and exact["hole_rate"] == 0.0 and exact["spurious_rate"] == 0.0
 
 
+def test_where_the_mirror_sees_itself_the_mirror_pixels_are_counted_apart():
+    from c3rc_reflections.addon.dev.compare import metrics, passes
+
+    ref, _rows, _cols = synthetic_geometry()
+    ref.kind[5:15, 5:10] = passes.KIND_REFLECTOR  # 50 pixels where Cycles shows the mirror in itself
+    ref.position[ref.kind != passes.KIND_OBJECT] = np.nan
+    test = np.where(ref.mask[..., None], ref.position, np.nan)
+    mirror = np.zeros(ref.mask.shape, bool)
+    mirror[5:15, 5:9] = True  # shown as the mirror on 40 of them
+    mirror[20, 41] = True  # and once where Cycles shows the world
+    test[5:7, 9] = (0.0, 0.0, 0.0)  # an object on 2 of the other 10
+    g = metrics.geometry_metrics(ref, test, mirror)
+    assert g["reflector_occluded_px"] == 50 and g["self_reflection_px"] == 41
+    assert g["reflector_occluded_wrong_rate"] == pytest.approx(10 / 50)  # objects and the world
+    assert g["reflector_occluded_shown_rate"] == pytest.approx(2 / 50)  # objects only
+    assert g["self_reflection_spurious_rate"] == pytest.approx(1 / 41)
+    assert g["spurious_rate"] == 0.0  # a mirror pixel is not a reflected object
+
+
 def test_a_point_the_reference_does_not_show_nearby_counts_as_the_cap():
     from c3rc_reflections.addon.dev.compare import metrics
 

@@ -135,6 +135,12 @@ class Source:
         return self.lod_cache["drawable"]
 
     @property
+    def world_spacing(self) -> float:
+        """``spacing`` in world units: the object's (uniform part of its) scale applies."""
+        det = abs(np.linalg.det(np.asarray(self.matrix_world, np.float64)[:3, :3]))
+        return self.spacing * float(np.cbrt(det))
+
+    @property
     def spacing(self) -> float:
         """Mean distance between neighbouring samples, object space: sqrt(area / points).
 
@@ -346,8 +352,8 @@ def plan_frame(
             v_obj, d_obj = to_object_space(cams.v, cams.d, src.matrix_world)
             if src.mirror:
                 # A reflector's own points: the view volume starts MIRROR_T_MIN base edges along the
-                # rays (the same rays, so the same projections), or every camera would keep the points
-                # of its own surface around it (measured: 27x the candidates of the diffuse objects).
+                # rays (the same rays, so the same projections): the points of a camera's own surface
+                # around it are no candidates (measured on the bench's teapot: 25 % fewer candidates).
                 v_obj = v_obj + (MIRROR_T_MIN * cams.L)[:, None, None] * d_obj
             rep_test = None if ppb is None else _representable(src, v_obj, d_obj, ppb, lod_px)
             res = cull(tree, v_obj, d_obj, None, representable=rep_test)
@@ -391,8 +397,8 @@ def plan_frame(
         prefilter_pairs=int(prefilter),
         representatives=int(sum(p.n_representatives for p in pairs)),
         represented_points=int(sum(p.represented_points for p in pairs)),
+        coarse_reflectors=int(coarse),
     )
-    stats.coarse_reflectors = int(coarse)
     return FramePlan(
         cams=cams,
         planar=planar,

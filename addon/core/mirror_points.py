@@ -68,14 +68,14 @@ def needs_mirror_points(reflectors: list[Reflector]) -> list[bool]:
 
 
 def mirror_spacing(sources: list[Source]) -> float | None:
-    """The finest world-space sample spacing of the diffuse sources (None without any)."""
-    spacings = [
-        s.spacing * float(np.cbrt(abs(np.linalg.det(np.asarray(s.matrix_world, np.float64)[:3, :3]))))
-        for s in sources
-        if not s.mirror and len(s.positions)
-    ]
+    """The finest world-space sample spacing of the diffuse sources, rounded down to a power of
+    sqrt(2) (the viewport's automatic density moves a little with every view: that must not resample
+    the mirror); None without any."""
+    spacings = [s.world_spacing for s in sources if not s.mirror and len(s.positions)]
     spacings = [x for x in spacings if np.isfinite(x) and x > 0]
-    return min(spacings) if spacings else None
+    if not spacings:
+        return None
+    return float(2.0 ** (np.floor(2.0 * np.log2(min(spacings))) / 2.0))
 
 
 def mirror_source(reflector: Reflector, spacing: float, leaf_size: int = 64, seed: int = 0) -> Source:
@@ -145,7 +145,6 @@ def mirror_sources(
     spacing = mirror_spacing(sources)
     if spacing is None or not reflectors:
         return []
-    spacing = float(np.float32(spacing))  # spacing noise below float32 must not resample
     geo = tuple(_geometry_key(r) for r in reflectors)
     needs = _cached(("needs", geo), (lambda: needs_mirror_points(reflectors)) if build else None)
     if needs is None:
@@ -169,11 +168,7 @@ class MirrorPointsJob:
     def __init__(self, reflectors: list[Reflector], sources: list[Source]) -> None:
         self.reflectors, self.sources = reflectors, sources
         self.mesh = SimpleNamespace(name=MIRROR_JOB_NAME)
-        spacing = mirror_spacing(sources)
-        self.key = (
-            tuple(_geometry_key(r) for r in reflectors),
-            None if spacing is None else float(np.float32(spacing)),
-        )
+        self.key = (tuple(_geometry_key(r) for r in reflectors), mirror_spacing(sources))
         self.steps = 1
 
     def step(self) -> bool:

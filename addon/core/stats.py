@@ -42,6 +42,7 @@ class FrameStats:
     coarse_reflectors: int = 0
     mirror_points: int = 0  # the reflectors' own points (self-reflection; 0 where left out)
     mirror_points_over_budget: int = 0  # reflectors whose own points did not fit the GPU budget
+    unshadowed_lamps: int = 0  # shadow-casting lamps the shadow atlas had no tiles left for
     self_reflection_px: int | None = None  # pixels where the mirror shows itself (headless render)
     leave_out: dict[str, bool] = field(default_factory=dict)  # which leave-out paths fired
     uploads_total: int = 0  # point-cloud uploads by this renderer so far

@@ -160,7 +160,7 @@ class ReflectionRenderer:
         self._env: tuple[object, gpu.types.GPUTexture] | None = None
         self._world_sh: tuple[object, np.ndarray] | None = None  # the world image's SH, by its key
         self._shadow: tuple[object, _Shadow] | None = None  # the sun's shadow map, by what it shows
-        self._view_lut: tuple[int, gpu.types.GPUTexture] | None = None  # the scene's view table
+        self._view_lut: tuple[np.ndarray, gpu.types.GPUTexture] | None = None  # the scene's view table
         self._lights: dict[str, tuple[bytes, gpu.types.GPUTexture]] = {}  # lamp tables, by space
 
     @property
@@ -265,14 +265,9 @@ class ReflectionRenderer:
 
     # -- GPU phase ----------------------------------------------------------------------------------
     def _depth_scale(self, inputs: FrameInputs) -> float:
-        pts = [r.vertices for r in inputs.reflectors]
-        for s in inputs.sources:
-            lo, hi = s.tree.node_lo[0], s.tree.node_hi[0]
-            box = np.array(
-                [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
-            )
-            pts.append(box @ s.matrix_world[:3, :3].T + s.matrix_world[:3, 3])
-        allp = np.concatenate(pts)
+        allp = np.concatenate(
+            [r.vertices for r in inputs.reflectors] + [_world_box(s) for s in inputs.sources]
+        )
         return 1.0 / max(float(np.linalg.norm(np.ptp(allp, axis=0))), 1e-9)
 
     def _setup(self, inputs: FrameInputs, plan: FramePlan) -> _FrameSetup:
@@ -313,12 +308,17 @@ class ReflectionRenderer:
             work.append(SourceWork(src, cloud, pairs, multi, mirror_of))
         plan.stats.mirror_points_over_budget = over_budget
         depth_scale = self._depth_scale(inputs)
-        shade = inputs.light_dir is not None or bool(inputs.lights) or any(inputs.ambient)
+        shade = (
+            inputs.light_dir is not None
+            or bool(inputs.lights)
+            or any(inputs.ambient)
+            or inputs.environment is not None
+        )
         lights_tex = self._lights_texture(inputs.lights, origin)
         env_tex = self._environment_texture(inputs)
         sh = self._world_light(inputs)
-        shade = shade or inputs.environment is not None
         shadow = self._shadow_map(inputs, origin)
+        plan.stats.unshadowed_lamps = shadow.left_out
         block = C3RC_FRAME.pack(
             shadow_tiles=shadow.tiles,
             **{f"sh{k}": (*sh[k], 0.0) for k in range(9)},
@@ -350,7 +350,7 @@ class ReflectionRenderer:
         setup.env_tex = env_tex if env_tex is not None else lights_tex  # bound, never read, without one
         setup.shadow_tex = shadow.texture if shadow.texture is not None else lights_tex
         setup.shadow_tab = shadow.table if shadow.table is not None else lights_tex
-        setup.spacing = [world_spacing(w.source) for w in work]
+        setup.spacing = [w.source.world_spacing for w in work]
         setup.upload_ms = 1000 * (time.perf_counter() - t0)
         return setup
 
@@ -498,14 +498,11 @@ class ReflectionRenderer:
         key = (pack_lights(lights).tobytes(), origin.tobytes(), keys)
         if self._shadow is not None and self._shadow[0] == key and None not in keys:
             return self._shadow[1]
-        pts = [np.asarray(o.vertices, np.float64) - origin for o in occluders]
-        for s in self.frame_sources(inputs):  # what receives shadows lies inside the tiles too
-            lo, hi = s.tree.node_lo[0], s.tree.node_hi[0]
-            box = np.array(
-                [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
-            )
-            pts.append(box @ s.matrix_world[:3, :3].T + s.matrix_world[:3, 3] - origin)
-        tiles, left = shadow_tiles(lights, np.concatenate(pts))
+        # What receives shadows (every source's box) lies inside the tiles too.
+        pts = [np.asarray(o.vertices, np.float64) for o in occluders] + [
+            _world_box(s) for s in self.frame_sources(inputs)
+        ]
+        tiles, left = shadow_tiles(lights, np.concatenate(pts) - origin)
         if not tiles:
             return _Shadow(left_out=left)
         shift = np.eye(4)
@@ -564,7 +561,6 @@ class ReflectionRenderer:
             shader.bind()
             shader.uniform_float("viewproj", _mat(inputs.view_proj))
             shader.uniform_float("env_color", (*inputs.background, 1.0 if env_tex is not None else 0.0))
-            shader.uniform_float("eye", (*inputs.eye, 1.5))
             n_lamps = float(len(inputs.lights))
             output = 0.0 if not inputs.srgb else (2.0 if inputs.view_lut is not None else 1.0)
             shader.uniform_float("params", (float(hole_radius), output, n_lamps, DEPTH_BIAS))
@@ -581,15 +577,14 @@ class ReflectionRenderer:
         """The scene's view table (core/view_lut.py) as a texture, uploaded when it changes."""
         if lut is None:
             return None
-        key = hash(np.asarray(lut).tobytes())
-        if self._view_lut is None or self._view_lut[0] != key:
+        if self._view_lut is None or self._view_lut[0] is not lut:  # one array per view setting
             size = lut.shape[0]
             img = np.asarray(lut, np.float32).transpose(1, 0, 2, 3).reshape(size, size * size, 3)
             rgba = np.concatenate([img, np.ones((size, size * size, 1), np.float32)], axis=-1)
             tex = gpu.types.GPUTexture(
                 (size * size, size), format="RGBA32F", data=gpu.types.Buffer("FLOAT", rgba.size, rgba.ravel())
             )
-            self._view_lut = (key, tex)
+            self._view_lut = (lut, tex)
         return self._view_lut[1]
 
     def _lights_texture(self, lights: list, origin: np.ndarray | None = None) -> gpu.types.GPUTexture:
@@ -756,9 +751,11 @@ class ReflectionRenderer:
         return s
 
 
-def world_spacing(src: Source) -> float:
-    """``src``'s sample spacing in world units: its object's (uniform part of its) scale applies."""
-    return src.spacing * float(np.cbrt(abs(np.linalg.det(np.asarray(src.matrix_world, np.float64)[:3, :3]))))
+def _world_box(src: Source) -> np.ndarray:
+    """(8, 3) the corners of ``src``'s kd-tree root box in world space."""
+    lo, hi = src.tree.node_lo[0], src.tree.node_hi[0]
+    box = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    return box @ np.asarray(src.matrix_world, np.float64)[:3, :3].T + np.asarray(src.matrix_world)[:3, 3]
 
 
 def _reflector_occluders(inputs: FrameInputs) -> list[Occluder]:
