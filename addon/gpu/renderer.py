@@ -175,7 +175,7 @@ class ReflectionRenderer:
             if asked == "compute" and not supported():
                 raise RuntimeError("this GPU has no compute shaders with image atomics: use the vertex path")
             # "auto": the compute path where the GPU has it (sub-pixel splats: on the teapot example
-            # FLIP 0.038 against the vertex path's 0.088), else the vertex path.
+            # FLIP 0.028 against the vertex path's 0.067), else the vertex path.
             if asked == "auto":
                 asked = "compute" if supported() else "vertex"
             self._forward_path = asked
