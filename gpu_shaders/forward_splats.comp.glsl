@@ -12,10 +12,13 @@
 
 // The sample's footprint on screen: F (columns s1, s2) maps an offset of one sample spacing sp along
 // the point's two tangents (normal n) to pixels, through the camera (the projection's Jacobian, see
-// addon/core/footprint.py) and the view. Returns false where the projection folds (unbounded).
-bool footprint(C3RC cam, vec3 abc, float t, vec3 n, vec3 B, float sp, out vec2 s1, out vec2 s2)
+// addon/core/footprint.py) and the view; dd is the push-back depth's change |P - B| over those two
+// offsets (world units: P moves by the offset, B by its image on the base). Returns false where the
+// projection folds (unbounded).
+bool footprint(C3RC cam, vec3 abc, vec3 P, float t, vec3 n, vec3 B, float sp, out vec2 s1, out vec2 s2,
+               out vec2 dd)
 {
-  s1 = s2 = vec2(0.0);
+  s1 = s2 = dd = vec2(0.0);
   vec3 E1 = cam.v2 - cam.v1, E2 = cam.v3 - cam.v1;
   mat3 A = mat3(E1 + t * (cam.d2 - cam.d1), E2 + t * (cam.d3 - cam.d1),
                 abc.x * cam.d1 + abc.y * cam.d2 + abc.z * cam.d3);
@@ -29,6 +32,8 @@ bool footprint(C3RC cam, vec3 abc, float t, vec3 n, vec3 B, float sp, out vec2 s
   vec3 t1 = normalize(cross(n, h)), t2 = cross(n, t1);
   vec3 g1 = Ai * (sp * t1), g2 = Ai * (sp * t2);  // (d beta, d gamma, dt) per spacing
   vec3 dB1 = E1 * g1.x + E2 * g1.y, dB2 = E1 * g2.x + E2 * g2.y;
+  vec3 u = normalize(P - B);
+  dd = vec2(dot(u, sp * t1 - dB1), dot(u, sp * t2 - dB2));
   vec4 c = frame.viewproj * vec4(B, 1.0);
   vec4 c1 = frame.viewproj * vec4(dB1, 0.0), c2 = frame.viewproj * vec4(dB2, 0.0);
   vec2 half_size = 0.5 * vec2(frame.width, frame.height);
@@ -146,8 +151,8 @@ void main()
     // r_max_px. Its covariance S = k^2 F F^T + r_min^2 I; a pixel at offset q has d^2 = q^T S^-1 q.
     // The weight makes a surface sampled at that spacing sum to about 1 anywhere, so half of that
     // marks its silhouette (pass 3).
-    vec2 s1, s2;
-    bool bounded = footprint(cam, abc, t, n, B, sp, s1, s2);
+    vec2 s1, s2, dd;
+    bool bounded = footprint(cam, abc, P, t, n, B, sp, s1, s2, dd);
     float k2 = frame.footprint_k * frame.footprint_k, r2 = frame.r_min_px * frame.r_min_px;
     vec3 S = bounded ? k2 * vec3(dot(vec2(s1.x, s2.x), vec2(s1.x, s2.x)), dot(vec2(s1.x, s2.x), vec2(s1.y, s2.y)),
                                  dot(vec2(s1.y, s2.y), vec2(s1.y, s2.y)))
@@ -159,11 +164,17 @@ void main()
     }
     vec3 S0 = S;  // before the low-pass: the sample footprint itself
     S += vec3(r2, 0.0, r2);
-    // Cap the extent (magnified regions): scale S so its larger axis is at most r_max_px.
-    float lmax = 0.5 * (S.x + S.z) + sqrt(max(0.25 * (S.x - S.z) * (S.x - S.z) + S.y * S.y, 0.0));
+    // Cap the extent (magnified regions): each principal axis at most r_max_px, so a footprint
+    // stretched along a caustic keeps its width instead of shrinking to a sliver.
+    float half_tr = 0.5 * (S.x + S.z);
+    float disc = sqrt(max(0.25 * (S.x - S.z) * (S.x - S.z) + S.y * S.y, 0.0));
+    float lmax = half_tr + disc, lmin2 = half_tr - disc;
     float rmax2 = frame.r_max_px * frame.r_max_px;
     if (lmax > rmax2) {
-      S *= rmax2 / lmax;
+      // S = lmax e e^T + lmin2 (I - e e^T); with e e^T = (S - lmin2 I) / (lmax - lmin2).
+      float l1 = rmax2, l2 = min(lmin2, rmax2);
+      vec3 E = disc > 1.0e-12 ? (S - vec3(lmin2, 0.0, lmin2)) / (2.0 * disc) : vec3(0.5, 0.0, 0.5);
+      S = l2 * vec3(1.0, 0.0, 1.0) + (l1 - l2) * E;
     }
     float detS = S.x * S.z - S.y * S.y;
     float norm = cell * 3.0 / (3.14159265 * sqrt(max(detS, 1e-12)));
@@ -171,10 +182,19 @@ void main()
     float depth = distance(P, B) * frame.depth_scale;
     // Points within this push-back depth of the front surface blend with it: the world extent of the
     // splat, which grows where the mirror minifies (a pixel then spans many spacings), capped at
-    // 2 % of the scene so that two surfaces stay apart.
+    // 10 % of the scene so that two surfaces stay apart.
     float lmin = 0.5 * (S0.x + S0.z) - sqrt(max(0.25 * (S0.x - S0.z) * (S0.x - S0.z) + S0.y * S0.y, 0.0));
     float world = frame.footprint_k * sp * max(1.0, 2.0 * frame.r_min_px / sqrt(max(lmin, 1.0e-12)));
-    float eps = min(3.0 * world * frame.depth_scale, 0.1) + 1.0e-6;
+    // Where the mirror magnifies, the front surface's depth changes across the shown splat by more
+    // than the splat's world extent (B sweeps the base while P barely moves): its depth gradient per
+    // pixel (dd through F^-1) times the ellipse's larger half-axis.
+    if (bounded && abs(cell) > 1.0e-20) {
+      vec2 grad = vec2(s2.y * dd.x - s1.y * dd.y, -s2.x * dd.x + s1.x * dd.y) / (s1.x * s2.y - s1.y * s2.x);
+      float lmax_shown = 0.5 * (S.x + S.z) + sqrt(max(0.25 * (S.x - S.z) * (S.x - S.z) + S.y * S.y, 0.0));
+      world = max(world, length(grad) * sqrt(lmax_shown));
+    }
+    // At a fold the slope is unknown: the largest tolerance, as its extent is the largest allowed.
+    float eps = bounded ? min(3.0 * world * frame.depth_scale, 0.1) + 1.0e-6 : 0.1;
     vec2 ext = sqrt(vec2(S.x, S.z));  // the ellipse's half extents in x and y
     // A mirror point shows what it reflects of the ray that reached it (colour alpha 1 marks it).
     vec3 shown = mirror == 0 ? albedo

@@ -50,3 +50,21 @@ def sphere_reflection_hits(view_proj, viewport, center, radius, lo, hi):
     r = d - 2 * np.sum(d * n, -1, keepdims=True) * n
     tb = hit_box(p + 1e-9 * n, r, np.asarray(lo), np.asarray(hi))
     return hit & np.isfinite(tb)
+
+
+def cap_reflection_points(view_proj, viewport, radius, opening_deg, lo, hi):
+    """(points (H, W, 3), mirror (H, W)) for the inside of a spherical cap around (0, 0, radius) with its
+    bottom at the origin (shapes.bowl): the box [lo, hi] point each pixel's reflected ray meets first
+    (NaN where none), and where the pixel sees the mirror at all."""
+    o, d = pixel_rays(view_proj, viewport)
+    c = np.array([0.0, 0.0, radius])
+    oc = o - c
+    b = np.sum(oc * d, -1)
+    disc = b * b - (np.sum(oc * oc, -1) - radius**2)
+    p = o + (-b + np.sqrt(np.maximum(disc, 0)))[..., None] * d  # the far side: the cap's inside
+    mirror = (disc > 0) & (p[..., 2] <= radius * (1 - np.cos(np.radians(opening_deg))))
+    n = (c - p) / radius
+    r = d - 2 * np.sum(d * n, -1, keepdims=True) * n
+    t = hit_box(p + 1e-9 * n, r, np.asarray(lo), np.asarray(hi))
+    hit = mirror & np.isfinite(t)
+    return np.where(hit[..., None], p + np.where(hit, t, 0)[..., None] * r, np.nan), mirror

@@ -95,13 +95,15 @@ def test_gpu_projections_match_the_numpy_reference(gpu_info):
     renderer.free()
 
 
-def test_concave_reflector_shows_multiple_projections(renderer):
+def test_concave_reflector_shows_multiple_projections(path_renderer):
+    renderer = path_renderer
     # A small cube in the bowl's quasi-convergence region, where single cameras fold over themselves.
     cube = shapes.box((0.2, 0.2, 0.2))
     src = S.source("cube", *cube, (0.9, 0.4, 0.05), 20000, S.translation(0.1, 0.7, 1.5))
     refl = S.bowl_reflector()
     kw = dict(eye=(0, -3, 4.5), target=(0, 0, 0.6), splat_px=1.0, hole_radius=0)
-    on = renderer.render(S.inputs(refl, [(src, cube)], multiple_projections=True, **kw), aov=True)
+    inp = S.inputs(refl, [(src, cube)], multiple_projections=True, **kw)
+    on = renderer.render(inp, aov=True)
     assert on["stats"].multi_cameras > 0
     plan, _ = renderer.plan(S.inputs(refl, [(src, cube)], multiple_projections=True, **kw))
     pairs = plan.sources[0]
@@ -112,8 +114,20 @@ def test_concave_reflector_shows_multiple_projections(renderer):
     assert project(plan.cams, cam, world).count.max() >= 2  # one camera sees one point twice
     off = renderer.render(S.inputs(refl, [(src, cube)], multiple_projections=False, **kw), aov=True)
     on_px, off_px = np.isfinite(on["position"][..., 0]), np.isfinite(off["position"][..., 0])
-    assert on_px.sum() > off_px.sum()  # the second projections show as extra reflected pixels
     assert (off_px & ~on_px).sum() <= 0.01 * off_px.sum()
+    # Where the second projections change the frame (a pixel only they fill, or a nearer point than the
+    # first root's magnified splat), they show the exact reflection better. The compute path's splats
+    # grow with the magnification, so there they change points more than coverage: measured 29 pixels
+    # filled and 212 changed, 72 % of them better; the vertex path fills 6 pixels and moves 3, all better.
+    exact, _ = raytrace.cap_reflection_points(inp.view_proj, inp.viewport, 2.0, 60.0, (0.0, 0.6, 1.4),
+                                              (0.2, 0.8, 1.6))  # fmt: skip
+    e_on = np.linalg.norm(on["position"] - exact, axis=-1)
+    e_off = np.linalg.norm(off["position"] - exact, axis=-1)
+    filled = on_px & ~off_px & np.isfinite(exact[..., 0])
+    moved = on_px & off_px & (np.linalg.norm(on["position"] - off["position"], axis=-1) > 0.01)
+    better = filled.sum() + (moved & (e_on < e_off)).sum()
+    assert filled.sum() + moved.sum() >= 5, (filled.sum(), moved.sum())
+    assert better >= 0.6 * (filled.sum() + moved.sum()), (better, filled.sum(), moved.sum())
 
 
 def test_object_intersecting_the_reflector_reflects_up_to_the_contact(renderer):

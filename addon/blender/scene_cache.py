@@ -15,6 +15,7 @@ import numpy as np
 
 from ..core.frame import Reflector, Source
 from ..core.kdtree import build_kdtree
+from ..core.magnification import needed_density
 from ..core.sampling import density_for_splats, sample_mesh
 from .scene_data import MeshData, read_mesh
 
@@ -22,17 +23,68 @@ MAX_POINTS_PER_OBJECT = 2_000_000
 AUTO_MIN_POINTS = 2_000
 
 
+# needed_density results by geometry, matrices and view (the viewport asks every frame)
+_CURVED_CACHE: dict = {}
+_CURVED_CACHE_SIZE = 64
+
+
 def auto_density(
     mesh: MeshData, reflectors: list[MeshData], eye: np.ndarray, focal_px: float, splat: float
 ) -> float:
-    """The paper's rule (sec. 3.1, see ``density_for_splats``) with Z, D measured from the bounding boxes."""
+    """Points per unit area for ``mesh``: the larger of the paper's rule (sec. 3.1, see
+    ``density_for_splats``, with Z, D measured from the bounding boxes) and what the reflectors'
+    curvature asks (``core.magnification``: a concave mirror magnifies beyond the flat bound)."""
     obj = mesh.world_vertices()
     refl = np.concatenate([r.world_vertices() for r in reflectors]) if reflectors else obj
     z = float(np.min(np.linalg.norm(refl - eye, axis=1)))
     lo, hi = refl.min(0), refl.max(0)
     gap = np.maximum(np.maximum(lo - obj, obj - hi), 0.0)  # distance of each vertex to the reflector box
     d = float(np.min(np.linalg.norm(gap, axis=1)))
-    return float(density_for_splats(splat, focal_px, max(z, 1e-6), d))
+    flat = float(density_for_splats(splat, focal_px, max(z, 1e-6), d))
+    return max(flat, curved_density(mesh, obj, reflectors, eye, focal_px, splat))
+
+
+def curved_density(
+    mesh: MeshData,
+    world: np.ndarray,
+    reflectors: list[MeshData],
+    eye: np.ndarray,
+    focal_px: float,
+    splat: float,
+) -> float:
+    """``needed_density`` of the object's world box in each reflector (the largest), cached."""
+    key = (
+        mesh.geometry_key or mesh.name,
+        np.asarray(mesh.matrix_world).tobytes(),
+        tuple((r.geometry_key or r.name, np.asarray(r.matrix_world).tobytes()) for r in reflectors),
+        np.asarray(eye, np.float64).tobytes(),
+        float(focal_px),
+        float(splat),
+    )
+    hit = _CURVED_CACHE.get(key)
+    if hit is None:
+        lo, hi = world.min(0), world.max(0)
+        hit = max(
+            (
+                needed_density(
+                    r.world_vertices(),
+                    r.faces,
+                    r.world_normals(),
+                    eye,
+                    focal_px,
+                    lo,
+                    hi,
+                    splat,
+                    two_sided=r.two_sided,
+                )
+                for r in reflectors
+            ),
+            default=0.0,
+        )
+        if len(_CURVED_CACHE) >= _CURVED_CACHE_SIZE:
+            _CURVED_CACHE.pop(next(iter(_CURVED_CACHE)))
+        _CURVED_CACHE[key] = hit
+    return hit
 
 
 CHUNK_POINTS = 200_000  # points sampled per step of a chunked (cancellable) resample

@@ -8,7 +8,7 @@ from dataclasses import replace
 import bpy
 import numpy as np
 
-from ..core.budget import check_budget
+from ..core.budget import GPU_BYTES_PER_POINT, check_budget
 from ..core.frame import FrameInputs, Occluder, Source
 from ..core.lod import DEFAULT_LOD_PX
 from ..core.mirror_points import MirrorPointsJob, mirror_sources
@@ -114,6 +114,8 @@ def build_inputs(
         check_eye_outside(eye, refl, camera_name)
     focal = _focal_px(projection_matrix, viewport)
     densities = {m.name: dens_setting or auto_density(m, refl, eye, focal, splat) for m in diff}
+    if not dens_setting:
+        densities = _fit_budget(diff, densities, prefs.current().gpu_budget_mb)
     # Before any sampling: a file or density over the budget is refused at once, not after minutes.
     check_budget(_points_needed(diff, densities, leaf, cache), prefs.current().gpu_budget_mb)
     by_name: dict[str, Source] = {}
@@ -207,6 +209,20 @@ def _lod_px(settings: object) -> float | None:
 
 
 FAR_FROM_ORIGIN = 1e4  # scene units; beyond, the eye's own coordinates eat float32 precision
+
+
+AUTO_BUDGET_SHARE = 0.5  # automatic densities use at most this share of the GPU budget
+
+
+def _fit_budget(diff: list[MeshData], densities: dict[str, float], budget_mb: float) -> dict[str, float]:
+    """Automatic densities scaled down together so their points fit a share of the GPU budget: a
+    strongly magnifying mirror asks for many points, and an automatic choice must not refuse the frame."""
+    need = GPU_BYTES_PER_POINT * sum(point_count(m, densities[m.name]) for m in diff)
+    allowed = AUTO_BUDGET_SHARE * budget_mb * 2**20
+    if need <= allowed:
+        return densities
+    scale = allowed / need
+    return {name: value * scale for name, value in densities.items()}
 
 
 def _points_needed(diff: list[MeshData], densities: dict[str, float], leaf: int, cache: SceneCache) -> dict:
