@@ -111,6 +111,7 @@ def _reflect_points(fragment: str) -> ShaderSpec:
             ("INT", "mirror"),
             ("INT", "mirror_of"),
             ("FLOAT", "spacing"),
+            ("VEC4", "gloss"),
         ),
         samplers=(
             "points_tex",
@@ -122,6 +123,7 @@ def _reflect_points(fragment: str) -> ShaderSpec:
             "env_tex",
             "shadow_tex",
             "shadow_tab",
+            "brdf_tex",
         ),
         smooth=(("VEC4", "v_color"), ("VEC3", "v_world")),
         vertex_lib=(*SOLVER, "c3rc_lamps.glsl", "c3rc_shading.glsl", "c3rc_environment.glsl"),
@@ -211,6 +213,7 @@ SPECS: dict[str, ShaderSpec] = {
             ("FLOAT", "spacing"),
             ("INT", "mirror"),
             ("INT", "mirror_of"),
+            ("VEC4", "gloss"),
         ),  # fmt: skip
         samplers=(
             "points_tex",
@@ -223,6 +226,7 @@ SPECS: dict[str, ShaderSpec] = {
             "env_tex",
             "shadow_tex",
             "shadow_tab",
+            "brdf_tex",
         ),
         images=(
             ("R32UI", "UINT_2D_ATOMIC", "depth_img", "RW"),

@@ -109,7 +109,6 @@ void main()
   float sp = spacing * max(p_obj.w, SQRT2 * n_obj.w);
   vec3 n = normalize(mat3(model) * n_obj.xyz);
   vec3 base = fetch(colors_tex, point, frame.points_shift).rgb;  // a mirror point's: the tint
-  vec3 albedo = mirror == 0 ? c3rc_shade(base, n, P) : base;
   // One solve gives every valid root (the sweeping analysis' flag caps them at one where it proved
   // no camera ray meets P twice).
   vec3 t3, b0, b1, b2;
@@ -197,8 +196,8 @@ void main()
     float eps = bounded ? min(3.0 * world * frame.depth_scale, 0.1) + 1.0e-6 : 0.1;
     vec2 ext = sqrt(vec2(S.x, S.z));  // the ellipse's half extents in x and y
     // A mirror point shows what it reflects of the ray that reached it (colour alpha 1 marks it).
-    vec3 shown = mirror == 0 ? albedo
-                             : c3rc_mirror_point(albedo, n, normalize(P - B), P, frame.env_color, frame.n_lights);
+    vec3 shown = mirror == 0 ? c3rc_shade(base, n, P, normalize(B - P), gloss)
+                             : c3rc_mirror_point(base, n, normalize(P - B), P, frame.env_color, frame.n_lights);
     // Against a surface of the other kind (the mirror's own points against a diffuse object's) only
     // the splat's own extent counts: the nearer one hides the other instead of blending with it.
     float eps_other = min(world * frame.depth_scale, 0.005) + 1.0e-6;

@@ -38,6 +38,7 @@ class MeshData:
     metallic: float = 0.0
     roughness: float = 0.5
     ior: float = 1.5  # the Principled BSDF's IOR (a non-metallic reflector's Fresnel)
+    specular_level: float = 0.0  # its Specular IOR Level (0.5 by default); 0: no specular layer
     base_color: tuple[float, float, float, float] = (0.8, 0.8, 0.8, 1.0)
     geometry_key: tuple = field(default=())  # changes when geometry or modifiers change, not on moves
     # (F, 3, 3) float64 normals at each triangle's corners as Blender shades them (flat faces, sharp
@@ -91,6 +92,15 @@ def material_ior(material: bpy.types.Material | None) -> float:
     if node is None or "IOR" not in node.inputs:
         return 1.5
     return float(node.inputs["IOR"].default_value)
+
+
+def material_specular_level(material: bpy.types.Material | None) -> float:
+    """The Principled BSDF's Specular IOR Level (0.5 by default); 0 without a Principled BSDF (a plain
+    diffuse shader has no specular layer)."""
+    node = _principled(material)
+    if node is None or "Specular IOR Level" not in node.inputs:
+        return 0.0
+    return float(node.inputs["Specular IOR Level"].default_value)
 
 
 def base_color_image(material: bpy.types.Material | None) -> np.ndarray | None:
@@ -213,6 +223,7 @@ def read_mesh(
             metallic=metallic,
             roughness=roughness,
             ior=material_ior(slots[0]),
+            specular_level=material_specular_level(slots[0]),
             base_color=tuple(base),
             geometry_key=key,
             two_sided=two_sided,

@@ -13,6 +13,7 @@ from ..core.frame import FrameInputs, Occluder, Source
 from ..core.lod import DEFAULT_LOD_PX
 from ..core.mirror_points import MirrorPointsJob, mirror_sources
 from ..core.orient import winding_number
+from ..core.specular import f0_of
 from . import prefs
 from .lights import scene_lights
 from .scene_cache import (
@@ -121,13 +122,13 @@ def build_inputs(
     by_name: dict[str, Source] = {}
     for m in diff:
         if defer is None:
-            by_name[m.name] = cache.source(m, densities[m.name], leaf)
+            by_name[m.name] = _with_gloss(cache.source(m, densities[m.name], leaf), m)
             continue
         src = cache.cached(m, densities[m.name], leaf)
         if src is None:
             defer(cache.job(m, densities[m.name], leaf, chunk_points=CHUNK_POINTS))
         else:
-            by_name[m.name] = src
+            by_name[m.name] = _with_gloss(src, m)
     cache.forget_missing({m.name for m in diff})
     direct = {o.name for o in diff_objs}
     sources = [by_name[n] for n in by_name if n in direct]
@@ -209,6 +210,15 @@ def _lod_px(settings: object) -> float | None:
 
 
 FAR_FROM_ORIGIN = 1e4  # scene units; beyond, the eye's own coordinates eat float32 precision
+
+
+def _with_gloss(src: Source, mesh: MeshData) -> Source:
+    """The source with its material's specular layer (core/specular.py); a material edit needs no
+    resampling (the copy shares the points and kd-tree)."""
+    if mesh.specular_level <= 0.0 and mesh.metallic <= 0.0:
+        return src if src.gloss is None else replace(src, gloss=None)
+    gloss = (float(mesh.roughness), f0_of(mesh.ior, mesh.specular_level), float(mesh.metallic))
+    return src if src.gloss == gloss else replace(src, gloss=gloss)
 
 
 AUTO_BUDGET_SHARE = 0.5  # automatic densities use at most this share of the GPU budget

@@ -98,6 +98,9 @@ class Source:
     # coloured by what they reflect (self-reflection).
     mirror: int = 0
     reflector: str | None = None  # a reflector's own points: that reflector's name
+    # The Principled BSDF's specular layer (core/specular.py): (roughness, dielectric F0, metallic);
+    # None: diffuse only.
+    gloss: tuple[float, float, float] | None = None
     # Built on first use and shared by the copies dataclasses.replace makes (instances, moves, far-origin
     # shifts change the name or the matrix, never the points): one build per geometry, not per frame.
     lod_cache: dict = field(default_factory=dict, repr=False, compare=False)
@@ -105,6 +108,10 @@ class Source:
     def __post_init__(self) -> None:
         if self.key is None:
             self.key = self.name
+
+    def gloss_uniform(self) -> tuple[float, float, float, float]:
+        """The shaders' ``gloss``: (roughness, F0, metallic, 1 with a specular layer, else 0)."""
+        return (0.5, 0.0, 0.0, 0.0) if self.gloss is None else (*(float(g) for g in self.gloss), 1.0)
 
     def node_splats(self) -> NodeSplats:
         """The kd-tree nodes' representatives (level of detail), built on first use and kept."""

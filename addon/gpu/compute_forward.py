@@ -69,6 +69,7 @@ class ComputeFrame:
     env_tex: gpu.types.GPUTexture  # the world image (the reflectors' own points reflect it)
     shadow_tex: gpu.types.GPUTexture  # the lamps' shadow atlas (core/shadows.py)
     shadow_tab: gpu.types.GPUTexture  # its table
+    brdf_tex: gpu.types.GPUTexture | None = None  # the specular layer's albedo table (core/specular.py)
 
 
 @dataclass
@@ -176,7 +177,7 @@ class ComputeForward:
                     "mirror_of": item.mirror_of,
                     **records_ints,
                 },
-                floats={"model": model, "spacing": float(spacing)},
+                floats={"model": model, "spacing": float(spacing), "gloss": item.source.gloss_uniform()},
                 samplers={
                     "points_tex": item.cloud.points_tex,
                     "colors_tex": item.cloud.colors_tex,
@@ -188,6 +189,7 @@ class ComputeForward:
                     "env_tex": frame.env_tex,
                     "shadow_tex": frame.shadow_tex,
                     "shadow_tab": frame.shadow_tab,
+                    "brdf_tex": frame.brdf_tex or frame.lights_tex,
                 },
                 images={"depth_img": depth, "counter_img": counter, **rec},
             )

@@ -27,6 +27,7 @@ from ..core.irradiance import irradiance_coefficients, radiance_sh, uniform_sh
 from ..core.lights import pack_lights
 from ..core.mirror_points import mirror_sources
 from ..core.shadows import PERSPECTIVE, TILE_PX, shadow_table, shadow_tiles
+from ..core.specular import albedo_table
 from ..core.stats import FrameStats
 from .compute_forward import ComputeForward, ComputeFrame, SourceWork, read_texture, supported, sync
 from .targets import (
@@ -129,6 +130,7 @@ class _FrameSetup:
     env_tex: object = None  # the world image for the reflectors' own points (self-reflection)
     shadow_tex: object = None  # the lamps' shadow atlas (core/shadows.py)
     shadow_tab: object = None  # its table: each lamp's tiles, each tile's view
+    brdf_tex: object = None  # the specular layer's directional albedo (core/specular.albedo_table)
     spacing: list[float] = field(default_factory=list)  # per work item: sample spacing, world units
 
 
@@ -161,6 +163,7 @@ class ReflectionRenderer:
         self._world_sh: tuple[object, np.ndarray] | None = None  # the world image's SH, by its key
         self._shadow: tuple[object, _Shadow] | None = None  # the sun's shadow map, by what it shows
         self._view_lut: tuple[np.ndarray, gpu.types.GPUTexture] | None = None  # the scene's view table
+        self._brdf: gpu.types.GPUTexture | None = None  # the specular layer's albedo table
         self._lights: dict[str, tuple[bytes, gpu.types.GPUTexture]] = {}  # lamp tables, by space
 
     @property
@@ -212,6 +215,7 @@ class ReflectionRenderer:
         self._env = None
         self._shadow = None
         self._view_lut = None
+        self._brdf = None
         self._lights.clear()
         if self._compute is not None:
             self._compute.free()
@@ -350,6 +354,7 @@ class ReflectionRenderer:
         setup.env_tex = env_tex if env_tex is not None else lights_tex  # bound, never read, without one
         setup.shadow_tex = shadow.texture if shadow.texture is not None else lights_tex
         setup.shadow_tab = shadow.table if shadow.table is not None else lights_tex
+        setup.brdf_tex = self._brdf_texture()
         setup.spacing = [w.source.world_spacing for w in work]
         setup.upload_ms = 1000 * (time.perf_counter() - t0)
         return setup
@@ -393,9 +398,12 @@ class ReflectionRenderer:
                 shader.uniform_sampler("env_tex", setup.env_tex)
                 shader.uniform_sampler("shadow_tex", setup.shadow_tex)
                 shader.uniform_sampler("shadow_tab", setup.shadow_tab)
+                shader.uniform_sampler("brdf_tex", setup.brdf_tex)
                 shader.uniform_int("mirror", item.source.mirror)
                 shader.uniform_int("mirror_of", item.mirror_of)
                 shader.uniform_float("spacing", spacing)
+                if what == "color":  # the position pass does not shade (its compiler drops the uniform)
+                    shader.uniform_float("gloss", item.source.gloss_uniform())
                 # Cameras that may show a point more than once draw three root slots, the others one.
                 for roots, slots, first, n in groups:
                     shader.uniform_int("roots", roots)
@@ -422,12 +430,22 @@ class ReflectionRenderer:
                 setup.env_tex,
                 setup.shadow_tex,
                 setup.shadow_tab,
+                setup.brdf_tex,
             )
         )
         self._origin, self._pos_scale = setup.origin, setup.pos_scale
         stats = {"upload_ms": setup.upload_ms, "shader_vertices": info["invocations"]}
         stats["forward_path"] = "compute"
         return color, position, {**stats, "splat_records": info["splat_records"]}
+
+    def _brdf_texture(self) -> gpu.types.GPUTexture:
+        """The specular layer's albedo table, ALBEDO_NV texels wide, a row per roughness (made once)."""
+        if self._brdf is None:
+            table = albedo_table()
+            rows = np.zeros(table.shape[:2] + (4,), np.float32)
+            rows[..., :2] = table
+            self._brdf = texture_rgba32f(rows.reshape(-1, 4), table.shape[1])[0]
+        return self._brdf
 
     def _frame_ubo(self, block: np.ndarray) -> gpu.types.GPUUniformBuf:
         """The one frame uniform buffer, updated in place (made once per renderer)."""
