@@ -189,8 +189,7 @@ void main()
     // pixel (dd through F^-1) times the ellipse's larger half-axis.
     if (bounded && abs(cell) > 1.0e-20) {
       vec2 grad = vec2(s2.y * dd.x - s1.y * dd.y, -s2.x * dd.x + s1.x * dd.y) / (s1.x * s2.y - s1.y * s2.x);
-      float lmax_shown = 0.5 * (S.x + S.z) + sqrt(max(0.25 * (S.x - S.z) * (S.x - S.z) + S.y * S.y, 0.0));
-      world = max(world, length(grad) * sqrt(lmax_shown));
+      world = max(world, length(grad) * sqrt(min(lmax, rmax2)));  // the capped larger half-axis
     }
     // At a fold the slope is unknown: the largest tolerance, as its extent is the largest allowed.
     float eps = bounded ? min(3.0 * world * frame.depth_scale, 0.1) + 1.0e-6 : 0.1;

@@ -36,12 +36,16 @@ def test_the_albedo_fit_is_the_lobes_integral(roughness, nv):
 
 
 @pytest.mark.gpu
-def test_the_shaders_specular_layer_is_the_formulas(gpu_info):
+@pytest.mark.parametrize("path", ["vertex", "compute"])
+def test_the_shaders_specular_layer_is_the_formulas(gpu_info, path):
     """A glossy white square's underside seen in a floor mirror, lit by two point lamps and a uniform
     world: each reflected pixel's colour is core.specular.shade at the point the AOV shows, viewed
     from where the mirror shows it; and the layer changes the colours for real."""
+    from c3rc_reflections.addon.gpu.compute_forward import supported
     from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
 
+    if path == "compute" and not supported():
+        pytest.skip("Blender 4.5 draws with the vertex path only (its compute images store one channel)")
     pv, pf = shapes.plane(3.0, 2, center=(0.0, 0.0, 1.6))
     pf = pf[:, ::-1].copy()  # facing down, towards the mirror
     gloss = (0.35, 0.04, 0.0)
@@ -59,7 +63,7 @@ def test_the_shaders_specular_layer_is_the_formulas(gpu_info):
         inp = S.inputs(mirror, [(source, (pv, pf))], eye=tuple(eye), target=(0, 0.6, 0.3), splat_px=1.0,
                        hole_radius=0, srgb=False, lights=lights, ambient=tuple(ambient))  # fmt: skip
         inp.occluders = [Occluder(*mirror[:2])]  # the square's own faces do not hide its points
-        r = ReflectionRenderer(forward_path="vertex")
+        r = ReflectionRenderer(forward_path=path)
         out[label] = r.render(inp, aov=True)
         r.free()
     shown = np.isfinite(out["glossy"]["position"][..., 0])

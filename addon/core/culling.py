@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike
 from ._arrays import as_float_array
 from .kdtree import KDTree
 
-__all__ = ["CullResult", "hull_planes", "t_max_for_box", "cull", "expand_pairs", "to_object_space"]
+__all__ = ["CullResult", "box_corners", "hull_planes", "t_max_for_box", "cull", "expand_pairs", "to_object_space"]
 
 ExactTest = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 # f(cam (K,), node (K,)) -> (K,) bool: True where the node's representative splat may stand for its points
@@ -87,6 +87,12 @@ def _t_array(t_max: ArrayLike, n: int) -> np.ndarray:
     return t
 
 
+def box_corners(lo: ArrayLike, hi: ArrayLike) -> np.ndarray:
+    """(8, 3) the corners of the axis-aligned box [lo, hi]."""
+    lo_a, hi_a = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+    return np.array([np.where(np.array(c) == 1, hi_a, lo_a) for c in np.ndindex(2, 2, 2)])
+
+
 def t_max_for_box(v: ArrayLike, d: ArrayLike, lo: ArrayLike, hi: ArrayLike) -> np.ndarray:
     """Per camera, a ray length past which no point of the box ``[lo, hi]`` can lie in the view volume.
 
@@ -119,7 +125,7 @@ def t_max_for_box(v: ArrayLike, d: ArrayLike, lo: ArrayLike, hi: ArrayLike) -> n
     top = np.einsum("nj,nj->n", u, reach) - np.einsum("nj,nij->ni", u, va).min(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         t_dir = np.where((delta > 0) & (norm[:, 0] > 0), np.maximum(top, 0.0) / delta, np.inf)
-        corners = np.array([np.where(np.array(c) == 1, hi_a, lo_a) for c in np.ndindex(2, 2, 2)])  # (8, 3)
+        corners = box_corners(lo_a, hi_a)
         reach_r = np.linalg.norm(corners[None, :, None, :] - va[:, None, :, :], axis=3).max(axis=(1, 2))
         m = _min_norm_in_triangle(da)
         t_len = np.where(m > 0, reach_r / m, np.inf)

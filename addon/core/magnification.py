@@ -13,7 +13,8 @@ triangle takes the smallest A(t) over the t-range where its sweeping triangle ov
 box. The density is a quantile of those needs weighted by screen area, the median by default: where
 the rays cross inside the object (a caustic) A(t) reaches 0 and no density is enough, and the
 compute path's splats grow with the magnification (up to ``r_max_px``) to close what is sparser than
-that. Measured on a dish with an object at its focus: 65x the flat rule, holes 6 % -> 0.5 %.
+that. Measured on a dish with a cube at its focus (tests/test_concave_dish.py): 60x the flat rule;
+against exact rays, holes 3.8 % -> 1.2 % on the compute path and 81 % -> 0.8 % on the vertex path.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .c3rc import reflect_directions
+from .culling import box_corners
 
 T_SAMPLES = 24  # ray parameters sampled across the object's t-range per triangle
 MAX_TRIANGLES = 1_500  # reflector triangles sampled (a regular stride beyond it): a quantile needs no more
@@ -91,7 +93,7 @@ def needed_density(
         return 0.0
     v, d, area_px = v[keep], d[keep], area_px[keep]
     # The box's t-range along each triangle's rays: its corners' projections on the ray directions.
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    corners = box_corners(lo, hi)
     along = np.einsum("cj,fij->fic", corners, d) - np.sum(v * d, axis=-1)[:, :, None]  # (F, 3, 8)
     t0 = np.maximum(along.min(axis=(1, 2)), 0.0)
     t1 = along.max(axis=(1, 2))

@@ -69,7 +69,7 @@ class ComputeFrame:
     env_tex: gpu.types.GPUTexture  # the world image (the reflectors' own points reflect it)
     shadow_tex: gpu.types.GPUTexture  # the lamps' shadow atlas (core/shadows.py)
     shadow_tab: gpu.types.GPUTexture  # its table
-    brdf_tex: gpu.types.GPUTexture | None = None  # the specular layer's albedo table (core/specular.py)
+    brdf_tex: gpu.types.GPUTexture  # the specular layer's albedo table (core/specular.py)
 
 
 @dataclass
@@ -189,7 +189,7 @@ class ComputeForward:
                     "env_tex": frame.env_tex,
                     "shadow_tex": frame.shadow_tex,
                     "shadow_tab": frame.shadow_tab,
-                    "brdf_tex": frame.brdf_tex or frame.lights_tex,
+                    "brdf_tex": frame.brdf_tex,
                 },
                 images={"depth_img": depth, "counter_img": counter, **rec},
             )

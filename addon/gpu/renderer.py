@@ -22,6 +22,7 @@ from ...gpu_shaders.blocks import C3RC_FRAME
 from ..core import view_lut
 from ..core.budget import GPU_BYTES_PER_POINT, BudgetError
 from ..core.color import linear_to_srgb
+from ..core.culling import box_corners
 from ..core.frame import FrameInputs, FramePlan, Occluder, Source, SourcePairs, plan_frame, sample_valid_ratio
 from ..core.irradiance import irradiance_coefficients, radiance_sh, uniform_sh
 from ..core.lights import pack_lights
@@ -178,7 +179,8 @@ class ReflectionRenderer:
             if asked == "compute" and not supported():
                 raise RuntimeError("this GPU has no compute shaders with image atomics: use the vertex path")
             # "auto": the compute path where the GPU has it (sub-pixel splats: on the teapot example
-            # FLIP 0.028 against the vertex path's 0.067), else the vertex path.
+            # FLIP 0.024 against the vertex path's 0.067, the latter measured before the specular
+            # layer), else the vertex path.
             if asked == "auto":
                 asked = "compute" if supported() else "vertex"
             self._forward_path = asked
@@ -771,8 +773,7 @@ class ReflectionRenderer:
 
 def _world_box(src: Source) -> np.ndarray:
     """(8, 3) the corners of ``src``'s kd-tree root box in world space."""
-    lo, hi = src.tree.node_lo[0], src.tree.node_hi[0]
-    box = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    box = box_corners(src.tree.node_lo[0], src.tree.node_hi[0])
     return box @ np.asarray(src.matrix_world, np.float64)[:3, :3].T + np.asarray(src.matrix_world)[:3, 3]
 
 
