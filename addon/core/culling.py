@@ -25,7 +25,15 @@ from numpy.typing import ArrayLike
 from ._arrays import as_float_array
 from .kdtree import KDTree
 
-__all__ = ["CullResult", "box_corners", "hull_planes", "t_max_for_box", "cull", "expand_pairs", "to_object_space"]
+__all__ = [
+    "CullResult",
+    "box_corners",
+    "hull_planes",
+    "t_max_for_box",
+    "cull",
+    "expand_pairs",
+    "to_object_space",
+]
 
 ExactTest = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 # f(cam (K,), node (K,)) -> (K,) bool: True where the node's representative splat may stand for its points
