@@ -108,13 +108,34 @@ bool c3rc_inside(vec3 abc)
 }
 
 // f(s) = det[e1(s), e2(s), W - s d1] and its derivative, in units of L relative to v1.
-// a d - b c with one rounding (Kahan's error-free product difference): the sweeping triangle's
-// normal of a sliver cancels catastrophically otherwise, as addon/core/projection.py's _det2 says.
-float c3rc_det2(float a, float b, float c, float d)
+// a d - b c to about one rounding even under cancellation: the sweeping triangle's normal of a
+// sliver cancels catastrophically otherwise, as addon/core/projection.py's _det2 says. Dekker's
+// exact products (Veltkamp splits), not fma: Mesa's llvmpipe and lavapipe lower fma to a multiply
+// and an add, which leaves the error term zero (measured by `c3rc stability --gpu` on slivers).
+// `precise` keeps the compiler from folding c - (c - a) to a or fusing the products.
+void c3rc_split(float a, out float hi, out float lo)
 {
-  float bc = b * c;
-  float err = fma(-b, c, bc);
-  return fma(a, d, -bc) + err;
+  precise float c = 4097.0 * a;
+  precise float h = c - (c - a);
+  hi = h;
+  lo = a - h;
+}
+
+float c3rc_two_prod_err(float a, float b, float p)  // a b - p exactly, for p = fl(a b)
+{
+  float ah, al, bh, bl;
+  c3rc_split(a, ah, al);
+  c3rc_split(b, bh, bl);
+  precise float e = ((ah * bh - p) + ah * bl + al * bh) + al * bl;
+  return e;
+}
+
+float c3rc_det2(float a, float b, float c, float d)  // a d - b c
+{
+  precise float ad = a * d;
+  precise float bc = b * c;
+  precise float r = (ad - bc) + (c3rc_two_prod_err(a, d, ad) - c3rc_two_prod_err(b, c, bc));
+  return r;
 }
 
 vec3 c3rc_cross_exact(vec3 a, vec3 b)

@@ -65,18 +65,16 @@ def test_near_folds_lose_no_more_roots_on_the_gpu_than_in_numpy(gpu_info):
     assert lost_gpu <= 1.25 * lost_numpy + 0.02, (lost_gpu, lost_numpy)
 
 
-def test_the_stability_suite_holds_for_the_shader_except_slivers(gpu_info):
-    """`c3rc stability --gpu`: the shader's solver meets the float32 bar in every stiff case but the
-    slivers, where it misses about 1.3 % (numpy float32: 0.05 %; its polish uses error-free products
-    that the GLSL port does not reproduce yet). Offsets up to 1e6 meet it: pairs are moved near their
-    camera first, as the renderer moves a frame to its reflectors."""
+def test_the_stability_suite_holds_for_the_shader(gpu_info):
+    """`c3rc stability --gpu`: the shader's solver meets the float32 bar in every stiff case, slivers
+    included. Before its error-free products were Dekker's (llvmpipe lowers GLSL fma to a multiply
+    and an add, which zeroes the error term), slivers missed 0.3-1.3 % against a floor of 0.03-0.1 %.
+    Offsets up to 1e6 meet it: pairs are moved near their camera first, as the renderer moves a frame
+    to its reflectors."""
     from c3rc_reflections.addon.dev.stability import CASES, check_bar, run_stability
 
-    rows = run_stability(n_pairs=2000, dtypes=("float32", "gpu"))
-    gpu = [r for r in rows if r["dtype"] == "gpu-float32"]
-    assert len(gpu) == len(CASES) and all(r["nan_count"] == 0 for r in gpu)
-    missed = {r.split("/")[0] for r in check_bar(gpu)}
-    assert missed <= {c for c in CASES if c.startswith("sliver_")}, missed
-    assert all(r["miss_rate"] <= 0.02 for r in gpu if r["case"].startswith("sliver_"))
-    far = {r["case"]: r["miss_rate"] for r in rows if r["case"] == "offset_1e6"}
-    assert far  # numpy float32 in absolute coordinates misses nearly all there; the shader none
+    rows = run_stability(n_pairs=2000, dtypes=("gpu",))
+    assert len(rows) == len(CASES) and all(r["nan_count"] == 0 for r in rows)
+    assert check_bar(rows) == []
+    slivers = [r for r in rows if r["case"].startswith("sliver_")]
+    assert len(slivers) >= 3 and all(r["p99_bary_error"] < 2e-4 for r in slivers)

@@ -82,7 +82,8 @@ def _det2(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndar
     """a*b - c*d to about one rounding of the result, even under cancellation (Dekker products).
 
     The nearly collinear edges of a sweeping triangle near a fold or of a sliver make a plain
-    cross product lose every digit in float32; this is the shader-portable fix (in GLSL: fma).
+    cross product lose every digit in float32; this is the shader-portable fix
+    (GLSL's c3rc_det2 does the same: software drivers lower fma to a multiply and an add).
     """
     p = a * b
     q = c * d
