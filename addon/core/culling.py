@@ -46,6 +46,8 @@ _TRIPLES = np.array(
 )
 #: Pairs tested per vectorised chunk; bounds the (pairs, planes, 4) temporaries to tens of MB.
 CHUNK_PAIRS = 1 << 16
+#: Hull planes tested on every pair before the rest (``_inside_hulls``).
+FIRST_PLANES = 8
 #: Default plane / box margin: this fraction of the camera's longest base edge, plus REL_EXTENT of the
 #: hull's diagonal. It covers the projection's tolerances (t >= -1e-4 L; float32 barycentric slack ~8e-6).
 REL_EDGE = 1e-3
@@ -238,6 +240,35 @@ def _hull_planes(pts6: np.ndarray, margin: np.ndarray) -> np.ndarray:
     return np.take_along_axis(planes, first[..., None], axis=1)
 
 
+def _inside_hulls(
+    cam: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    cam_lo: np.ndarray,
+    cam_hi: np.ndarray,
+    planes: np.ndarray,
+    aplanes: np.ndarray,
+) -> np.ndarray:
+    """(K,) whether each (camera, node box) pair overlaps the camera's bounds and is outside none of
+    its hull planes. The planes are tested in two stages, the first FIRST_PLANES on every pair that
+    overlaps and the rest on those still in: most culled pairs fail early, at a fraction of the work."""
+    # Reductions run over the long axis (an (P, K) layout): numpy's short-axis reductions are slow.
+    clo, chi = cam_lo[cam], cam_hi[cam]
+    keep = np.logical_and.reduce([(lo[:, j] <= chi[:, j]) & (hi[:, j] >= clo[:, j]) for j in range(3)])
+    centre = np.concatenate([0.5 * (lo + hi), np.ones((len(lo), 1))], axis=1)  # (K, 4)
+    half = 0.5 * (hi - lo)
+    stages = (slice(0, FIRST_PLANES), slice(FIRST_PLANES, None))
+    for st in stages if planes.shape[1] > FIRST_PLANES else stages[:1]:
+        some = np.flatnonzero(keep)
+        c = cam[some]
+        # Smallest n . x + w over the box, reached at the corner farthest along -n.
+        low = np.einsum("kpj,kj->pk", planes[c, st], centre[some]) - np.einsum(
+            "kpj,kj->pk", aplanes[c, st], half[some]
+        )
+        keep[some] = ~np.any(low > 0.0, axis=0)
+    return keep
+
+
 def cull(
     tree: KDTree,
     v: ArrayLike,
@@ -248,6 +279,7 @@ def cull(
     max_pairs: int | None = None,
     margin: ArrayLike | None = None,
     representable: Representable | None = None,
+    facing_away: Representable | None = None,
 ) -> CullResult:
     """Hierarchical, breadth-first culling of the kd-tree against every camera's view volume.
 
@@ -270,6 +302,8 @@ def cull(
         representable: level of detail: a surviving (camera, node) pair for which it returns True is
             emitted as a representative pair and not descended (leaves included). Culling itself is
             unchanged, so a representative is only ever used for a node that passed every test.
+        facing_away: one-sided points: a (camera, node) pair for which it returns True is dropped, as
+            the forward phase would drop each of its projections (``core/facing.py``).
 
     Returns:
         A :class:`CullResult`.
@@ -302,9 +336,8 @@ def cull(
         planes[..., 3] = -1.0
         planes[live] = pl_live
     planes[unbounded] = (0.0, 0.0, 0.0, -1.0)
-    # Plane components as (N, P) arrays, gathered per pair below.
-    pnx, pny, pnz, pw = (np.ascontiguousarray(planes[..., k]) for k in range(4))
-    pax, pay, paz = np.abs(pnx), np.abs(pny), np.abs(pnz)
+    # |n| per plane (N, P, 3): the box's half extents along it give the corner farthest inside.
+    aplanes = np.abs(planes[..., :3])
 
     cam = live.astype(np.int64)
     node = np.zeros(len(cam), dtype=np.int64)
@@ -319,23 +352,12 @@ def cull(
             raise ValueError(f"culling level {depth} would test {len(cam)} pairs > max_pairs={max_pairs}")
         keep = np.empty(len(cam), dtype=bool)
         for s in range(0, len(cam), CHUNK_PAIRS):  # chunks of pairs, bounding temporaries
-            c = cam[s : s + CHUNK_PAIRS]
-            lo = tree.node_lo[node[s : s + CHUNK_PAIRS]]
-            hi = tree.node_hi[node[s : s + CHUNK_PAIRS]]
-            k = np.all((lo <= cam_hi[c]) & (hi >= cam_lo[c]), axis=1)
-            cx, cy, cz = (0.5 * (lo + hi)).T
-            hx, hy, hz = (0.5 * (hi - lo)).T
-            # Smallest n . x + w over the box, reached at the corner farthest along -n.
-            low = (
-                pnx[c] * cx[:, None]
-                + pny[c] * cy[:, None]
-                + pnz[c] * cz[:, None]
-                - pax[c] * hx[:, None]
-                - pay[c] * hy[:, None]
-                - paz[c] * hz[:, None]
-                + pw[c]
-            )
-            keep[s : s + CHUNK_PAIRS] = k & ~np.any(low > 0.0, axis=1)
+            sl = slice(s, s + CHUNK_PAIRS)
+            lo, hi = tree.node_lo[node[sl]], tree.node_hi[node[sl]]
+            keep[sl] = _inside_hulls(cam[sl], lo, hi, cam_lo, cam_hi, planes, aplanes)
+        if facing_away is not None:
+            some = np.flatnonzero(keep)
+            keep[some] = ~np.asarray(facing_away(cam[some], node[some]), dtype=bool)
         levels.append({"depth": depth, "tested": int(len(cam)), "passed": int(np.count_nonzero(keep))})
         cam, node = cam[keep], node[keep]
         if representable is not None and len(cam):

@@ -20,6 +20,7 @@ import numpy as np
 
 from .c3rc import C3RCSet, build_c3rcs, make_c3rcs
 from .culling import cull, t_max_for_box, to_object_space
+from .facing import NodeCones, facing_away_test, node_cones
 from .kdtree import KDTree
 from .lights import Light
 from .lod import (
@@ -118,6 +119,18 @@ class Source:
         if "splats" not in self.lod_cache:
             self.lod_cache["splats"] = build_node_splats(self.tree, self.positions, self.normals, self.colors)
         return self.lod_cache["splats"]
+
+    def node_cones(self) -> NodeCones | None:
+        """The kd-tree nodes' normal cones (``core/facing.py``) where the shaders drop the points'
+        back faces, else None. Only for a one-sided mirror's own points, whose matrix is a
+        similarity (a shear would turn its normals, which the shaders transform by the matrix)."""
+        if "cones" not in self.lod_cache:
+            m = np.asarray(self.matrix_world, np.float64)[:3, :3]
+            g = m.T @ m
+            similar = np.allclose(g, g[0, 0] * np.eye(3), rtol=1e-9, atol=1e-12 * abs(g[0, 0]))
+            ok = self.mirror == 1 and self.normals is not None and similar and len(self.positions)
+            self.lod_cache["cones"] = node_cones(self.tree, self.positions, self.normals) if ok else None
+        return self.lod_cache["cones"]
 
     def drawable(self) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray, np.ndarray]:
         """What the GPU holds: the points then the node representatives (node ``j`` at ``N + j``).
@@ -357,13 +370,16 @@ def plan_frame(
         n_rep = n_represented = 0
         if cams.count:
             v_obj, d_obj = to_object_space(cams.v, cams.d, src.matrix_world)
+            cones = src.node_cones()
+            # Nodes whose every point faces away from the camera's base show nothing through it.
+            away = None if cones is None else facing_away_test(cones, v_obj)
             if src.mirror:
                 # A reflector's own points: the view volume starts MIRROR_T_MIN base edges along the
                 # rays (the same rays, so the same projections): the points of a camera's own surface
                 # around it are no candidates (measured on the bench's teapot: 25 % fewer candidates).
                 v_obj = v_obj + (MIRROR_T_MIN * cams.L)[:, None, None] * d_obj
             rep_test = None if ppb is None else _representable(src, v_obj, d_obj, ppb, lod_px)
-            res = cull(tree, v_obj, d_obj, None, representable=rep_test)
+            res = cull(tree, v_obj, d_obj, None, representable=rep_test, facing_away=away)
             prefilter += res.stats["prefilter_pairs"]
             n_rep, n_represented = res.stats["representatives"], res.stats["represented_points"]
             res_cam = np.concatenate([res.cam, res.rep_cam])
