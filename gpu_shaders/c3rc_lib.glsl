@@ -299,6 +299,20 @@ int c3rc_project_all(C3RC cam, vec3 P, int limit, float slack, out vec3 t_out, o
   return count;
 }
 
+// Whether a point P with normal n faces away from every point of cam's base widened by `slack`
+// (barycentrics in [-slack, 1 + 2 slack]): n . (P - B) is affine in B, so positive at the widened
+// triangle's three vertices means positive everywhere on it, and every projection's one-sided test
+// would drop P; the forward phase then skips the solve. The margin keeps float32 rounding of the
+// later test from ever keeping a point skipped here.
+bool c3rc_faces_away(C3RC cam, vec3 P, vec3 n, float slack)
+{
+  vec3 sum = cam.v1 + cam.v2 + cam.v3;
+  float k = 1.0 + 3.0 * slack;
+  vec3 x1 = P - (k * cam.v1 - slack * sum), x2 = P - (k * cam.v2 - slack * sum), x3 = P - (k * cam.v3 - slack * sum);
+  float reach = max(max(length(x1), length(x2)), length(x3)) * length(n);
+  return min(min(dot(n, x1), dot(n, x2)), dot(n, x3)) > 1.0e-4 * reach;
+}
+
 // Valid projection number `want` (0-based, in ascending t): whether it exists, its t and barycentrics.
 bool c3rc_project(C3RC cam, vec3 P, int want, out float t_out, out vec3 bary_out)
 {

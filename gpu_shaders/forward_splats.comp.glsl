@@ -115,6 +115,12 @@ void main()
   int n_valid;
   // A representative (w > 1: it stands for several points) may land just outside this camera.
   float slack = p_obj.w > 1.0 ? min(frame.lod_px * bary_per_px(cam), 0.5) : 0.0;
+  // A point facing away from the mirror is hidden by the surface in front of it (a two-sided
+  // mirror's points show either side): where it faces away from the whole base, skip the solve.
+  bool one_sided = mirror == 0 ? frame.cull_backfacing == 1 : mirror == 1;
+  if (one_sided && c3rc_faces_away(cam, P, n, slack + C3RC_BARY_TOL)) {
+    return;
+  }
   if (planar) {
     n_valid = c3rc_planar_project(cam, P, frame.eye.xyz, slack, b0) ? 1 : 0;
     // Where the construction rays meet P: the pinhole's rays are the C3RC's, so its footprint holds.
@@ -129,9 +135,6 @@ void main()
     vec3 abc = k == 0 ? b0 : (k == 1 ? b1 : b2);
     float t = k == 0 ? t3.x : (k == 1 ? t3.y : t3.z);
     vec3 B = abc.x * cam.v1 + abc.y * cam.v2 + abc.z * cam.v3;
-    // A point facing away from the mirror is hidden by the surface in front of it (a two-sided
-    // mirror's points show either side).
-    bool one_sided = mirror == 0 ? frame.cull_backfacing == 1 : mirror == 1;
     if (one_sided && dot(n, P - B) > 0.0) {
       ok = false;
     }

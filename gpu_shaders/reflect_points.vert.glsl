@@ -26,6 +26,15 @@ void main()
   bool planar;
   C3RC cam = c3rc_load(cams_tex, int(pr.x), frame.cams_shift, planar);
   vec3 P = (model * vec4(fetch(points_tex, point, frame.points_shift).xyz, 1.0)).xyz;
+  vec3 n = mat3(model) * fetch(normals_tex, point, frame.points_shift).xyz;
+  // The point faces away from the mirror: the surface in front of it hides it in the reflection, and
+  // culling it keeps it from showing through sampling gaps of that surface (a two-sided mirror's own
+  // points show either side). Facing away from the whole base, it needs no solve.
+  bool one_sided = mirror == 0 ? frame.cull_backfacing == 1 : mirror == 1;
+  if (one_sided && c3rc_faces_away(cam, P, n, C3RC_BARY_TOL)) {
+    clip_away();
+    return;
+  }
 
   vec3 abc;
   if (planar) {
@@ -42,11 +51,6 @@ void main()
     }
   }
   vec3 B = abc.x * cam.v1 + abc.y * cam.v2 + abc.z * cam.v3;  // where the point shows on the reflector
-  vec3 n = mat3(model) * fetch(normals_tex, point, frame.points_shift).xyz;
-  // The point faces away from the mirror: the surface in front of it hides it in the reflection, and
-  // culling it keeps it from showing through sampling gaps of that surface (a two-sided mirror's own
-  // points show either side).
-  bool one_sided = mirror == 0 ? frame.cull_backfacing == 1 : mirror == 1;
   if ((one_sided && dot(n, P - B) > 0.0) ||
       (mirror != 0 && c3rc_reflector_of(cams_tex, int(pr.x), frame.cams_shift) == mirror_of &&
        distance(P, B) < c3rc_self_gap(cam.v1, cam.v2, cam.v3, spacing)))
