@@ -140,6 +140,14 @@ def _records(access: str) -> tuple[tuple[str, str, str, str], ...]:
     return tuple(("RGBA32F", "FLOAT_2D", name, access) for name in RECORD_IMAGES)
 
 
+# The compute path's projection records (pass 1a to 1b): (t, barycentrics) and (camera, point).
+PROJECTION_IMAGES = ("proj_tab", "proj_ids")
+
+
+def _projections(access: str) -> tuple[tuple[str, str, str, str], ...]:
+    return tuple(("RGBA32F", "FLOAT_2D", name, access) for name in PROJECTION_IMAGES)
+
+
 SPECS: dict[str, ShaderSpec] = {
     "flat_color": ShaderSpec(
         "flat_color.vert.glsl",
@@ -201,9 +209,10 @@ SPECS: dict[str, ShaderSpec] = {
         vertex_in=(("VEC3", "pos"),),
         push=(("MAT4", "viewproj"), ("VEC4", "color")),
     ),
-    # The compute forward phase (gpu/compute_forward.py): splats, their weighted sums, the resolve.
-    "forward_splats": ShaderSpec(
-        "forward_splats.comp.glsl",
+    # The compute forward phase (gpu/compute_forward.py): projections, splats, their weighted sums,
+    # the resolve.
+    "forward_project": ShaderSpec(
+        "forward_project.comp.glsl",
         push=(
             ("MAT4", "model"),
             ("INT", "total"),
@@ -213,6 +222,26 @@ SPECS: dict[str, ShaderSpec] = {
             ("FLOAT", "spacing"),
             ("INT", "mirror"),
             ("INT", "mirror_of"),
+        ),  # fmt: skip
+        samplers=("points_tex", "normals_tex", "cams_tex", "pairs_tex", "prefix_tex"),
+        images=(
+            *_projections("WRITE"),
+            ("R32UI", "UINT_2D_ATOMIC", "proj_counter", "RW"),
+        ),  # fmt: skip
+        vertex_lib=SOLVER,
+        frame_block=True,
+        contract=True,
+        local_size=(64, 1, 1),
+    ),
+    "forward_splats": ShaderSpec(
+        "forward_splats.comp.glsl",
+        push=(
+            ("MAT4", "model"),
+            ("INT", "total"),
+            ("INT", "record_capacity"),
+            ("INT", "record_shift"),
+            ("FLOAT", "spacing"),
+            ("INT", "mirror"),
             ("VEC4", "gloss"),
         ),  # fmt: skip
         samplers=(
@@ -220,8 +249,6 @@ SPECS: dict[str, ShaderSpec] = {
             "colors_tex",
             "normals_tex",
             "cams_tex",
-            "pairs_tex",
-            "prefix_tex",
             "lights_tex",
             "env_tex",
             "shadow_tex",
@@ -232,6 +259,7 @@ SPECS: dict[str, ShaderSpec] = {
             ("R32UI", "UINT_2D_ATOMIC", "depth_img", "RW"),
             *_records("WRITE"),
             ("R32UI", "UINT_2D_ATOMIC", "counter_img", "RW"),
+            *_projections("READ"),
         ),  # fmt: skip
         vertex_lib=(*SOLVER, "c3rc_lamps.glsl", "c3rc_shading.glsl", "c3rc_environment.glsl"),
         frame_block=True,

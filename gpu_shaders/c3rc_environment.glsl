@@ -80,12 +80,6 @@ vec3 c3rc_lamp_highlight(int i, vec3 X, vec3 R, float sigma)
 // metal's Fresnel (Schlick from its tint, as the composite's). The lamps spread over a fixed cone
 // (half angle C3RC_MIRROR_POINT_SIGMA): a point has no pixel footprint.
 #define C3RC_MIRROR_POINT_SIGMA 0.01
-#ifndef C3RC_SELF_GAP_EDGES
-#  define C3RC_SELF_GAP_EDGES 0.01
-#endif
-#ifndef C3RC_SELF_GAP_SPACINGS
-#  define C3RC_SELF_GAP_SPACINGS 0.5
-#endif
 vec3 c3rc_mirror_point(vec3 tint, vec3 n, vec3 D, vec3 P, vec4 env_color, int n_lamps)
 {
   vec3 nn = normalize(n);
@@ -95,14 +89,4 @@ vec3 c3rc_mirror_point(vec3 tint, vec3 n, vec3 D, vec3 P, vec4 env_color, int n_
     c += c3rc_lamp_highlight(i, P, R, C3RC_MIRROR_POINT_SIGMA);
   }
   return (tint + (1.0 - tint) * pow(1.0 - min(abs(dot(D, nn)), 1.0), 5.0)) * c;
-}
-
-// A reflector's own points nearer its camera's base than this lie on that base itself (t = 0, where the
-// point is its own image): they never show as its reflection. A neighbouring facet that a grazing
-// reflected ray meets a little farther does show, as Cycles shows it (its rays leave the flat
-// triangle along the smooth normal's reflection and may meet the next facet).
-float c3rc_self_gap(vec3 v1, vec3 v2, vec3 v3, float sp)
-{
-  float edge = max(distance(v1, v2), max(distance(v2, v3), distance(v3, v1)));
-  return C3RC_SELF_GAP_EDGES * edge + C3RC_SELF_GAP_SPACINGS * sp;
 }

@@ -1,11 +1,9 @@
-// Compute forward phase, pass 1 (paper sec. 6 with high-quality splats): one invocation per candidate
-// (camera, point) pair of one source. The pair is found by binary search over the prefix sums of the
-// (camera, leaf) pairs' point counts, so the list has no empty slots (measured on llvmpipe: a work
-// group per leaf with its points as invocations is 1.8x slower). The cubic is solved once and
-// every valid root is handled here: its splat (pixel centre, push-back depth, footprint radius from
-// the projection's magnification) is written to the record images, and its depth goes into the
-// visibility image with atomicMin over the footprint. All positions are relative to frame.eye's
-// origin shift done on the CPU (float32 keeps its accuracy far from the world origin).
+// Compute forward phase, pass 1b (paper sec. 6 with high-quality splats): one invocation per
+// projection record of pass 1a (forward_project: a valid root that can show). Its splat (pixel
+// centre, push-back depth, footprint radius from the projection's magnification) is written to the
+// record images, and its depth goes into the visibility image with atomicMin over the footprint.
+// All positions are relative to frame.eye's origin shift done on the CPU (float32 keeps its accuracy
+// far from the world origin).
 
 #define CORE 0.7  // the part of a splat's radius that writes visibility
 #define SQRT2 1.41421356
@@ -56,51 +54,18 @@ void write_record(vec4 geo, vec4 ell, vec4 col, vec4 pos)
   imageStore(rec_pos, at, pos);
 }
 
-// Barycentric offset per pixel on the camera's base triangle: 1 / the smallest singular value of its
-// edges in pixels. A level-of-detail representative lands within frame.lod_px pixels of each of its
-// points, so it may fall that far outside the camera whose triangle holds their images.
-float bary_per_px(C3RC cam)
-{
-  vec2 half_size = 0.5 * vec2(frame.width, frame.height);
-  vec4 c1 = frame.viewproj * vec4(cam.v1, 1.0), c2 = frame.viewproj * vec4(cam.v2, 1.0);
-  vec4 c3 = frame.viewproj * vec4(cam.v3, 1.0);
-  if (!(c1.w > 0.0 && c2.w > 0.0 && c3.w > 0.0)) {
-    return 0.0;
-  }
-  vec2 p1 = c1.xy / c1.w * half_size, e1 = c2.xy / c2.w * half_size - p1, e2 = c3.xy / c3.w * half_size - p1;
-  float a = dot(e1, e1), b = dot(e1, e2), d = dot(e2, e2);
-  float lmin = 0.5 * (a + d) - sqrt(max(0.25 * (a - d) * (a - d) + b * b, 0.0));
-  return 1.0 / sqrt(max(lmin, 1.0e-12));
-}
-
-int find_pair(int i)
-{
-  // Largest p with prefix(p) <= i: prefix_tex holds the exclusive prefix sum of the pairs' counts.
-  int lo = 0, hi = pair_count - 1;
-  while (lo < hi) {
-    int mid = (lo + hi + 1) >> 1;
-    if (int(fetch(prefix_tex, mid, frame.pairs_shift).x) <= i) {
-      lo = mid;
-    }
-    else {
-      hi = mid - 1;
-    }
-  }
-  return lo;
-}
-
 void main()
 {
   int i = int(gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x);
   if (i >= total) {
     return;
   }
-  int pair = find_pair(i);
-  vec4 pr = fetch(pairs_tex, pair, frame.pairs_shift);
-  int point = int(pr.y) + (i - int(fetch(prefix_tex, pair, frame.pairs_shift).x));
+  ivec2 at = ivec2(i & ((1 << record_shift) - 1), i >> record_shift);
+  vec4 tab = imageLoad(proj_tab, at);
+  vec4 ids = imageLoad(proj_ids, at);
+  int point = int(ids.y + 0.5);
   bool planar;
-  C3RC cam = c3rc_load(cams_tex, int(pr.x), frame.cams_shift, planar);
-  int max_roots = pr.w > 0.5 ? 3 : 1;  // the sweeping analysis' flag: more than one root is possible
+  C3RC cam = c3rc_load(cams_tex, int(ids.x + 0.5), frame.cams_shift, planar);
   vec4 p_obj = fetch(points_tex, point, frame.points_shift);
   vec3 P = (model * vec4(p_obj.xyz, 1.0)).xyz;
   vec4 n_obj = fetch(normals_tex, point, frame.points_shift);
@@ -109,44 +74,11 @@ void main()
   float sp = spacing * max(p_obj.w, SQRT2 * n_obj.w);
   vec3 n = normalize(mat3(model) * n_obj.xyz);
   vec3 base = fetch(colors_tex, point, frame.points_shift).rgb;  // a mirror point's: the tint
-  // One solve gives every valid root (the sweeping analysis' flag caps them at one where it proved
-  // no camera ray meets P twice).
-  vec3 t3, b0, b1, b2;
-  int n_valid;
-  // A representative (w > 1: it stands for several points) may land just outside this camera.
-  float slack = p_obj.w > 1.0 ? min(frame.lod_px * bary_per_px(cam), 0.5) : 0.0;
-  // A point facing away from the mirror is hidden by the surface in front of it (a two-sided
-  // mirror's points show either side): where it faces away from the whole base, skip the solve.
-  bool one_sided = mirror == 0 ? frame.cull_backfacing == 1 : mirror == 1;
-  if (one_sided && c3rc_faces_away(cam, P, n, slack + C3RC_BARY_TOL)) {
-    return;
-  }
-  if (planar) {
-    n_valid = c3rc_planar_project(cam, P, frame.eye.xyz, slack, b0) ? 1 : 0;
-    // Where the construction rays meet P: the pinhole's rays are the C3RC's, so its footprint holds.
-    vec3 D = b0.x * cam.d1 + b0.y * cam.d2 + b0.z * cam.d3;
-    t3 = vec3(dot(P - (b0.x * cam.v1 + b0.y * cam.v2 + b0.z * cam.v3), D) / max(dot(D, D), 1.0e-30), 0.0, 0.0);
-  }
-  else {
-    n_valid = c3rc_project_all(cam, P, max_roots, slack, t3, b0, b1, b2);
-  }
-  for (int k = 0; k < n_valid; k++) {
-    bool ok = true;
-    vec3 abc = k == 0 ? b0 : (k == 1 ? b1 : b2);
-    float t = k == 0 ? t3.x : (k == 1 ? t3.y : t3.z);
+  {
+    float t = tab.x;
+    vec3 abc = tab.yzw;
     vec3 B = abc.x * cam.v1 + abc.y * cam.v2 + abc.z * cam.v3;
-    if (one_sided && dot(n, P - B) > 0.0) {
-      ok = false;
-    }
-    if (mirror != 0 && c3rc_reflector_of(cams_tex, int(pr.x), frame.cams_shift) == mirror_of &&
-        distance(P, B) < c3rc_self_gap(cam.v1, cam.v2, cam.v3, spacing))
-    {
-      ok = false;  // the camera's own surface or its neighbours', not its reflection
-    }
     vec4 c = frame.viewproj * vec4(B, 1.0);
-    if (!ok || !(c.w > 0.0)) {
-      continue;
-    }
     vec2 xy = (c.xy / c.w * 0.5 + 0.5) * vec2(frame.width, frame.height);
     // An elliptical splat (EWA): the sample's footprint scaled to footprint_k spacings, widened by a
     // pixel-size low-pass (radius r_min_px) so tiny ones still reach a pixel centre, and capped at

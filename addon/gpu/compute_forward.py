@@ -1,9 +1,10 @@
 """The forward phase in compute shaders (paper sec. 6, with high-quality splats).
 
-Three dispatches a frame: per source, pass 1 (forward_splats) solves each candidate (camera, point)
-pair's cubic once and writes a splat record per valid root (pixel centre, push-back depth,
-footprint radius from the projection's magnification) and the depth into a visibility image
-(atomicMin over the footprint); pass 2 (forward_accumulate) adds every splat near the front surface
+Per source, pass 1a (forward_project) solves each candidate (camera, point) pair's cubic once and
+appends a projection record per valid root that can show; pass 1b (forward_splats) turns each of
+those into a splat record (pixel centre, push-back depth, footprint radius from the projection's
+magnification) and writes its depth into a visibility image (atomicMin over the footprint). Then for
+the frame, pass 2 (forward_accumulate) adds every splat near the front surface
 into weighted fixed-point sums; pass 3 (forward_resolve) normalises them into the reflection image
 and the position image. llvmpipe runs compute on every core (its vertex stage on one).
 """
@@ -47,7 +48,7 @@ def supported() -> bool:
     if not ok:
         return False
     try:
-        for name in ("forward_splats", "forward_accumulate", "forward_resolve"):
+        for name in ("forward_project", "forward_splats", "forward_accumulate", "forward_resolve"):
             gpu_shaders.get(name)
     except Exception:
         return False
@@ -120,7 +121,9 @@ class ComputeForward:
         that overflows them is drawn once more with larger ones.
         """
         totals = [int(x.pairs.count.sum()) for x in frame.work]
-        if any(t >= MAX_PAIRS_PER_SOURCE for t in totals):
+        if any(t >= MAX_PAIRS_PER_SOURCE for t in totals) or any(
+            x.cloud.n_points >= MAX_PAIRS_PER_SOURCE for x in frame.work
+        ):  # also the projection records' point ids, float32
             raise MemoryError(
                 f"{max(totals):,} candidate points in one object exceed the compute path's "
                 f"{MAX_PAIRS_PER_SOURCE:,}; lower the point density"
@@ -145,7 +148,8 @@ class ComputeForward:
             raise MemoryError(f"{capacity:,} splat records exceed one image; lower the point density")
         capacity = rec_size[0] * rec_size[1]
         rec = {k: self._image(k, rec_size, "RGBA32F", grow=True) for k in gpu_shaders.RECORD_IMAGES}
-        capacity = min(capacity, rec["rec_geo"].width * rec["rec_geo"].height)
+        proj = {k: self._image(k, rec_size, "RGBA32F", grow=True) for k in gpu_shaders.PROJECTION_IMAGES}
+        capacity = min(capacity, *(t.width * t.height for t in (*rec.values(), *proj.values())))
         depth = self._image("depth", (w, h), "R32UI")
         accum = self._image("accum", (4 * w, 2 * h), "R32UI")
         counter = self._image("counter", (1, 1), "R32UI")
@@ -155,8 +159,11 @@ class ComputeForward:
         accum.clear(format="UINT", value=(0,))
         counter.clear(format="UINT", value=(0,))
 
+        project = gpu_shaders.get("forward_project")
         splats = gpu_shaders.get("forward_splats")
         records_ints = {"record_capacity": capacity, "record_shift": RECORD_SHIFT}
+        proj_counter = self._image("proj_counter", (1, 1), "R32UI")
+        projections = 0
         for item, total, model, spacing in zip(frame.work, totals, frame.models, frame.spacing, strict=True):
             if total == 0:
                 continue
@@ -167,8 +174,11 @@ class ComputeForward:
             # Kept in locals until the dispatch: a texture Python no longer references is freed.
             pairs_tex = texture_rgba32f(rows.astype(np.float32), 1 << PAIRS_SHIFT)[0]
             prefix_tex = texture_rgba32f(prefix, 1 << PAIRS_SHIFT)[0]
+            common = {"points_tex": item.cloud.points_tex, "normals_tex": item.cloud.normals_tex}
+            common["cams_tex"] = frame.cams_tex
+            proj_counter.clear(format="UINT", value=(0,))
             bind(
-                splats,
+                project,
                 blocks={"frame": frame.ubo},
                 ints={
                     "total": total,
@@ -177,23 +187,34 @@ class ComputeForward:
                     "mirror_of": item.mirror_of,
                     **records_ints,
                 },
+                floats={"model": model, "spacing": float(spacing)},
+                samplers={**common, "pairs_tex": pairs_tex, "prefix_tex": prefix_tex},
+                images={**proj, "proj_counter": proj_counter},
+            )
+            gpu.compute.dispatch(project, *_groups(total, "forward_project"), 1)
+            found = int(np.asarray(proj_counter.read(), np.uint32).ravel()[0])  # also waits for pass 1a
+            projections += found
+            if found > capacity:  # grow the images (run() draws again) before splatting any
+                return color, position, {"splat_records": found, "invocations": int(sum(totals))}
+            if found == 0:
+                continue
+            bind(
+                splats,
+                blocks={"frame": frame.ubo},
+                ints={"total": found, "mirror": item.source.mirror, **records_ints},
                 floats={"model": model, "spacing": float(spacing), "gloss": item.source.gloss_uniform()},
                 samplers={
-                    "points_tex": item.cloud.points_tex,
+                    **common,
                     "colors_tex": item.cloud.colors_tex,
-                    "normals_tex": item.cloud.normals_tex,
-                    "cams_tex": frame.cams_tex,
-                    "pairs_tex": pairs_tex,
-                    "prefix_tex": prefix_tex,
                     "lights_tex": frame.lights_tex,
                     "env_tex": frame.env_tex,
                     "shadow_tex": frame.shadow_tex,
                     "shadow_tab": frame.shadow_tab,
                     "brdf_tex": frame.brdf_tex,
                 },
-                images={"depth_img": depth, "counter_img": counter, **rec},
+                images={"depth_img": depth, "counter_img": counter, **rec, **proj},
             )
-            gpu.compute.dispatch(splats, *_groups(total, "forward_splats"), 1)
+            gpu.compute.dispatch(splats, *_groups(found, "forward_splats"), 1)
         records = int(np.asarray(counter.read(), np.uint32).ravel()[0])  # also waits for pass 1
         t_splat = time.perf_counter()
         if records > capacity:
@@ -217,7 +238,7 @@ class ComputeForward:
             images={"accum_img": accum, "color_out": color, "position_out": position},
         )
         gpu.compute.dispatch(resolve, -(-w // 8), -(-h // 8), 1)
-        info = {"splat_records": records, "invocations": int(sum(totals))}
+        info = {"splat_records": records, "invocations": int(sum(totals)), "projections": projections}
         if PROFILE:
             sync(color)
             info["pass_ms"] = [

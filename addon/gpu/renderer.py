@@ -46,7 +46,7 @@ DEPTH_BIAS = 2e-5  # clip-space bias letting a reflector pass the depth test aga
 SLOT_STEP = 8  # leaf sizes are rounded up to this many point slots per instance (see draw_groups)
 
 
-COMPUTE_SHADERS = ("forward_splats", "forward_accumulate", "forward_resolve")
+COMPUTE_SHADERS = ("forward_project", "forward_splats", "forward_accumulate", "forward_resolve")
 FRAME_SHADERS = ("reflect_points_color", "reflect_points_position", "reflector_composite", "depth_only")
 
 
@@ -65,6 +65,7 @@ class _Cloud:
         nrm[:, 3] = reach  # a representative's radius in sample spacings (its depth spread)
         self.normals_tex, n3 = texture_rgba32f(nrm, 1 << POINTS_SHIFT)
         self.nbytes = n1 + n2 + n3
+        self.n_points = len(positions)
         self.max_leaf = int(src.tree.node_count[src.tree.leaves].max())
         self.batches: dict[tuple[str, int], gpu.types.GPUBatch] = {}
 
