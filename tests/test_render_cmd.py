@@ -41,6 +41,10 @@ def test_render_writes_image_stats_and_position_aov(example_files, tmp_path):
     s = json.loads(stats.read_text())
     for phase in ("construction", "culling", "upload", "projection_raster", "composite", "total"):
         assert s["times_ms"][phase] >= 0
+    # The frame's time splits into the CPU's own and the GPU's (its draws, dispatches and read-backs):
+    # planning is CPU work, and the frame draws and reads back at least once.
+    assert s["cpu_ms"] + s["gpu_ms"] == pytest.approx(s["times_ms"]["total"], abs=1e-6)
+    assert s["gpu_ms"] > 0 and s["cpu_ms"] >= s["times_ms"]["cpu_plan"] - 1e-6
     assert s["reflectors"] == ["Mirror"] and s["diffuse"] == ["Box"]
     assert s["planar_cameras"] == s["cameras"] > 0
     assert 0 < s["valid_ratio"] <= 1  # sampled from the candidates, as in the paper's Table 2

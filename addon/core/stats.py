@@ -34,6 +34,10 @@ class FrameStats:
     # construction, culling, upload, cpu_plan, projection_raster, composite, total, shader_compile,
     # preprocess: whichever the path that drew the frame measured.
     times_ms: dict[str, float] = field(default_factory=dict)
+    # The frame's total split: the CPU's own wall time (Python and numpy) and the time inside calls
+    # that run GPU work or wait for it (draws, dispatches, read-backs; gpu/targets.GPUClock).
+    cpu_ms: float | None = None
+    gpu_ms: float | None = None
     shader_vertices: int = 0  # vertex path: vertices run; compute path: (camera, point) invocations
     forward_path: str = ""  # "compute" or "vertex": which forward phase drew the frame
     splat_records: int = 0  # compute path: root slots written (3 per candidate point)

@@ -21,7 +21,7 @@ import numpy as np
 
 from ... import gpu_shaders
 from ..core.frame import Source, SourcePairs
-from .targets import PAIRS_SHIFT, bind, read_pixels, texture_rgba32f
+from .targets import GPU_CLOCK, PAIRS_SHIFT, bind, read_pixels, read_texture_data, texture_rgba32f
 
 PROFILE = bool(os.environ.get("C3RC_PROFILE_COMPUTE"))  # time each pass (syncs the GPU between them)
 RECORD_SHIFT = 12  # the splat record images are 2^12 wide
@@ -191,8 +191,10 @@ class ComputeForward:
                 samplers={**common, "pairs_tex": pairs_tex, "prefix_tex": prefix_tex},
                 images={**proj, "proj_counter": proj_counter},
             )
-            gpu.compute.dispatch(project, *_groups(total, "forward_project"), 1)
-            found = int(np.asarray(proj_counter.read(), np.uint32).ravel()[0])  # also waits for pass 1a
+            # The count read back also waits for pass 1a.
+            with GPU_CLOCK:
+                gpu.compute.dispatch(project, *_groups(total, "forward_project"), 1)
+            found = int(np.asarray(read_texture_data(proj_counter), np.uint32).ravel()[0])
             projections += found
             if found > capacity:  # grow the images (run() draws again) before splatting any
                 return color, position, {"splat_records": found, "invocations": int(sum(totals))}
@@ -214,8 +216,9 @@ class ComputeForward:
                 },
                 images={"depth_img": depth, "counter_img": counter, **rec, **proj},
             )
-            gpu.compute.dispatch(splats, *_groups(found, "forward_splats"), 1)
-        records = int(np.asarray(counter.read(), np.uint32).ravel()[0])  # also waits for pass 1
+            with GPU_CLOCK:
+                gpu.compute.dispatch(splats, *_groups(found, "forward_splats"), 1)
+        records = int(np.asarray(read_texture_data(counter), np.uint32).ravel()[0])  # also waits for pass 1
         t_splat = time.perf_counter()
         if records > capacity:
             return color, position, {"splat_records": records, "invocations": int(sum(totals))}
@@ -227,7 +230,8 @@ class ComputeForward:
             images={**rec, "depth_img": depth, "accum_img": accum, "counter_img": counter},
         )
         if records:
-            gpu.compute.dispatch(accumulate, *_groups(records, "forward_accumulate"), 1)
+            with GPU_CLOCK:
+                gpu.compute.dispatch(accumulate, *_groups(records, "forward_accumulate"), 1)
         if PROFILE:
             sync(color)
             t_acc = time.perf_counter()
@@ -237,7 +241,8 @@ class ComputeForward:
             ints=size,
             images={"accum_img": accum, "color_out": color, "position_out": position},
         )
-        gpu.compute.dispatch(resolve, -(-w // 8), -(-h // 8), 1)
+        with GPU_CLOCK:
+            gpu.compute.dispatch(resolve, -(-w // 8), -(-h // 8), 1)
         info = {"splat_records": records, "invocations": int(sum(totals)), "projections": projections}
         if PROFILE:
             sync(color)
@@ -259,4 +264,4 @@ def sync(tex: gpu.types.GPUTexture) -> None:
 
 def read_texture(tex: gpu.types.GPUTexture) -> np.ndarray:
     """(H, W, 4) float32 of an RGBA32F texture, row 0 at the BOTTOM."""
-    return np.asarray(tex.read(), np.float32).reshape(tex.height, tex.width, 4)
+    return np.asarray(read_texture_data(tex), np.float32).reshape(tex.height, tex.width, 4)

@@ -33,6 +33,7 @@ from ..core.stats import FrameStats
 from .compute_forward import ComputeForward, ComputeFrame, SourceWork, read_texture, supported, sync
 from .targets import (
     CAMS_SHIFT,
+    GPU_CLOCK,
     PAIRS_SHIFT,
     POINTS_SHIFT,
     RenderTarget,
@@ -411,7 +412,8 @@ class ReflectionRenderer:
                 for roots, slots, first, n in groups:
                     shader.uniform_int("roots", roots)
                     batch = item.cloud.batch(shader_name, slots)
-                    batch.draw_instanced(shader, instance_start=first * roots, instance_count=n * roots)
+                    with GPU_CLOCK:
+                        batch.draw_instanced(shader, instance_start=first * roots, instance_count=n * roots)
                     vertices += n * roots * slots
         self._origin = setup.origin
         return {"upload_ms": upload_ms, "shader_vertices": int(vertices), "forward_path": "vertex"}
@@ -544,7 +546,8 @@ class ReflectionRenderer:
                 lamp = (*(tile.position + origin), 1.0) if tile.kind == PERSPECTIVE else (0.0, 0.0, 0.0, 0.0)
                 shader.uniform_float("lamp", lamp)
                 for o in occluders:
-                    self._mesh_batch("shadow_depth", o.key, o.vertices, o.faces, None).draw(shader)
+                    with GPU_CLOCK:
+                        self._mesh_batch("shadow_depth", o.key, o.vertices, o.faces, None).draw(shader)
         gpu.state.viewport_set(*viewport)
         rows = shadow_table(tiles, len(lights))
         table = texture_rgba32f(rows.reshape(-1, 4), rows.shape[1])[0]
@@ -592,7 +595,9 @@ class ReflectionRenderer:
             for r in inputs.reflectors:
                 shader.uniform_float("tint", (*r.tint[:3], r.metallic))
                 shader.uniform_float("eye", (*inputs.eye, r.ior))
-                self._mesh_batch("reflector_composite", r.key, r.vertices, r.faces, r.normals).draw(shader)
+                batch = self._mesh_batch("reflector_composite", r.key, r.vertices, r.faces, r.normals)
+                with GPU_CLOCK:
+                    batch.draw(shader)
 
     def _view_lut_texture(self, lut: np.ndarray | None) -> gpu.types.GPUTexture | None:
         """The scene's view table (core/view_lut.py) as a texture, uploaded when it changes."""
@@ -632,7 +637,8 @@ class ReflectionRenderer:
             shader.uniform_float("viewproj", _mat(inputs.view_proj))
             shader.uniform_float("color", (1.0, 1.0, 1.0, 1.0))
             for m in meshes:
-                self._mesh_batch("depth_only", m.key, m.vertices, m.faces, None).draw(shader)
+                with GPU_CLOCK:
+                    self._mesh_batch("depth_only", m.key, m.vertices, m.faces, None).draw(shader)
 
     # -- whole frames -------------------------------------------------------------------------------
     def draw(self, inputs: FrameInputs) -> dict:
@@ -674,6 +680,7 @@ class ReflectionRenderer:
         the top) is the backdrop, else the background colour."""
         compile_ms = self.warm_up()
         t0 = time.perf_counter()
+        waited0 = GPU_CLOCK.seconds
         plan, reused = self.plan(inputs)
         w, h = inputs.viewport
         occluders = inputs.occluders or _reflector_occluders(inputs)
@@ -699,6 +706,7 @@ class ReflectionRenderer:
             self.composite(inputs, reflection, gpu_stats["forward_path"])
             image = final.read()
         t_comp = time.perf_counter()
+        waited = GPU_CLOCK.seconds - waited0
         position = mirror = None
         if aov or position_tex is not None:
             position, mirror = self._position_aov(inputs, plan, occluders, position_tex)
@@ -708,6 +716,9 @@ class ReflectionRenderer:
         stats.times_ms["composite"] = 1000 * (t_comp - t_proj)
         stats.times_ms["total"] = 1000 * (t_comp - t0)
         stats.times_ms["shader_compile"] = compile_ms
+        # The frame's wall time split: in calls that run or wait for GPU work, and the CPU's own.
+        stats.gpu_ms = 1000 * waited
+        stats.cpu_ms = stats.times_ms["total"] - stats.gpu_ms
         self.last_stats = stats
         self._end_frame()
         return {

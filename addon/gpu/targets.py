@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -66,9 +67,38 @@ def bind(
     return shader
 
 
+class GPUClock:
+    """Wall time inside the calls that run GPU work or wait for it (draws, dispatches, read-backs), so
+    a frame's time splits into that and the CPU's own: Python and numpy (``FrameStats.cpu_ms``).
+    Either way a driver works, it is counted: llvmpipe runs a draw's vertex stage and a dispatch inside
+    the call, a hardware GPU makes the next read-back wait."""
+
+    def __init__(self) -> None:
+        self.seconds = 0.0
+
+    def __enter__(self) -> GPUClock:
+        self._t0 = time.perf_counter()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.seconds += time.perf_counter() - self._t0
+
+
+#: The process's clock: read-backs below and the renderer's draws and dispatches run under it; the
+#: renderer reads it around a frame.
+GPU_CLOCK = GPUClock()
+
+
+def read_texture_data(tex: gpu.types.GPUTexture) -> object:
+    """``tex.read()`` (a wait on the GPU), timed by GPU_CLOCK."""
+    with GPU_CLOCK:
+        return tex.read()
+
+
 def read_pixels(framebuffer: gpu.types.GPUFrameBuffer, width: int, height: int) -> np.ndarray:
     """(H, W, 4) float32 with row 0 at the BOTTOM (OpenGL order) from the bound framebuffer."""
-    buf = framebuffer.read_color(0, 0, width, height, 4, 0, "FLOAT")
+    with GPU_CLOCK:
+        buf = framebuffer.read_color(0, 0, width, height, 4, 0, "FLOAT")
     # Some releases export the buffer with reversed strides; memory order is always row-major pixels.
     return np.asarray(buf).ravel(order="K").reshape(height, width, 4).copy()
 
