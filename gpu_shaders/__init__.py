@@ -211,6 +211,26 @@ SPECS: dict[str, ShaderSpec] = {
     ),
     # The compute forward phase (gpu/compute_forward.py): projections, splats, their weighted sums,
     # the resolve.
+    # The backward phase's kd-tree traversal, one level a dispatch (gpu/cull.py).
+    "cull_level": ShaderSpec(
+        "cull_level.comp.glsl",
+        push=(
+            ("INT", "n_pairs"),
+            ("INT", "n_planes"),
+            ("INT", "use_lod"),
+            ("INT", "use_facing"),
+            ("FLOAT", "lod_px"),
+        ),  # fmt: skip
+        samplers=("cam_tex", "planes_tex", "lod_tex", "node_tex", "cone_tex"),
+        images=(
+            ("RGBA32F", "FLOAT_2D", "pairs_img", "READ"),
+            ("RGBA32F", "FLOAT_2D", "next_img", "WRITE"),
+            ("RGBA32F", "FLOAT_2D", "leaf_img", "WRITE"),
+            ("RGBA32F", "FLOAT_2D", "rep_img", "WRITE"),
+            ("R32UI", "UINT_2D_ATOMIC", "counters", "RW"),
+        ),  # fmt: skip
+        local_size=(64, 1, 1),
+    ),
     "forward_project": ShaderSpec(
         "forward_project.comp.glsl",
         push=(

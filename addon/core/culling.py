@@ -269,6 +269,54 @@ def _inside_hulls(
     return keep
 
 
+@dataclass(frozen=True)
+class CullSetup:
+    """What every level of culling tests a (camera, node) pair against, per camera: its bounds
+    (cam_lo, cam_hi (N, 3); infinite for an unbounded camera), its hull planes (N, P, 4) padded with
+    (0, 0, 0, -1), which cull nothing, and the cameras whose bounds reach the root box (``live``)."""
+
+    cam_lo: np.ndarray
+    cam_hi: np.ndarray
+    planes: np.ndarray
+    live: np.ndarray
+    unbounded: np.ndarray
+
+
+def cull_setup(
+    tree: KDTree, v: ArrayLike, d: ArrayLike, t_max: ArrayLike | None = None, margin: ArrayLike | None = None
+) -> CullSetup:
+    """The per-camera part of :func:`cull` (see there for ``t_max`` and ``margin``)."""
+    va, da = _cameras(v, d)
+    n_cam = len(va)
+    t_box = t_max_for_box(va, da, tree.node_lo[0], tree.node_hi[0])
+    if t_max is None:
+        # Cameras whose rays cannot be bounded (direction triangle around the origin; not produced by a
+        # reflector seen from the front) are not culled at all: every leaf is kept for them.
+        unbounded = np.isinf(t_box)
+        t = np.where(unbounded, 0.0, t_box)
+    else:
+        unbounded = np.zeros(n_cam, dtype=bool)
+        t = np.minimum(_t_array(t_max, n_cam), t_box)
+
+    pts6 = np.concatenate([va, va + t[:, None, None] * da], axis=1)
+    mrg = _margin(pts6, va, margin)
+    cam_lo = pts6.min(axis=1) - mrg[:, None]
+    cam_hi = pts6.max(axis=1) + mrg[:, None]
+    cam_lo[unbounded] = -np.inf
+    cam_hi[unbounded] = np.inf
+    # Cameras whose bounds miss the root box see nothing: skip their hull planes altogether.
+    live = np.flatnonzero(np.all((tree.node_lo[0] <= cam_hi) & (tree.node_hi[0] >= cam_lo), axis=1))
+    planes = np.zeros((n_cam, 1, 4))
+    planes[..., 3] = -1.0
+    if len(live):
+        pl_live = _hull_planes(pts6[live], mrg[live])
+        planes = np.zeros((n_cam, pl_live.shape[1], 4))
+        planes[..., 3] = -1.0
+        planes[live] = pl_live
+    planes[unbounded] = (0.0, 0.0, 0.0, -1.0)
+    return CullSetup(cam_lo, cam_hi, planes, live, unbounded)
+
+
 def cull(
     tree: KDTree,
     v: ArrayLike,
@@ -308,34 +356,16 @@ def cull(
     Returns:
         A :class:`CullResult`.
     """
-    va, da = _cameras(v, d)
+    va, _ = _cameras(v, d)
     n_cam = len(va)
-    t_box = t_max_for_box(va, da, tree.node_lo[0], tree.node_hi[0])
-    if t_max is None:
-        # Cameras whose rays cannot be bounded (direction triangle around the origin; not produced by a
-        # reflector seen from the front) are not culled at all: every leaf is kept for them.
-        unbounded = np.isinf(t_box)
-        t = np.where(unbounded, 0.0, t_box)
-    else:
-        unbounded = np.zeros(n_cam, dtype=bool)
-        t = np.minimum(_t_array(t_max, n_cam), t_box)
-
-    pts6 = np.concatenate([va, va + t[:, None, None] * da], axis=1)
-    mrg = _margin(pts6, va, margin)
-    cam_lo = pts6.min(axis=1) - mrg[:, None]
-    cam_hi = pts6.max(axis=1) + mrg[:, None]
-    cam_lo[unbounded] = -np.inf
-    cam_hi[unbounded] = np.inf
-    # Cameras whose bounds miss the root box see nothing: skip their hull planes altogether.
-    live = np.flatnonzero(np.all((tree.node_lo[0] <= cam_hi) & (tree.node_hi[0] >= cam_lo), axis=1))
-    planes = np.zeros((n_cam, 1, 4))
-    planes[..., 3] = -1.0
-    if len(live):
-        pl_live = _hull_planes(pts6[live], mrg[live])
-        planes = np.zeros((n_cam, pl_live.shape[1], 4))
-        planes[..., 3] = -1.0
-        planes[live] = pl_live
-    planes[unbounded] = (0.0, 0.0, 0.0, -1.0)
+    setup = cull_setup(tree, v, d, t_max, margin)
+    cam_lo, cam_hi, planes, live, unbounded = (
+        setup.cam_lo,
+        setup.cam_hi,
+        setup.planes,
+        setup.live,
+        setup.unbounded,
+    )
     # |n| per plane (N, P, 3): the box's half extents along it give the corner farthest inside.
     aplanes = np.abs(planes[..., :3])
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .c3rc import C3RCSet, build_c3rcs, make_c3rcs
-from .culling import cull, t_max_for_box, to_object_space
+from .culling import CullResult, cull, t_max_for_box, to_object_space
 from .facing import NodeCones, facing_away_test, node_cones
 from .kdtree import KDTree
 from .lights import Light
@@ -301,6 +301,7 @@ def plan_frame(
     min_footprint_px: float = 0.5,
     multiple_projections: bool = True,
     lod_px: float | None = None,
+    culler: Culler | None = None,
 ) -> FramePlan:
     """Build the cameras and candidate pairs for one frame.
 
@@ -309,7 +310,10 @@ def plan_frame(
     min_footprint_px: cameras whose base covers less screen area (px^2) show the environment only.
     lod_px: level of detail (``core/lod.py``): a node whose representative's error bound through a
     camera is at most this many pixels is drawn as that representative; None draws every point.
+    culler: the backward phase, :func:`cull_source` (numpy, the default) or one with its signature
+    (``gpu/cull.py``).
     """
+    culler = culler or cull_source
     if lod_px is not None and not (np.isfinite(lod_px) and lod_px >= 0):
         raise ValueError(f"lod_px must be a finite number >= 0 or None, got {lod_px!r}")
     t0 = time.perf_counter()
@@ -370,16 +374,13 @@ def plan_frame(
         n_rep = n_represented = 0
         if cams.count:
             v_obj, d_obj = to_object_space(cams.v, cams.d, src.matrix_world)
-            cones = src.node_cones()
-            # Nodes whose every point faces away from the camera's base show nothing through it.
-            away = None if cones is None else facing_away_test(cones, v_obj)
+            v_base = v_obj
             if src.mirror:
                 # A reflector's own points: the view volume starts MIRROR_T_MIN base edges along the
                 # rays (the same rays, so the same projections): the points of a camera's own surface
                 # around it are no candidates (measured on the bench's teapot: 25 % fewer candidates).
                 v_obj = v_obj + (MIRROR_T_MIN * cams.L)[:, None, None] * d_obj
-            rep_test = None if ppb is None else _representable(src, v_obj, d_obj, ppb, lod_px)
-            res = cull(tree, v_obj, d_obj, None, representable=rep_test, facing_away=away)
+            res = culler(src, v_obj, d_obj, v_base, ppb, lod_px)
             prefilter += res.stats["prefilter_pairs"]
             n_rep, n_represented = res.stats["representatives"], res.stats["represented_points"]
             res_cam = np.concatenate([res.cam, res.rep_cam])
@@ -432,6 +433,29 @@ def plan_frame(
         construction_ms=1000 * (t1 - t0),
         culling_ms=1000 * (t2 - t1),
     )
+
+
+#: ``f(source, v, d, v_base, ppb, lod_px) -> CullResult``: the backward phase for one source.
+Culler = Callable[..., CullResult]
+
+
+def cull_source(
+    src: Source,
+    v: np.ndarray,
+    d: np.ndarray,
+    v_base: np.ndarray,
+    ppb: np.ndarray | None,
+    lod_px: float | None,
+) -> CullResult:
+    """The backward phase for one source, in numpy: its kd-tree against the cameras (v, d) in its
+    object space (v may start along the rays: a mirror's own points skip its own surface), with the
+    normal cones' test against the base triangles ``v_base`` where the source has cones, and the level
+    of detail where ``ppb`` (pixels per barycentric unit, per camera) is given."""
+    cones = src.node_cones()
+    # Nodes whose every point faces away from the camera's base show nothing through it.
+    away = None if cones is None else facing_away_test(cones, v_base)
+    rep_test = None if ppb is None or lod_px is None else _representable(src, v, d, ppb, lod_px)
+    return cull(src.tree, v, d, None, representable=rep_test, facing_away=away)
 
 
 def _representable(src: Source, v: np.ndarray, d: np.ndarray, ppb: np.ndarray, lod_px: float) -> Callable:

@@ -40,6 +40,7 @@ class FrameStats:
     gpu_ms: float | None = None
     shader_vertices: int = 0  # vertex path: vertices run; compute path: (camera, point) invocations
     forward_path: str = ""  # "compute" or "vertex": which forward phase drew the frame
+    cull_path: str = ""  # "gpu" or "numpy": which backward phase planned it
     splat_records: int = 0  # compute path: root slots written (3 per candidate point)
     points: int = 0  # sampled points of the sources drawn
     # reflectors whose cameras were built on a coarser copy (their triangles too small on screen)

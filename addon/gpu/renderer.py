@@ -31,6 +31,7 @@ from ..core.shadows import PERSPECTIVE, TILE_PX, shadow_table, shadow_tiles
 from ..core.specular import albedo_table
 from ..core.stats import FrameStats
 from .compute_forward import ComputeForward, ComputeFrame, SourceWork, read_texture, supported, sync
+from .cull import gpu_cull_source
 from .targets import (
     CAMS_SHIFT,
     GPU_CLOCK,
@@ -105,6 +106,7 @@ def _mat(m: np.ndarray) -> Matrix:
 
 
 FORWARD_PATHS = ("auto", "compute", "vertex")
+CULL_PATHS = ("auto", "gpu", "numpy")
 SPLAT_RADIUS_PX = (0.5, 12.0)  # compute path: splat radius clamp (a centre within 0.5 px of a pixel's)
 FOOTPRINT_SPACINGS = 2.5  # compute path: splat radius in sample spacings (see docs/BENCHMARKS.md)
 
@@ -140,13 +142,17 @@ class _FrameSetup:
 class ReflectionRenderer:
     """Plans and draws C3RC reflections. Keep one per viewport (or per headless render) and reuse it."""
 
-    def __init__(self, budget_mb: float = 512.0, forward_path: str = "auto") -> None:
+    def __init__(self, budget_mb: float = 512.0, forward_path: str = "auto", cull_path: str = "auto") -> None:
         """``forward_path``: "compute" (where the GPU runs compute shaders with image atomics),
         "vertex", or "auto" (compute where supported, else vertex; the environment variable
         C3RC_FORWARD_PATH overrides "auto")."""
         if forward_path not in FORWARD_PATHS:
             raise ValueError(f"forward_path must be one of {FORWARD_PATHS}, not {forward_path!r}")
         self._asked_path = forward_path
+        if cull_path not in CULL_PATHS:
+            raise ValueError(f"cull_path must be one of {CULL_PATHS}, not {cull_path!r}")
+        self._asked_cull = cull_path
+        self._cull_path: str | None = None
         self._forward_path: str | None = None
         self._compute: ComputeForward | None = None
         self._origin = np.zeros(3)
@@ -187,6 +193,23 @@ class ReflectionRenderer:
                 asked = "compute" if supported() else "vertex"
             self._forward_path = asked
         return self._forward_path
+
+    @property
+    def cull_path(self) -> str:
+        """The backward phase this renderer plans with: "gpu" (gpu/cull.py) or "numpy" (core.culling,
+        the reference); "auto" (and C3RC_CULL_PATH) takes the GPU's where it runs compute shaders."""
+        if self._cull_path is None:
+            asked = self._asked_cull
+            if asked == "auto":
+                asked = os.environ.get("C3RC_CULL_PATH", "auto")
+                if asked not in CULL_PATHS:
+                    raise ValueError(f"C3RC_CULL_PATH must be one of {CULL_PATHS}, not {asked!r}")
+            if asked == "gpu" and not supported():
+                raise RuntimeError("this GPU has no compute shaders with image atomics: use numpy culling")
+            if asked == "auto":
+                asked = "gpu" if supported() else "numpy"
+            self._cull_path = asked
+        return self._cull_path
 
     # -- GPU memory ---------------------------------------------------------------------------------
     @property
@@ -263,7 +286,9 @@ class ReflectionRenderer:
             min_footprint_px=inputs.min_footprint_px,
             multiple_projections=inputs.multiple_projections,
             lod_px=inputs.lod_px,
+            culler=gpu_cull_source if self.cull_path == "gpu" else None,
         )
+        plan.stats.cull_path = self.cull_path
         plan.stats.valid_ratio = sample_valid_ratio(
             plan, [s.drawable()[0] for s in sources], [s.matrix_world for s in sources], inputs.eye
         )
@@ -668,7 +693,8 @@ class ReflectionRenderer:
     def warm_up(self) -> float:
         """Compile every shader now (ms spent), so frame timings do not include shader compilation."""
         t0 = time.perf_counter()
-        for name in FRAME_SHADERS + (COMPUTE_SHADERS if self.forward_path == "compute" else ()):
+        compute = COMPUTE_SHADERS if self.forward_path == "compute" else ()
+        for name in FRAME_SHADERS + compute + (("cull_level",) if self.cull_path == "gpu" else ()):
             gpu_shaders.get(name)
         return 1000 * (time.perf_counter() - t0)
 

@@ -1,0 +1,250 @@
+"""The backward phase on the GPU (paper sec. 8's next step): the kd-tree traversal of
+``core.culling.cull`` in compute shaders, one dispatch a tree level.
+
+The per-camera part stays in numpy (``culling.cull_setup``: bounds and hull planes; the level of
+detail's binned bounds, ``lod.camera_bounds``; the widened base triangles of ``facing``). Each level
+runs one invocation per (camera, node) pair with the reference's tests in float32, every comparison
+widened by its rounding, so the GPU keeps every pair the float64 reference keeps (and at most a few
+more); survivors go to three lists through counters: representatives, leaves, and the next level's
+pairs. A read-back of the counters ends each level. ``core.culling.cull`` stays the reference and the
+fallback; ``gpu_cull_source`` has the signature of ``core.frame.cull_source``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ... import gpu_shaders
+from ..core.culling import CullResult, cull_setup
+from ..core.facing import BASE_SLACK, _widened
+from ..core.frame import Source
+from ..core.kdtree import KDTree
+from ..core.lod import BINS, camera_bounds
+from .targets import GPU_CLOCK, bind, read_texture_data, texture_rgba32f
+
+WIDTH = 1 << 12  # every table and list is 2^12 texels a row (cull_level.comp.glsl's SHIFT)
+LOD_TEXELS = 23  # per camera: u, u_min; u_max, b_min, b_max, pixels; t0, scale, log_ratio; 80 table values
+MAX_ROWS = 16384
+MAX_GROUPS_X = 32768
+LOCAL = 64
+
+
+def _f32_down(x: np.ndarray) -> np.ndarray:
+    """float32 no larger than x (bounds that must not shrink)."""
+    f = np.asarray(x, np.float64).astype(np.float32)
+    return np.where(f.astype(np.float64) > x, np.nextafter(f, np.float32(-np.inf)), f)
+
+
+def _f32_up(x: np.ndarray) -> np.ndarray:
+    f = np.asarray(x, np.float64).astype(np.float32)
+    return np.where(f.astype(np.float64) < x, np.nextafter(f, np.float32(np.inf)), f)
+
+
+def _tex(rows: np.ndarray) -> object:
+    return texture_rgba32f(np.asarray(rows, np.float32).reshape(-1, 4), WIDTH)[0]
+
+
+def _image(n: int) -> object:
+    import gpu
+
+    rows = max(1, -(-int(n) // WIDTH))
+    if rows > MAX_ROWS:
+        raise MemoryError(f"{n:,} culling pairs exceed one image; lower the point density")
+    return gpu.types.GPUTexture((WIDTH, rows), format="RGBA32F")
+
+
+def _pairs(tex: object, n: int) -> tuple[np.ndarray, np.ndarray]:
+    if n == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    data = np.asarray(read_texture_data(tex), np.float32).reshape(-1, 4)[:n]
+    return np.rint(data[:, 0]).astype(np.int64), np.rint(data[:, 1]).astype(np.int64)
+
+
+def node_tables(tree: KDTree, radius: np.ndarray | None, cones: object | None) -> tuple[object, object]:
+    """The tree's node texture (lo + first child, hi + child count, representative radius) and its
+    cones' (axis + sin half-angle, centre + radius, min axis . P), or the node texture again."""
+    m = tree.n_nodes
+    nodes = np.zeros((m, 3, 4), np.float32)
+    nodes[:, 0, :3] = _f32_down(tree.node_lo)
+    nodes[:, 0, 3] = tree.node_child_start
+    nodes[:, 1, :3] = _f32_up(tree.node_hi)
+    nodes[:, 1, 3] = tree.node_child_count
+    nodes[:, 2, 0] = np.inf if radius is None else _f32_up(np.asarray(radius, np.float64))
+    node_tex = _tex(nodes)
+    if cones is None:
+        return node_tex, node_tex
+    c = np.zeros((m, 3, 4), np.float32)
+    c[:, 0, :3] = cones.axis
+    c[:, 0, 3] = _f32_up(cones.sin_half)
+    c[:, 1, :3] = cones.centre
+    c[:, 1, 3] = _f32_up(cones.radius)
+    c[:, 2, 0] = _f32_down(cones.lo_along)
+    return node_tex, _tex(c)
+
+
+def _lod_rows(bounds: object, n: int, cams: np.ndarray) -> np.ndarray:
+    rows = np.zeros((n, LOD_TEXELS, 4), np.float32)
+    b = bounds
+    rows[cams, 0, :3] = b.u
+    rows[cams, 0, 3] = b.u_min
+    rows[cams, 1, :] = np.stack([b.u_max, b.b_min, b.b_max, b.pixels], 1)
+    rows[cams, 2, :3] = np.stack([b.t0, b.scale, b.log_ratio], 1)
+    table = _f32_up(b.table.reshape(len(cams), -1))  # (levels x BINS) values, rounded up
+    flat = np.zeros((len(cams), (LOD_TEXELS - 3) * 4), np.float32)
+    flat[:, : table.shape[1]] = table
+    rows[cams, 3:, :] = flat.reshape(len(cams), LOD_TEXELS - 3, 4)
+    return rows
+
+
+def gpu_cull(
+    tree: KDTree,
+    v: np.ndarray,
+    d: np.ndarray,
+    *,
+    v_base: np.ndarray | None = None,
+    cones: object | None = None,
+    node_radius: np.ndarray | None = None,
+    ppb: np.ndarray | None = None,
+    lod_px: float | None = None,
+    tables: tuple[object, object] | None = None,
+) -> CullResult:
+    """``core.culling.cull`` on the GPU, with its ``facing_away`` test from ``cones`` (against the
+    base triangles ``v_base``) and its level of detail from ``node_radius``, ``ppb`` and ``lod_px``
+    (as ``core.frame`` builds them). ``tables``: :func:`node_tables` of this tree, when kept."""
+    import gpu
+
+    va = np.asarray(v, np.float64)
+    n_cam = len(va)
+    setup = cull_setup(tree, va, d)
+    live = setup.live
+    n_planes = setup.planes.shape[1]
+    levels: list[dict] = [{"depth": -1, "tested": int(n_cam), "passed": int(len(live))}]
+    empty = np.zeros(0, np.int64)
+    if len(live) == 0:
+        return _result(tree, empty, empty, empty, empty, levels, setup.unbounded)
+    cam_rows = np.zeros((n_cam, 5, 4), np.float32)
+    cam_rows[:, 0, :3] = _f32_down(setup.cam_lo)
+    cam_rows[:, 1, :3] = _f32_up(setup.cam_hi)
+    facing = cones is not None and v_base is not None
+    if facing:
+        cam_rows[:, 2:5, :3] = _widened(np.asarray(v_base, np.float64), BASE_SLACK)
+    lod = lod_px is not None and ppb is not None and node_radius is not None
+    lod_rows = np.zeros((1, LOD_TEXELS, 4), np.float32)
+    if lod:
+        bounds = camera_bounds(
+            va[live], np.asarray(d, np.float64)[live], ppb[live], tree.node_lo[0], tree.node_hi[0]
+        )
+        assert bounds.table is not None and bounds.table.shape[1:] == (5, BINS)
+        lod_rows = _lod_rows(bounds, n_cam, live)
+    node_tex, cone_tex = tables or node_tables(tree, node_radius, cones if facing else None)
+    cam_tex, lod_tex = _tex(cam_rows), _tex(lod_rows)
+    planes_tex = _tex(setup.planes.astype(np.float32))
+    shader = gpu_shaders.get("cull_level")
+    counters = gpu.types.GPUTexture((4, 1), format="R32UI")
+    pairs = np.zeros((len(live), 4), np.float32)
+    pairs[:, 0] = live
+    pairs_img = _tex(pairs)
+    n = len(live)
+    out_cam, out_leaf, rep_cam, rep_node = [], [], [], []
+    depth = 0
+    while n:
+        next_img, leaf_img, rep_img = _image(8 * n), _image(n), _image(n)
+        counters.clear(format="UINT", value=(0,))
+        # Images before push constants: on OpenGL, Blender binds the image units through uniforms,
+        # and a push constant set first was seen overwritten by an image's unit (n_pairs read 4).
+        bind(
+            shader,
+            samplers={
+                "cam_tex": cam_tex,
+                "planes_tex": planes_tex,
+                "lod_tex": lod_tex,
+                "node_tex": node_tex,
+                "cone_tex": cone_tex,
+            },
+            images={
+                "pairs_img": pairs_img,
+                "next_img": next_img,
+                "leaf_img": leaf_img,
+                "rep_img": rep_img,
+                "counters": counters,
+            },
+        )
+        for name, value in {
+            "n_pairs": n,
+            "n_planes": n_planes,
+            "use_lod": int(lod),
+            "use_facing": int(facing),
+        }.items():
+            shader.uniform_int(name, value)
+        shader.uniform_float("lod_px", float(lod_px) if lod else 0.0)
+        groups = -(-n // LOCAL)
+        with GPU_CLOCK:
+            gpu.compute.dispatch(shader, min(groups, MAX_GROUPS_X), -(-groups // MAX_GROUPS_X), 1)
+        counts = np.asarray(read_texture_data(counters), np.uint32).ravel()  # waits for the level
+        n_next, n_leaf, n_rep, passed = (int(x) for x in counts[:4])
+        levels.append({"depth": depth, "tested": int(n), "passed": passed})
+        c, node = _pairs(leaf_img, n_leaf)
+        out_cam.append(c)
+        out_leaf.append(node)
+        c, node = _pairs(rep_img, n_rep)
+        rep_cam.append(c)
+        rep_node.append(node)
+        pairs_img, n = next_img, n_next
+        depth += 1
+    cat = lambda xs: np.concatenate(xs) if xs else empty  # noqa: E731
+    return _result(tree, cat(out_cam), cat(out_leaf), cat(rep_cam), cat(rep_node), levels, setup.unbounded)
+
+
+def _result(
+    tree: KDTree,
+    rc: np.ndarray,
+    rl: np.ndarray,
+    pc: np.ndarray,
+    pn: np.ndarray,
+    levels: list[dict],
+    unbounded: np.ndarray,
+) -> CullResult:
+    """Sorted as the reference sorts (by camera, then node), with its statistics."""
+    s = np.lexsort((rl, rc))
+    rc, rl = rc[s], rl[s]
+    s = np.lexsort((pn, pc))
+    pc, pn = pc[s], pn[s]
+    stats = {
+        "levels": levels,
+        "prefilter_pairs": int(len(rc)),
+        "exact_pairs": int(len(rc)),
+        "candidate_points": int(tree.node_count[rl].sum()),
+        "unbounded_cameras": int(np.count_nonzero(unbounded)),
+        "representatives": int(len(pc)),
+        "represented_points": int(tree.node_count[pn].sum()),
+    }
+    return CullResult(cam=rc, leaf=rl, stats=stats, rep_cam=pc, rep_node=pn)
+
+
+def gpu_cull_source(
+    src: Source,
+    v_obj: np.ndarray,
+    d_obj: np.ndarray,
+    v_base: np.ndarray,
+    ppb: np.ndarray | None,
+    lod_px: float | None,
+) -> CullResult:
+    """``core.frame.cull_source`` on the GPU: the same tests for one source; its node tables are kept
+    with the source's other per-tree data."""
+    cones = src.node_cones()
+    radius = src.node_splats().radius if lod_px is not None and ppb is not None else None
+    key = ("gpu cull tables", radius is not None, cones is not None)
+    tables = src.lod_cache.get(key)
+    if tables is None:
+        tables = src.lod_cache[key] = node_tables(src.tree, radius, cones)
+    return gpu_cull(
+        src.tree,
+        v_obj,
+        d_obj,
+        v_base=v_base if cones is not None else None,
+        cones=cones,
+        node_radius=radius,
+        ppb=ppb,
+        lod_px=lod_px,
+        tables=tables,
+    )

@@ -1,0 +1,125 @@
+// Backward phase on the GPU (paper sec. 5.2 and 8): one level of the kd-tree traversal, one invocation
+// per (camera, node) pair of that level, the same tests as addon/core/culling.py's cull() in the same
+// order: the camera's bounds, its hull planes, the normal cones (core/facing.py) and the level of
+// detail (core/lod.py's node_magnification over the camera's binned bounds). A pair that passes is
+// appended as a representative, a leaf, or its node's children for the next level, each list through
+// its own counter. Tests only ever keep more than the float64 reference: each comparison allows the
+// float32 rounding of its terms (culling never loses a valid projection).
+//
+// Per-camera tables (2^12 texels a row, `stride` texels a camera): cam_tex (lo, hi; the widened base
+// triangle's three vertices), planes_tex (n_planes planes), lod_tex (LOD_TEXELS: see gpu/cull.py).
+// Per node: node_tex (lo + first child, hi + child count, the representative's radius), cone_tex
+// (axis + sin half-angle, centre + bounding radius, min axis . P; read only with `facing`).
+
+#define SHIFT 12
+#define CAM_TEXELS 5
+#define NODE_TEXELS 3
+#define CONE_TEXELS 3
+#define LOD_TEXELS 23
+#define BINS 16
+#define REL32 4.0e-6  // relative slack of a float32 comparison of a few products and sums
+
+vec4 at(sampler2D tex, int index)
+{
+  return texelFetch(tex, ivec2(index & ((1 << SHIFT) - 1), index >> SHIFT), 0);
+}
+
+// A leaf pair (list 1) or a representative pair (list 2); each input pair emits at most one, so
+// out_capacity = the level's pairs always fits.
+void emit(int list, vec2 pair)
+{
+  int slot = int(imageAtomicAdd(counters, ivec2(list, 0), 1u));
+  ivec2 xy = ivec2(slot & ((1 << SHIFT) - 1), slot >> SHIFT);
+  if (list == 1) {
+    imageStore(leaf_img, xy, vec4(pair, 0.0, 0.0));
+  }
+  else {
+    imageStore(rep_img, xy, vec4(pair, 0.0, 0.0));
+  }
+}
+
+// Upper bound of pixels per object unit over the node box seen by the camera (see lod.py).
+float node_magnification(int cam, vec3 lo, vec3 hi)
+{
+  int base = cam * LOD_TEXELS;
+  vec4 a = at(lod_tex, base), b = at(lod_tex, base + 1), c = at(lod_tex, base + 2);
+  vec3 u = a.xyz;
+  float u_min = a.w, u_max = b.x, b_min = b.y, b_max = b.z;
+  if (!(u_min > 0.0)) {
+    return 1.0 / 0.0;
+  }
+  float p_hi = dot(max(u * lo, u * hi), vec3(1.0)), p_lo = dot(min(u * lo, u * hi), vec3(1.0));
+  float slack = REL32 * (dot(abs(u), max(abs(lo), abs(hi))) + abs(b_min) + abs(b_max));
+  float t_lo = max((p_lo - slack - b_max) / u_max, 0.0);
+  float t_hi = max((p_hi + slack - b_min) / u_min, t_lo);
+  float t0 = c.x, scale = c.y, lr = c.z;
+  // The bins the t-range overlaps, widened by a thousandth of a bin each way (float32 logarithms).
+  float klo = log(1.0 + max(t_lo - t0, 0.0) / scale) / lr - 1.0e-3;
+  float khi = log(1.0 + max(t_hi - t0, 0.0) / scale) / lr + 1.0e-3;
+  int k_lo = klo >= 0.0 ? int(min(klo, float(BINS - 1))) : 0;  // NaN (lr 0) -> 0
+  int k_hi = khi >= 0.0 ? int(min(khi, float(BINS - 1))) : BINS - 1;
+  k_hi = max(k_hi, k_lo);
+  int level = findMSB(k_hi - k_lo + 1);
+  int i1 = level * BINS + k_lo, i2 = level * BINS + k_hi - (1 << level) + 1;
+  float m1 = at(lod_tex, base + 3 + (i1 >> 2))[i1 & 3];
+  float m2 = at(lod_tex, base + 3 + (i2 >> 2))[i2 & 3];
+  return max(m1, m2);
+}
+
+void main()
+{
+  int i = int(gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x);
+  if (i >= n_pairs) {
+    return;
+  }
+  vec4 pr = imageLoad(pairs_img, ivec2(i & ((1 << SHIFT) - 1), i >> SHIFT));
+  int cam = int(pr.x + 0.5), node = int(pr.y + 0.5);
+  vec4 n0 = at(node_tex, node * NODE_TEXELS), n1 = at(node_tex, node * NODE_TEXELS + 1);
+  vec3 lo = n0.xyz, hi = n1.xyz;
+  vec3 clo = at(cam_tex, cam * CAM_TEXELS).xyz, chi = at(cam_tex, cam * CAM_TEXELS + 1).xyz;
+  bool keep = all(lessThanEqual(lo, chi)) && all(greaterThanEqual(hi, clo));
+  vec3 centre = 0.5 * (lo + hi), half_size = 0.5 * (hi - lo);
+  for (int p = 0; p < n_planes; p++) {
+    vec4 pl = at(planes_tex, cam * n_planes + p);
+    float nc = dot(pl.xyz, centre), nh = dot(abs(pl.xyz), half_size);
+    // Rounding of each product and sum is below REL32 of the sum of their magnitudes.
+    if (nc - nh + pl.w > REL32 * (dot(abs(pl.xyz), abs(centre)) + nh + abs(pl.w))) {
+      keep = false;
+    }
+  }
+  if (use_facing == 1) {
+    vec4 cone_a = at(cone_tex, node * CONE_TEXELS), cone_b = at(cone_tex, node * CONE_TEXELS + 1);
+    vec4 cone_c = at(cone_tex, node * CONE_TEXELS + 2);  // every point faces away from every point of the (widened) base: no candidate
+    vec3 w1 = at(cam_tex, cam * CAM_TEXELS + 2).xyz, w2 = at(cam_tex, cam * CAM_TEXELS + 3).xyz;
+    vec3 w3 = at(cam_tex, cam * CAM_TEXELS + 4).xyz;
+    vec3 axis = cone_a.xyz;
+    float max_b = max(max(dot(axis, w1), dot(axis, w2)), dot(axis, w3));
+    float reach = max(max(distance(w1, cone_b.xyz), distance(w2, cone_b.xyz)), distance(w3, cone_b.xyz)) + cone_b.w;
+    float margin = REL32 * (abs(cone_c.x) + abs(max_b) + reach);
+    if (cone_c.x - max_b > cone_a.w * reach + margin) {
+      keep = false;
+    }
+  }
+  if (!keep) {
+    return;
+  }
+  imageAtomicAdd(counters, ivec2(3, 0), 1u);  // passed: the level's statistic
+  // Level of detail (0 x inf, a point-sized node at a fold, is NaN: not representable).
+  float radius = at(node_tex, node * NODE_TEXELS + 2).x;
+  if (use_lod == 1 && radius * node_magnification(cam, lo, hi) <= lod_px) {
+    emit(2, pr.xy);
+    return;
+  }
+  int count = int(n1.w + 0.5);
+  if (count == 0) {
+    emit(1, pr.xy);
+    return;
+  }
+  int first = int(imageAtomicAdd(counters, ivec2(0, 0), uint(count)));
+  for (int k = 0; k < count; k++) {  // 8 children at most: next_capacity = 8 x the level's pairs fits
+    int slot = first + k;
+    {
+      imageStore(next_img, ivec2(slot & ((1 << SHIFT) - 1), slot >> SHIFT), vec4(pr.x, n0.w + float(k), 0.0, 0.0));
+    }
+  }
+}

@@ -1,0 +1,90 @@
+"""The backward phase on the GPU (gpu/cull.py) against the numpy reference (core/culling.py) and a
+brute-force projection, on the teapot + bunny stand-ins (generated: every clone runs it)."""
+
+import numpy as np
+import pytest
+
+from c3rc_reflections.addon.core.projection import project_all
+from c3rc_reflections.addon.dev import bench, bench_core
+
+pytestmark = pytest.mark.gpu
+
+
+@pytest.fixture(scope="module")
+def plans(gpu_info):
+    from c3rc_reflections.addon.gpu.compute_forward import supported
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    if not supported():
+        pytest.skip("Blender 4.5 culls in numpy only (its compute images store one channel)")
+    scene = bench_core.bench_scene(None, points=8000)
+    inputs, _ = bench._frame_inputs(scene, scene["points"])
+    inputs.lod_px = bench.DEFAULT_LOD_PX
+    out = {}
+    for path in ("numpy", "gpu"):
+        r = ReflectionRenderer(cull_path=path)
+        plan, _ = r.plan(inputs)
+        out[path] = (plan, r.frame_sources(inputs))
+        assert plan.stats.cull_path == path
+    return out
+
+
+def _covered(pairs, tree, n_cams):
+    """(cameras, points) bool: the points each camera's candidates hold, leaves and representatives."""
+    cov = np.zeros((n_cams, tree.n_points), bool)
+    rep = pairs.start >= tree.n_points  # a representative of node start - n_points
+    node = pairs.start[rep] - tree.n_points
+    starts = np.r_[pairs.start[~rep], tree.node_start[node]]
+    counts = np.r_[pairs.count[~rep], tree.node_count[node]]
+    cams = np.r_[pairs.cam[~rep], pairs.cam[rep]]
+    owner = np.repeat(np.arange(len(starts)), counts)
+    pts = np.repeat(starts - (np.cumsum(counts) - counts), counts) + np.arange(int(counts.sum()))
+    cov[cams[owner], pts] = True
+    return cov
+
+
+def test_gpu_culling_keeps_what_numpy_keeps(plans):
+    (pn, sn), (pg, sg) = plans["numpy"], plans["gpu"]
+    assert np.array_equal(pn.cams.v, pg.cams.v)
+    assert len(sn) == len(sg) == 2  # the bunny stand-in, and the teapot's own points
+    for a, b, src in zip(pn.sources, pg.sources, sn, strict=True):
+        ca, cb = _covered(a, src.tree, pn.cams.count), _covered(b, src.tree, pn.cams.count)
+        assert ca.sum() > 1000
+        assert not np.any(ca & ~cb), src.name  # every point numpy keeps for a camera, the GPU keeps
+        # Its float32 tests are widened by their rounding: a few more, never many.
+        assert cb.sum() <= 1.01 * ca.sum() + 64
+        # The same split into leaves and representatives (level of detail) up to a few pairs.
+        assert abs(b.n_representatives - a.n_representatives) <= 0.01 * a.n_representatives + 4
+
+
+def test_gpu_culling_loses_no_valid_projection(plans):
+    plan, sources = plans["gpu"]
+    src = sources[0]  # the diffuse object: every valid projection must stay a candidate
+    assert not src.mirror
+    rng = np.random.default_rng(0)
+    # Cameras at random, and as many among those that see the object (where losses would show).
+    seeing = np.unique(plan.sources[0].cam)
+    cams = np.unique(np.r_[rng.choice(plan.cams.count, 300, replace=False), rng.choice(seeing, 300)])
+    pts = np.sort(rng.choice(src.tree.n_points, 1000, replace=False))
+    world = src.positions[pts] @ src.matrix_world[:3, :3].T + src.matrix_world[:3, 3]
+    valid = project_all(plan.cams.subset(cams), world).valid.any(axis=2)
+    assert valid.sum() > 500
+    cov = _covered(plan.sources[0], src.tree, plan.cams.count)[cams][:, pts]
+    assert not np.any(valid & ~cov)
+
+
+def test_gpu_culling_renders_the_same_frame(plans, gpu_info):
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    scene = bench_core.bench_scene(None, points=8000)
+    inputs, _ = bench._frame_inputs(scene, scene["points"])
+    inputs.viewport = (160, 160)
+    images = {}
+    for path in ("numpy", "gpu"):
+        r = ReflectionRenderer(cull_path=path)
+        out = r.render(inputs)
+        assert out["stats"].cull_path == path
+        images[path] = out["image"]
+        r.free()
+    diff = np.abs(images["numpy"] - images["gpu"]).max(axis=-1)
+    assert np.count_nonzero(diff > 1e-3) <= 2  # the few extra candidates may add a splat, nothing more
