@@ -36,8 +36,13 @@ def test_quick_bench_writes_table_rows(tmp_path, gpu_info):
     runs = [(10_000, "compute", True)] * compute + [(10_000, "vertex", True), (10_000, "vertex", False)]
     runs += [(37_000, "compute", True)] * compute + [(37_000, "vertex", True), (37_000, "vertex", False)]
     runs += [(37_000, "compute", False)] * compute
+    # ...and at 37k both paths with numpy culling, where the default culls on the GPU.
+    runs += [(37_000, "compute", True), (37_000, "vertex", True)] * compute
     assert [(r["points"], r["forward_path"], r["lod"]) for r in rows] == runs
-    by = {(r["points"], r["forward_path"], r["lod"]): r for r in rows}
+    assert [r["cull_path"] for r in rows] == ["gpu" if compute else "numpy"] * (len(runs) - 2 * compute) + [
+        "numpy"
+    ] * (2 * compute)
+    by = {(r["points"], r["forward_path"], r["lod"]): r for r in rows if r["default_cull"]}
     for n, path, lod in runs:
         if lod:  # representatives stand for many points: fewer (camera, point) pairs are projected
             off = by[(n, "vertex", False)]  # both paths draw the same plan
@@ -48,6 +53,7 @@ def test_quick_bench_writes_table_rows(tmp_path, gpu_info):
         assert ROW_KEYS <= set(r)
         assert r["total_ms"] > 0 and r["cycles_1spp_ms"] > 0 and 0 < r["valid_ratio"] <= 1
         assert r["total_ms"] >= r["culling_ms"] and r["total_ms"] >= r["projection_ms"]
+        assert r["cpu_ms"] > 0 and r["gpu_ms"] > 0 and r["cpu_ms"] + r["gpu_ms"] <= 1.5 * r["total_ms"]
     assert all(k["faster_than_paper"] is not None for k in result["kdtree"])
     text = md.read_text()
     assert "paper Table 1" in text and "paper Table 2" in text and "## Machine" in text

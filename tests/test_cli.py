@@ -46,9 +46,11 @@ def test_doctor_reports_blender_numpy_and_gpu(gpu_info):
     # llvmpipe and lavapipe run compute shaders; Blender 4.5's compute images are unusable.
     assert report["gpu"]["compute_forward"] is (bpy.app.version >= (5, 0, 0))
     assert report["gpu"]["forward_path"] in ("vertex", "compute")
+    assert report["gpu"]["cull_path"] == ("gpu" if report["gpu"]["compute_forward"] else "numpy")
     text = run("doctor").stdout
     assert f"GPU backend {gpu_info.backend}:" in text
     assert f"Forward phase: {report['gpu']['forward_path']} path" in text
+    assert f"Backward phase (culling): {report['gpu']['cull_path']}" in text
     assert "EGL_BAD_MATCH" in text and "VK_ICD_FILENAMES" in text  # Blender's start-up noise, explained
 
 

@@ -50,11 +50,12 @@ def collect(init_gpu: bool = True) -> dict:
         from ..gpu.renderer import ReflectionRenderer
 
         report["gpu"]["compute_forward"] = supported()  # compute shaders with image atomics
-        try:
-            report["gpu"]["forward_path"] = ReflectionRenderer().forward_path  # what frames draw with
-        except (RuntimeError, ValueError) as exc:  # C3RC_FORWARD_PATH asks for what is not there
-            report["gpu"]["forward_path"] = None
-            report["gpu_error"] = str(exc)
+        for key in ("forward_path", "cull_path"):  # what frames draw and plan with
+            try:
+                report["gpu"][key] = getattr(ReflectionRenderer(), key)
+            except (RuntimeError, ValueError) as exc:  # C3RC_FORWARD_PATH / C3RC_CULL_PATH ask for too much
+                report["gpu"][key] = None
+                report["gpu_error"] = str(exc)
     return report
 
 
@@ -76,6 +77,10 @@ def format_lines(report: dict) -> list[str]:
         lines.append(
             f"Forward phase: {gpu.get('forward_path')} path (compute shaders with image atomics {compute}; "
             "C3RC_FORWARD_PATH=compute|vertex chooses)"
+        )
+        lines.append(
+            f"Backward phase (culling): {gpu.get('cull_path')} (compute shaders, else numpy; "
+            "C3RC_CULL_PATH=gpu|numpy chooses)"
         )
     elif report.get("gpu_error"):
         lines.append(f"GPU unavailable: {report['gpu_error']}")

@@ -127,7 +127,8 @@ def _render_times(renderer: object, inputs: object, repeats: int) -> dict:
         renderer._plan_key = None  # a moved camera: no candidate reuse
         runs.append(renderer.render(inputs)["stats"].to_dict())
     times = {k: round(_median([r["times_ms"][k] for r in runs]), 1) for k in runs[0]["times_ms"]}
-    return {"times": times, "stats": runs[-1]}
+    split = {k: _median([r[k] for r in runs]) for k in ("cpu_ms", "gpu_ms")}
+    return {"times": times, "stats": runs[-1], **split}
 
 
 def _valid_ratio(renderer: object, inputs: object) -> float:
@@ -205,13 +206,18 @@ def bench_render(data_dir: str | None, sizes: tuple[int, ...], repeats: int, cyc
         cycles_ms = cycles_frame_ms(scene, scene["diffuse"]) if cycles else None
         # Every size on both forward paths with level of detail (the default) and on the vertex path
         # without it (the paper's method); the compute path without it at 37k points too.
-        runs = [("compute", DEFAULT_LOD_PX)] if supported() else []
-        runs += [("vertex", DEFAULT_LOD_PX), ("vertex", None)]
+        # Culling on the GPU where it runs compute (the default), and at 37k points in numpy too.
+        runs = [("compute", DEFAULT_LOD_PX, "auto")] if supported() else []
+        runs += [("vertex", DEFAULT_LOD_PX, "auto"), ("vertex", None, "auto")]
         if supported() and n == COMPARE_PATHS_AT:
-            runs += [("compute", None)]
-        for path, lod_px in runs:
+            runs += [
+                ("compute", None, "auto"),
+                ("compute", DEFAULT_LOD_PX, "numpy"),
+                ("vertex", DEFAULT_LOD_PX, "numpy"),
+            ]
+        for path, lod_px, cull_path in runs:
             inputs.lod_px = lod_px
-            r = ReflectionRenderer(budget_mb=2048, forward_path=path)
+            r = ReflectionRenderer(budget_mb=2048, forward_path=path, cull_path=cull_path)
             m = _render_times(r, inputs, repeats)
             t, st = m["times"], m["stats"]
             paper = PAPER_TABLE2.get(n, ("", None, None, None, None))
@@ -221,6 +227,8 @@ def bench_render(data_dir: str | None, sizes: tuple[int, ...], repeats: int, cyc
                     "paper_scene": paper[0],
                     "points": int(n),
                     "forward_path": st["forward_path"],
+                    "cull_path": st["cull_path"],
+                    "default_cull": cull_path == "auto",
                     "lod": lod_px is not None,
                     "reflector_triangles": int(len(scene["reflector"][1])),
                     "cameras": st["cameras"],
@@ -230,6 +238,8 @@ def bench_render(data_dir: str | None, sizes: tuple[int, ...], repeats: int, cyc
                     "projection_ms": t["projection_raster"],
                     "composite_ms": t["composite"],
                     "total_ms": t["total"],
+                    "cpu_ms": round(m["cpu_ms"], 1),
+                    "gpu_ms": round(m["gpu_ms"], 1),
                     "candidate_pairs": st["candidate_pairs"],
                     "candidate_points": st["candidate_points"],
                     "representatives": st["representatives"],
@@ -362,6 +372,7 @@ def markdown(result: dict) -> str:
                 [
                     ("points", "points"),
                     ("forward path", "forward_path"),
+                    ("culling on", "cull_path"),
                     ("LOD", "lod"),
                     ("paper scene", "paper_scene"),
                     ("triangles", "reflector_triangles"),
@@ -371,6 +382,8 @@ def markdown(result: dict) -> str:
                     ("projection + raster ms", "projection_ms"),
                     ("composite ms", "composite_ms"),
                     ("total ms", "total_ms"),
+                    ("CPU ms", "cpu_ms"),
+                    ("GPU ms", "gpu_ms"),
                     ("points projected", "candidate_points"),
                     ("representatives", "representatives"),
                     ("valid ratio", "valid_ratio"),
@@ -390,7 +403,10 @@ def markdown(result: dict) -> str:
             "`LOD`: level of detail (the default, `core/lod.py`): a kd-tree node whose error bound through a",
             f"camera is under {DEFAULT_LOD_PX:g} px is drawn as one representative splat; without it every",
             "point is drawn (the paper's method). `points projected` counts (camera, point) pairs drawn, a",
-            "representative once.",
+            "representative once. `culling on`: the backward phase in compute shaders (`gpu`, the default",
+            "where the forward phase is `compute`; `gpu/cull.py`) or in numpy (`core/culling.py`, the",
+            "reference). `CPU ms` / `GPU ms`: the total split into Python and numpy, and time inside draws,",
+            "dispatches and read-backs (llvmpipe runs them on the same cores).",
             "",
             *_lod_summary(result["rows"]),
             "## Scaling with reflector triangles (UV-sphere mirror, 37k points)",
@@ -439,7 +455,11 @@ def _lod_summary(rows: list[dict]) -> list[str]:
     out = []
     for path in ("vertex", "compute"):
         for lod in (True, False):
-            sel = {r["points"]: r for r in rows if r["forward_path"] == path and r["lod"] == lod}
+            sel = {
+                r["points"]: r
+                for r in rows
+                if r["forward_path"] == path and r["lod"] == lod and r.get("default_cull", True)
+            }
             big = max(sel) if sel else None
             if COMPARE_PATHS_AT not in sel or big is None or big == COMPARE_PATHS_AT:
                 continue
