@@ -216,6 +216,8 @@ SPECS: dict[str, ShaderSpec] = {
         "cull_level.comp.glsl",
         push=(
             ("INT", "n_pairs"),
+            ("INT", "next_base"),
+            ("INT", "out_capacity"),
             ("INT", "n_planes"),
             ("INT", "use_lod"),
             ("INT", "use_facing"),

@@ -24,12 +24,15 @@ vec4 at(sampler2D tex, int index)
   return texelFetch(tex, ivec2(index & ((1 << SHIFT) - 1), index >> SHIFT), 0);
 }
 
-// A leaf pair (list 1) or a representative pair (list 2); each input pair emits at most one, so
-// out_capacity = the level's pairs always fits.
+// A leaf pair (list 1) or a representative pair (list 2), both lists running over the levels; the
+// CPU sees a count over out_capacity and traverses again with larger lists.
 void emit(int list, vec2 pair)
 {
   int slot = int(imageAtomicAdd(counters, ivec2(list, 0), 1u));
   ivec2 xy = ivec2(slot & ((1 << SHIFT) - 1), slot >> SHIFT);
+  if (slot >= out_capacity) {
+    return;
+  }
   if (list == 1) {
     imageStore(leaf_img, xy, vec4(pair, 0.0, 0.0));
   }
@@ -115,7 +118,7 @@ void main()
     emit(1, pr.xy);
     return;
   }
-  int first = int(imageAtomicAdd(counters, ivec2(0, 0), uint(count)));
+  int first = int(imageAtomicAdd(counters, ivec2(0, 0), uint(count))) - next_base;
   for (int k = 0; k < count; k++) {  // 8 children at most: next_capacity = 8 x the level's pairs fits
     int slot = first + k;
     {

@@ -44,15 +44,6 @@ def _tex(rows: np.ndarray) -> object:
     return texture_rgba32f(np.asarray(rows, np.float32).reshape(-1, 4), WIDTH)[0]
 
 
-def _image(n: int) -> object:
-    import gpu
-
-    rows = max(1, -(-int(n) // WIDTH))
-    if rows > MAX_ROWS:
-        raise MemoryError(f"{n:,} culling pairs exceed one image; lower the point density")
-    return gpu.types.GPUTexture((WIDTH, rows), format="RGBA32F")
-
-
 def _pairs(tex: object, n: int) -> tuple[np.ndarray, np.ndarray]:
     if n == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
@@ -111,7 +102,6 @@ def gpu_cull(
     """``core.culling.cull`` on the GPU, with its ``facing_away`` test from ``cones`` (against the
     base triangles ``v_base``) and its level of detail from ``node_radius``, ``ppb`` and ``lod_px``
     (as ``core.frame`` builds them). ``tables``: :func:`node_tables` of this tree, when kept."""
-    import gpu
 
     va = np.asarray(v, np.float64)
     n_cam = len(va)
@@ -129,7 +119,7 @@ def gpu_cull(
     if facing:
         cam_rows[:, 2:5, :3] = _widened(np.asarray(v_base, np.float64), BASE_SLACK)
     lod = lod_px is not None and ppb is not None and node_radius is not None
-    lod_rows = np.zeros((1, LOD_TEXELS, 4), np.float32)
+    lod_rows = np.zeros((n_cam, LOD_TEXELS, 4), np.float32)  # read (and ignored) without lod too
     if lod:
         bounds = camera_bounds(
             va[live], np.asarray(d, np.float64)[live], ppb[live], tree.node_lo[0], tree.node_hi[0]
@@ -139,28 +129,78 @@ def gpu_cull(
     node_tex, cone_tex = tables or node_tables(tree, node_radius, cones if facing else None)
     cam_tex, lod_tex = _tex(cam_rows), _tex(lod_rows)
     planes_tex = _tex(setup.planes.astype(np.float32))
-    shader = gpu_shaders.get("cull_level")
-    counters = gpu.types.GPUTexture((4, 1), format="R32UI")
     pairs = np.zeros((len(live), 4), np.float32)
     pairs[:, 0] = live
-    pairs_img = _tex(pairs)
-    n = len(live)
-    out_cam, out_leaf, rep_cam, rep_node = [], [], [], []
+    first = _tex(pairs)
+    samplers = {"cam_tex": cam_tex, "planes_tex": planes_tex, "lod_tex": lod_tex, "node_tex": node_tex}
+    samplers["cone_tex"] = cone_tex
+    ints = {"n_planes": n_planes, "use_lod": int(lod), "use_facing": int(facing)}
+    lod_value = float(lod_px) if lod else 0.0
+    capacity = max(_POOL.rows("leaf_img"), _POOL.rows("rep_img"), 1) * WIDTH
+    for _attempt in range(2):  # a traversal that overflows the leaf or representative lists runs again
+        out = _traverse(first, len(live), samplers, ints, lod_value, capacity)
+        levels_run, n_leaf, n_rep = out
+        if max(n_leaf, n_rep) <= capacity:
+            break
+        capacity = int(1.25 * max(n_leaf, n_rep)) + WIDTH
+    levels += levels_run
+    rc, rl = _pairs(_POOL.get("leaf_img", n_leaf), n_leaf)
+    pc, pn = _pairs(_POOL.get("rep_img", n_rep), n_rep)
+    return _result(tree, rc, rl, pc, pn, levels, setup.unbounded)
+
+
+class _Pool:
+    """The traversal's list images, kept between levels and frames and grown when too small."""
+
+    def __init__(self) -> None:
+        self._tex: dict[str, object] = {}
+
+    def rows(self, name: str) -> int:
+        tex = self._tex.get(name)
+        return 0 if tex is None else tex.height
+
+    def get(self, name: str, n: int) -> object:
+        import gpu
+
+        need = max(1, -(-int(n) // WIDTH))
+        if need > MAX_ROWS:
+            raise MemoryError(f"{n:,} culling pairs exceed one image; lower the point density")
+        tex = self._tex.get(name)
+        if tex is None or tex.height < need:
+            rows = min(MAX_ROWS, max(need, 2 * self.rows(name)))
+            tex = self._tex[name] = gpu.types.GPUTexture((WIDTH, rows), format="RGBA32F")
+        return tex
+
+    def clear(self) -> None:
+        self._tex.clear()
+
+
+_POOL = _Pool()
+
+
+def _traverse(
+    first: object, n: int, samplers: dict, ints: dict, lod_px: float, capacity: int
+) -> tuple[list[dict], int, int]:
+    """Every level from the (camera, root) pairs in ``first``; returns the levels' statistics and the
+    leaf and representative pair counts (their lists hold the first ``capacity`` of each)."""
+    import gpu
+
+    shader = gpu_shaders.get("cull_level")
+    counters = gpu.types.GPUTexture((4, 1), format="R32UI")
+    counters.clear(format="UINT", value=(0,))
+    leaf_img, rep_img = _POOL.get("leaf_img", capacity), _POOL.get("rep_img", capacity)
+    levels: list[dict] = []
+    pairs_img, before = first, np.zeros(4, np.int64)
     depth = 0
     while n:
-        next_img, leaf_img, rep_img = _image(8 * n), _image(n), _image(n)
-        counters.clear(format="UINT", value=(0,))
+        # The counters run on over the levels (no clear between dispatches): the next level's list
+        # starts at next_base, and each level's statistics are differences.
+        next_img = _POOL.get("next_a" if depth % 2 == 0 else "next_b", 8 * n)
         # Images before push constants: on OpenGL, Blender binds the image units through uniforms,
         # and a push constant set first was seen overwritten by an image's unit (n_pairs read 4).
         bind(
             shader,
-            samplers={
-                "cam_tex": cam_tex,
-                "planes_tex": planes_tex,
-                "lod_tex": lod_tex,
-                "node_tex": node_tex,
-                "cone_tex": cone_tex,
-            },
+            samplers=samplers,
             images={
                 "pairs_img": pairs_img,
                 "next_img": next_img,
@@ -170,29 +210,22 @@ def gpu_cull(
             },
         )
         for name, value in {
+            **ints,
             "n_pairs": n,
-            "n_planes": n_planes,
-            "use_lod": int(lod),
-            "use_facing": int(facing),
+            "next_base": int(before[0]),
+            "out_capacity": capacity,
         }.items():
             shader.uniform_int(name, value)
-        shader.uniform_float("lod_px", float(lod_px) if lod else 0.0)
+        shader.uniform_float("lod_px", lod_px)
         groups = -(-n // LOCAL)
         with GPU_CLOCK:
             gpu.compute.dispatch(shader, min(groups, MAX_GROUPS_X), -(-groups // MAX_GROUPS_X), 1)
-        counts = np.asarray(read_texture_data(counters), np.uint32).ravel()  # waits for the level
-        n_next, n_leaf, n_rep, passed = (int(x) for x in counts[:4])
-        levels.append({"depth": depth, "tested": int(n), "passed": passed})
-        c, node = _pairs(leaf_img, n_leaf)
-        out_cam.append(c)
-        out_leaf.append(node)
-        c, node = _pairs(rep_img, n_rep)
-        rep_cam.append(c)
-        rep_node.append(node)
-        pairs_img, n = next_img, n_next
+        now = np.asarray(read_texture_data(counters), np.uint32).ravel()[:4].astype(np.int64)  # waits
+        levels.append({"depth": depth, "tested": int(n), "passed": int(now[3] - before[3])})
+        pairs_img, n = next_img, int(now[0] - before[0])
+        before = now
         depth += 1
-    cat = lambda xs: np.concatenate(xs) if xs else empty  # noqa: E731
-    return _result(tree, cat(out_cam), cat(out_leaf), cat(rep_cam), cat(rep_node), levels, setup.unbounded)
+    return levels, int(before[1]), int(before[2])
 
 
 def _result(
