@@ -98,10 +98,13 @@ def gpu_cull(
     ppb: np.ndarray | None = None,
     lod_px: float | None = None,
     tables: tuple[object, object] | None = None,
+    lists: _Pool | None = None,
 ) -> CullResult:
     """``core.culling.cull`` on the GPU, with its ``facing_away`` test from ``cones`` (against the
     base triangles ``v_base``) and its level of detail from ``node_radius``, ``ppb`` and ``lod_px``
-    (as ``core.frame`` builds them). ``tables``: :func:`node_tables` of this tree, when kept."""
+    (as ``core.frame`` builds them). ``tables``: :func:`node_tables` of this tree, when kept;
+    ``lists``: the list images to reuse (a :class:`CullLists`), else new ones."""
+    pool = lists if lists is not None else _Pool()
 
     va = np.asarray(v, np.float64)
     n_cam = len(va)
@@ -136,21 +139,21 @@ def gpu_cull(
     samplers["cone_tex"] = cone_tex
     ints = {"n_planes": n_planes, "use_lod": int(lod), "use_facing": int(facing)}
     lod_value = float(lod_px) if lod else 0.0
-    capacity = max(_POOL.rows("leaf_img"), _POOL.rows("rep_img"), 1) * WIDTH
+    capacity = max(pool.rows("leaf_img"), pool.rows("rep_img"), 1) * WIDTH
     for _attempt in range(2):  # a traversal that overflows the leaf or representative lists runs again
-        out = _traverse(first, len(live), samplers, ints, lod_value, capacity)
+        out = _traverse(pool, first, len(live), samplers, ints, lod_value, capacity)
         levels_run, n_leaf, n_rep = out
         if max(n_leaf, n_rep) <= capacity:
             break
         capacity = int(1.25 * max(n_leaf, n_rep)) + WIDTH
     levels += levels_run
-    rc, rl = _pairs(_POOL.get("leaf_img", n_leaf), n_leaf)
-    pc, pn = _pairs(_POOL.get("rep_img", n_rep), n_rep)
+    rc, rl = _pairs(pool.get("leaf_img", n_leaf), n_leaf)
+    pc, pn = _pairs(pool.get("rep_img", n_rep), n_rep)
     return _result(tree, rc, rl, pc, pn, levels, setup.unbounded)
 
 
 class _Pool:
-    """The traversal's list images, kept between levels and frames and grown when too small."""
+    """A traversal's list images, kept between levels and frames and grown when too small."""
 
     def __init__(self) -> None:
         self._tex: dict[str, object] = {}
@@ -175,11 +178,12 @@ class _Pool:
         self._tex.clear()
 
 
-_POOL = _Pool()
+class CullLists(_Pool):
+    """The list images one renderer's culling keeps (``ReflectionRenderer`` owns one; free with it)."""
 
 
 def _traverse(
-    first: object, n: int, samplers: dict, ints: dict, lod_px: float, capacity: int
+    pool: _Pool, first: object, n: int, samplers: dict, ints: dict, lod_px: float, capacity: int
 ) -> tuple[list[dict], int, int]:
     """Every level from the (camera, root) pairs in ``first``; returns the levels' statistics and the
     leaf and representative pair counts (their lists hold the first ``capacity`` of each)."""
@@ -188,14 +192,14 @@ def _traverse(
     shader = gpu_shaders.get("cull_level")
     counters = gpu.types.GPUTexture((4, 1), format="R32UI")
     counters.clear(format="UINT", value=(0,))
-    leaf_img, rep_img = _POOL.get("leaf_img", capacity), _POOL.get("rep_img", capacity)
+    leaf_img, rep_img = pool.get("leaf_img", capacity), pool.get("rep_img", capacity)
     levels: list[dict] = []
     pairs_img, before = first, np.zeros(4, np.int64)
     depth = 0
     while n:
         # The counters run on over the levels (no clear between dispatches): the next level's list
         # starts at next_base, and each level's statistics are differences.
-        next_img = _POOL.get("next_a" if depth % 2 == 0 else "next_b", 8 * n)
+        next_img = pool.get("next_a" if depth % 2 == 0 else "next_b", 8 * n)
         # Images before push constants: on OpenGL, Blender binds the image units through uniforms,
         # and a push constant set first was seen overwritten by an image's unit (n_pairs read 4).
         bind(
@@ -261,9 +265,10 @@ def gpu_cull_source(
     v_base: np.ndarray,
     ppb: np.ndarray | None,
     lod_px: float | None,
+    lists: CullLists | None = None,
 ) -> CullResult:
     """``core.frame.cull_source`` on the GPU: the same tests for one source; its node tables are kept
-    with the source's other per-tree data."""
+    with the source's other per-tree data, the list images in ``lists``."""
     cones = src.node_cones()
     radius = src.node_splats().radius if lod_px is not None and ppb is not None else None
     key = ("gpu cull tables", radius is not None, cones is not None)
@@ -280,4 +285,5 @@ def gpu_cull_source(
         ppb=ppb,
         lod_px=lod_px,
         tables=tables,
+        lists=lists,
     )

@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import time
 from dataclasses import dataclass, field, replace
+from functools import partial
 
 import gpu
 import numpy as np
@@ -31,7 +32,7 @@ from ..core.shadows import PERSPECTIVE, TILE_PX, shadow_table, shadow_tiles
 from ..core.specular import albedo_table
 from ..core.stats import FrameStats
 from .compute_forward import ComputeForward, ComputeFrame, SourceWork, read_texture, supported, sync
-from .cull import gpu_cull_source
+from .cull import CullLists, gpu_cull_source
 from .targets import (
     CAMS_SHIFT,
     GPU_CLOCK,
@@ -153,6 +154,7 @@ class ReflectionRenderer:
             raise ValueError(f"cull_path must be one of {CULL_PATHS}, not {cull_path!r}")
         self._asked_cull = cull_path
         self._cull_path: str | None = None
+        self._cull_lists = CullLists()  # the GPU culling's list images, kept between frames
         self._forward_path: str | None = None
         self._compute: ComputeForward | None = None
         self._origin = np.zeros(3)
@@ -244,6 +246,7 @@ class ReflectionRenderer:
         self._view_lut = None
         self._brdf = None
         self._lights.clear()
+        self._cull_lists.clear()
         if self._compute is not None:
             self._compute.free()
         self._plan = self._plan_key = None
@@ -286,7 +289,7 @@ class ReflectionRenderer:
             min_footprint_px=inputs.min_footprint_px,
             multiple_projections=inputs.multiple_projections,
             lod_px=inputs.lod_px,
-            culler=gpu_cull_source if self.cull_path == "gpu" else None,
+            culler=partial(gpu_cull_source, lists=self._cull_lists) if self.cull_path == "gpu" else None,
         )
         plan.stats.cull_path = self.cull_path
         plan.stats.valid_ratio = sample_valid_ratio(
