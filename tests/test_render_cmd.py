@@ -39,7 +39,16 @@ def test_render_writes_image_stats_and_position_aov(example_files, tmp_path):
     assert done.returncode == 0, done.stderr[-3000:]
     assert read_png(png).shape == (64, 96, 4)
     s = json.loads(stats.read_text())
-    for phase in ("construction", "culling", "upload", "projection_raster", "composite", "total"):
+    for phase in (
+        "construction",
+        "culling",
+        "upload",
+        "projection_raster",
+        "composite",
+        "total",
+        "preprocess",
+        "backdrop",
+    ):
         assert s["times_ms"][phase] >= 0
     # The frame's time splits into the CPU's own and the GPU's (its draws, dispatches and read-backs):
     # planning is CPU work, and the frame draws and reads back at least once.

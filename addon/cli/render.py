@@ -216,6 +216,7 @@ def render_scene(
                 backdrop = read_pixels(gpu.state.active_framebuffer_get(), *size)[::-1]
         finally:
             off.free()
+    t_backdrop = time.perf_counter()  # Blender's own drawing of the scene (the viewport draws it anyway)
     r = renderer or ReflectionRenderer(budget_mb=prefs.current().gpu_budget_mb)
     try:
         result = r.render(inputs, scene_image=backdrop, aov=aov)
@@ -231,6 +232,7 @@ def render_scene(
         )  # scene coordinates
     stats = result["stats"]
     stats.times_ms["preprocess"] = 1000 * (t_prep - t0)
+    stats.times_ms["backdrop"] = 1000 * (t_backdrop - t_prep)
     stats.resolution = list(size)
     stats.points = int(sum(len(s.positions) for s in inputs.sources))
     stats.reflectors = [x.name for x in inputs.reflectors]

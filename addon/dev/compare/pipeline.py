@@ -145,7 +145,9 @@ def _run(
             ctx, "C3RC", "scene settings", sweep._c3rc_params(result, {}), frame_s, cold_s, scored
         )
         phases = dict(result["frame_times_ms"])
-        phases["outside_renderer"] = 1000 * frame_s - phases["total"] - phases.get("preprocess", 0.0)
+        phases["outside_renderer"] = (
+            1000 * frame_s - phases["total"] - phases.get("preprocess", 0.0) - phases.get("backdrop", 0.0)
+        )
         c3["times_ms"] = {k: round(v, 2) for k, v in phases.items()}  # 'outside': scene reads, backdrop
         notes = []
         if do_sweep:

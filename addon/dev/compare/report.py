@@ -234,8 +234,9 @@ def markdown(summary: dict, rows: list[dict], pngs: list[str]) -> str:
         phases = ", ".join(f"{k} {v:.1f}" for k, v in c3["times_ms"].items())
         lines += [
             "",
-            "C3RC phases of the timed frame (ms; outside_renderer: reading the scene, drawing the "
-            f"backdrop): {phases}.",
+            "C3RC phases of the timed frame (ms; preprocess: reading the scene; backdrop: Blender's own "
+            "drawing of the scene behind the reflections, which the viewport draws anyway; "
+            f"outside_renderer: the rest of the command's time): {phases}.",
         ]
     lines += [
         "",
