@@ -737,7 +737,7 @@ class ReflectionRenderer:
         t_comp = time.perf_counter()
         waited = GPU_CLOCK.seconds - waited0
         position = mirror = None
-        if aov or position_tex is not None:
+        if aov:  # read back only when asked: about 30 ms a frame on llvmpipe
             position, mirror = self._position_aov(inputs, plan, occluders, position_tex)
         stats = self._stats(plan, reused, gpu_stats, t0)
         stats.self_reflection_px = int(np.count_nonzero(mirror)) if mirror is not None else None
