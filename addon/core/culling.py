@@ -283,12 +283,18 @@ class CullSetup:
 
 
 def cull_setup(
-    tree: KDTree, v: ArrayLike, d: ArrayLike, t_max: ArrayLike | None = None, margin: ArrayLike | None = None
+    tree: KDTree,
+    v: ArrayLike,
+    d: ArrayLike,
+    t_max: ArrayLike | None = None,
+    margin: ArrayLike | None = None,
+    t_box: np.ndarray | None = None,
 ) -> CullSetup:
-    """The per-camera part of :func:`cull` (see there for ``t_max`` and ``margin``)."""
+    """The per-camera part of :func:`cull` (see there for ``t_max``, ``margin`` and ``t_box``)."""
     va, da = _cameras(v, d)
     n_cam = len(va)
-    t_box = t_max_for_box(va, da, tree.node_lo[0], tree.node_hi[0])
+    if t_box is None:
+        t_box = t_max_for_box(va, da, tree.node_lo[0], tree.node_hi[0])
     if t_max is None:
         # Cameras whose rays cannot be bounded (direction triangle around the origin; not produced by a
         # reflector seen from the front) are not culled at all: every leaf is kept for them.
@@ -328,6 +334,7 @@ def cull(
     margin: ArrayLike | None = None,
     representable: Representable | None = None,
     facing_away: Representable | None = None,
+    t_box: np.ndarray | None = None,
 ) -> CullResult:
     """Hierarchical, breadth-first culling of the kd-tree against every camera's view volume.
 
@@ -352,13 +359,14 @@ def cull(
             unchanged, so a representative is only ever used for a node that passed every test.
         facing_away: one-sided points: a (camera, node) pair for which it returns True is dropped, as
             the forward phase would drop each of its projections (``core/facing.py``).
+        t_box: :func:`t_max_for_box` of these cameras and the tree's root box, where already known.
 
     Returns:
         A :class:`CullResult`.
     """
     va, _ = _cameras(v, d)
     n_cam = len(va)
-    setup = cull_setup(tree, v, d, t_max, margin)
+    setup = cull_setup(tree, v, d, t_max, margin, t_box)
     cam_lo, cam_hi, planes, live, unbounded = (
         setup.cam_lo,
         setup.cam_hi,

@@ -345,17 +345,19 @@ def plan_frame(
     fn = np.cross(cams.v[:, 1] - cams.v[:, 0], cams.v[:, 2] - cams.v[:, 0])
     planar = planar_cameras(normals[f], fn)
     multi = np.zeros(cams.count, bool)
+    t_boxes: dict[int, np.ndarray] = {}
     if multiple_projections and cams.count and sources:
         mp = multi_projection_intervals(cams)
         # Only where a fold lies within the t-range the diffuse objects occupy: near-parallel cameras
         # fold far beyond every object (measured: 99.8 % of the flagged ones beyond 10 L).
         reach = np.zeros(cams.count)
-        for src in sources:  # a handful of objects
+        for i, src in enumerate(sources):  # a handful of objects
             if src.mirror:
                 continue  # a reflector's own points: its box holds the cameras; their first root suffices
             v_obj, d_obj = to_object_space(cams.v, cams.d, src.matrix_world)
             lo, hi = src.tree.node_lo[0], src.tree.node_hi[0]
-            reach = np.maximum(reach, t_max_for_box(v_obj, d_obj, lo, hi))
+            t_boxes[i] = t_max_for_box(v_obj, d_obj, lo, hi)  # culling bounds the rays by it too
+            reach = np.maximum(reach, t_boxes[i])
         folds_in_reach = np.any(np.where(np.isfinite(mp.t_lo), mp.t_lo, np.inf) <= reach[:, None], axis=1)
         multi = mp.possible & folds_in_reach & ~planar
         stats_multi_far = int(np.count_nonzero(mp.possible & ~folds_in_reach & ~planar))
@@ -367,7 +369,7 @@ def plan_frame(
     untouched = 0
     prefilter = 0
     ppb = pixels_per_bary(cams.v, vp, viewport) if lod_px is not None and cams.count else None
-    for src in sources:  # a handful of objects per scene, not a per-point loop
+    for i, src in enumerate(sources):  # a handful of objects per scene, not a per-point loop
         tree = src.tree
         empty = np.zeros(0, np.int64)
         res_cam = res_start = res_count = empty
@@ -380,7 +382,7 @@ def plan_frame(
                 # rays (the same rays, so the same projections): the points of a camera's own surface
                 # around it are no candidates (measured on the bench's teapot: 25 % fewer candidates).
                 v_obj = v_obj + (MIRROR_T_MIN * cams.L)[:, None, None] * d_obj
-            res = culler(src, v_obj, d_obj, v_base, ppb, lod_px)
+            res = culler(src, v_obj, d_obj, v_base, ppb, lod_px, t_box=t_boxes.get(i))
             prefilter += res.stats["prefilter_pairs"]
             n_rep, n_represented = res.stats["representatives"], res.stats["represented_points"]
             res_cam = np.concatenate([res.cam, res.rep_cam])
@@ -446,16 +448,18 @@ def cull_source(
     v_base: np.ndarray,
     ppb: np.ndarray | None,
     lod_px: float | None,
+    t_box: np.ndarray | None = None,
 ) -> CullResult:
     """The backward phase for one source, in numpy: its kd-tree against the cameras (v, d) in its
     object space (v may start along the rays: a mirror's own points skip its own surface), with the
     normal cones' test against the base triangles ``v_base`` where the source has cones, and the level
-    of detail where ``ppb`` (pixels per barycentric unit, per camera) is given."""
+    of detail where ``ppb`` (pixels per barycentric unit, per camera) is given; ``t_box`` as in
+    :func:`core.culling.cull`."""
     cones = src.node_cones()
     # Nodes whose every point faces away from the camera's base show nothing through it.
     away = None if cones is None else facing_away_test(cones, v_base)
     rep_test = None if ppb is None or lod_px is None else _representable(src, v, d, ppb, lod_px)
-    return cull(src.tree, v, d, None, representable=rep_test, facing_away=away)
+    return cull(src.tree, v, d, None, representable=rep_test, facing_away=away, t_box=t_box)
 
 
 def _representable(src: Source, v: np.ndarray, d: np.ndarray, ppb: np.ndarray, lod_px: float) -> Callable:

@@ -99,6 +99,7 @@ def gpu_cull(
     lod_px: float | None = None,
     tables: tuple[object, object] | None = None,
     lists: _Pool | None = None,
+    t_box: np.ndarray | None = None,
 ) -> CullResult:
     """``core.culling.cull`` on the GPU, with its ``facing_away`` test from ``cones`` (against the
     base triangles ``v_base``) and its level of detail from ``node_radius``, ``ppb`` and ``lod_px``
@@ -108,7 +109,7 @@ def gpu_cull(
 
     va = np.asarray(v, np.float64)
     n_cam = len(va)
-    setup = cull_setup(tree, va, d)
+    setup = cull_setup(tree, va, d, t_box=t_box)
     live = setup.live
     n_planes = setup.planes.shape[1]
     levels: list[dict] = [{"depth": -1, "tested": int(n_cam), "passed": int(len(live))}]
@@ -266,6 +267,7 @@ def gpu_cull_source(
     ppb: np.ndarray | None,
     lod_px: float | None,
     lists: CullLists | None = None,
+    t_box: np.ndarray | None = None,
 ) -> CullResult:
     """``core.frame.cull_source`` on the GPU: the same tests for one source; its node tables are kept
     with the source's other per-tree data, the list images in ``lists``."""
@@ -286,4 +288,5 @@ def gpu_cull_source(
         lod_px=lod_px,
         tables=tables,
         lists=lists,
+        t_box=t_box,
     )
