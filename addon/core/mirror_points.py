@@ -24,6 +24,10 @@ from .sampling import sample_mesh
 
 MIRROR_MAX_POINTS = 30_000  # per reflector: the frame pays about 3x on the teapot bench at 30k (9x at 200k)
 MIRROR_MIN_POINTS = 2_000
+# Leaves of a mirror's own points hold half the diffuse objects' (64): most of its candidates have no
+# projection (its hulls keep much of its own surface), and smaller leaves drop more of them (the bench
+# teapot frame: 459k candidates to 292k, the compute frame about 12 % faster; 16 costs more culling).
+MIRROR_LEAF_SIZE = 32
 CONVEX_TOL = 1e-4  # of the mesh's diagonal: a vertex this far outside a face's plane makes it non-convex
 CONVEX_FACES = 20_000  # faces and vertices the convexity test checks at most (a strided subset)
 CONVEX_VERTICES = 4_000
@@ -78,7 +82,9 @@ def mirror_spacing(sources: list[Source]) -> float | None:
     return float(2.0 ** (np.floor(2.0 * np.log2(min(spacings))) / 2.0))
 
 
-def mirror_source(reflector: Reflector, spacing: float, leaf_size: int = 64, seed: int = 0) -> Source:
+def mirror_source(
+    reflector: Reflector, spacing: float, leaf_size: int = MIRROR_LEAF_SIZE, seed: int = 0
+) -> Source:
     """``reflector`` sampled into points at about ``spacing`` (world units; the count is clamped to
     [MIRROR_MIN_POINTS, MIRROR_MAX_POINTS]), coloured by its tint, with its smooth normals."""
     v = np.asarray(reflector.vertices, np.float64)
