@@ -423,15 +423,30 @@ def cull(
         if ok.shape != (n_pre,):
             raise ValueError(f"exact_test must return shape ({n_pre},), got {ok.shape}")
         rc, rl = rc[ok], rl[ok]
-    srt = np.lexsort((rl, rc))
-    rc, rl = rc[srt], rl[srt]
     pc = np.concatenate(rep_cam) if rep_cam else np.zeros(0, dtype=np.int64)
     pn = np.concatenate(rep_node) if rep_node else np.zeros(0, dtype=np.int64)
+    return cull_result(tree, rc, rl, pc, pn, levels, unbounded, prefilter_pairs=n_pre)
+
+
+def cull_result(
+    tree: KDTree,
+    rc: np.ndarray,
+    rl: np.ndarray,
+    pc: np.ndarray,
+    pn: np.ndarray,
+    levels: list[dict],
+    unbounded: np.ndarray,
+    prefilter_pairs: int | None = None,
+) -> CullResult:
+    """A :class:`CullResult` of leaf pairs (rc, rl) and representative pairs (pc, pn), each sorted by
+    camera then node, with its statistics (``prefilter_pairs``: before an exact test, if any)."""
+    srt = np.lexsort((rl, rc))
+    rc, rl = rc[srt], rl[srt]
     srt = np.lexsort((pn, pc))
     pc, pn = pc[srt], pn[srt]
     stats = {
         "levels": levels,
-        "prefilter_pairs": int(n_pre),
+        "prefilter_pairs": int(len(rc) if prefilter_pairs is None else prefilter_pairs),
         "exact_pairs": int(len(rc)),
         "candidate_points": int(tree.node_count[rl].sum()),
         "unbounded_cameras": int(np.count_nonzero(unbounded)),

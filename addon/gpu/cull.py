@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from ... import gpu_shaders
-from ..core.culling import CullResult, cull_setup
+from ..core.culling import CullResult, cull_result, cull_setup
 from ..core.facing import BASE_SLACK, _widened
 from ..core.frame import Source
 from ..core.kdtree import KDTree
@@ -115,7 +115,7 @@ def gpu_cull(
     levels: list[dict] = [{"depth": -1, "tested": int(n_cam), "passed": int(len(live))}]
     empty = np.zeros(0, np.int64)
     if len(live) == 0:
-        return _result(tree, empty, empty, empty, empty, levels, setup.unbounded)
+        return cull_result(tree, empty, empty, empty, empty, levels, setup.unbounded)
     cam_rows = np.zeros((n_cam, 5, 4), np.float32)
     cam_rows[:, 0, :3] = _f32_down(setup.cam_lo)
     cam_rows[:, 1, :3] = _f32_up(setup.cam_hi)
@@ -150,7 +150,7 @@ def gpu_cull(
     levels += levels_run
     rc, rl = _pairs(pool.get("leaf_img", n_leaf), n_leaf)
     pc, pn = _pairs(pool.get("rep_img", n_rep), n_rep)
-    return _result(tree, rc, rl, pc, pn, levels, setup.unbounded)
+    return cull_result(tree, rc, rl, pc, pn, levels, setup.unbounded)
 
 
 class _Pool:
@@ -231,32 +231,6 @@ def _traverse(
         before = now
         depth += 1
     return levels, int(before[1]), int(before[2])
-
-
-def _result(
-    tree: KDTree,
-    rc: np.ndarray,
-    rl: np.ndarray,
-    pc: np.ndarray,
-    pn: np.ndarray,
-    levels: list[dict],
-    unbounded: np.ndarray,
-) -> CullResult:
-    """Sorted as the reference sorts (by camera, then node), with its statistics."""
-    s = np.lexsort((rl, rc))
-    rc, rl = rc[s], rl[s]
-    s = np.lexsort((pn, pc))
-    pc, pn = pc[s], pn[s]
-    stats = {
-        "levels": levels,
-        "prefilter_pairs": int(len(rc)),
-        "exact_pairs": int(len(rc)),
-        "candidate_points": int(tree.node_count[rl].sum()),
-        "unbounded_cameras": int(np.count_nonzero(unbounded)),
-        "representatives": int(len(pc)),
-        "represented_points": int(tree.node_count[pn].sum()),
-    }
-    return CullResult(cam=rc, leaf=rl, stats=stats, rep_cam=pc, rep_node=pn)
 
 
 def gpu_cull_source(

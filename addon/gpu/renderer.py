@@ -179,21 +179,14 @@ class ReflectionRenderer:
 
     @property
     def forward_path(self) -> str:
-        """The forward phase this renderer draws with: "compute" or "vertex" (decided on first use)."""
+        """The forward phase this renderer draws with: "compute" or "vertex" (decided on first use).
+        "auto" (and C3RC_FORWARD_PATH) takes the compute path where the GPU has it (sub-pixel splats:
+        on the teapot example FLIP 0.024 against the vertex path's 0.067, the latter measured before the
+        specular layer), else the vertex path."""
         if self._forward_path is None:
-            asked = self._asked_path
-            if asked == "auto":
-                asked = os.environ.get("C3RC_FORWARD_PATH", "auto")
-                if asked not in FORWARD_PATHS:
-                    raise ValueError(f"C3RC_FORWARD_PATH must be one of {FORWARD_PATHS}, not {asked!r}")
-            if asked == "compute" and not supported():
-                raise RuntimeError("this GPU has no compute shaders with image atomics: use the vertex path")
-            # "auto": the compute path where the GPU has it (sub-pixel splats: on the teapot example
-            # FLIP 0.024 against the vertex path's 0.067, the latter measured before the specular
-            # layer), else the vertex path.
-            if asked == "auto":
-                asked = "compute" if supported() else "vertex"
-            self._forward_path = asked
+            self._forward_path = _choose_path(
+                self._asked_path, "C3RC_FORWARD_PATH", FORWARD_PATHS, "use the vertex path"
+            )
         return self._forward_path
 
     @property
@@ -201,16 +194,9 @@ class ReflectionRenderer:
         """The backward phase this renderer plans with: "gpu" (gpu/cull.py) or "numpy" (core.culling,
         the reference); "auto" (and C3RC_CULL_PATH) takes the GPU's where it runs compute shaders."""
         if self._cull_path is None:
-            asked = self._asked_cull
-            if asked == "auto":
-                asked = os.environ.get("C3RC_CULL_PATH", "auto")
-                if asked not in CULL_PATHS:
-                    raise ValueError(f"C3RC_CULL_PATH must be one of {CULL_PATHS}, not {asked!r}")
-            if asked == "gpu" and not supported():
-                raise RuntimeError("this GPU has no compute shaders with image atomics: use numpy culling")
-            if asked == "auto":
-                asked = "gpu" if supported() else "numpy"
-            self._cull_path = asked
+            self._cull_path = _choose_path(
+                self._asked_cull, "C3RC_CULL_PATH", CULL_PATHS, "use numpy culling"
+            )
         return self._cull_path
 
     # -- GPU memory ---------------------------------------------------------------------------------
@@ -810,6 +796,20 @@ class ReflectionRenderer:
         }
         s.uploads_total = self.uploads
         return s
+
+
+def _choose_path(asked: str, env: str, paths: tuple[str, ...], instead: str) -> str:
+    """``paths`` is ("auto", the compute shaders' choice, the fallback): what ``asked`` (or, for
+    "auto", the environment variable ``env``) picks on this GPU."""
+    if asked == "auto":
+        asked = os.environ.get(env, "auto")
+        if asked not in paths:
+            raise ValueError(f"{env} must be one of {paths}, not {asked!r}")
+    if asked == paths[1] and not supported():
+        raise RuntimeError(f"this GPU has no compute shaders with image atomics: {instead}")
+    if asked == "auto":
+        asked = paths[1] if supported() else paths[2]
+    return asked
 
 
 def _world_box(src: Source) -> np.ndarray:
