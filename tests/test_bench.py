@@ -54,6 +54,9 @@ def test_quick_bench_writes_table_rows(tmp_path, gpu_info):
         assert r["total_ms"] > 0 and r["cycles_1spp_ms"] > 0 and 0 < r["valid_ratio"] <= 1
         assert r["total_ms"] >= r["culling_ms"] and r["total_ms"] >= r["projection_ms"]
         assert r["cpu_ms"] > 0 and r["gpu_ms"] > 0 and r["cpu_ms"] + r["gpu_ms"] <= 1.5 * r["total_ms"]
+    scaling = result["reflector_scaling"]  # each size on each forward path
+    assert [r["forward_path"] for r in scaling] == (["compute", "vertex"] if compute else ["vertex"]) * 2
+    assert all(r["cpu_ms"] > 0 and r["gpu_ms"] > 0 for r in scaling)
     assert all(k["faster_than_paper"] is not None for k in result["kdtree"])
     text = md.read_text()
     assert "paper Table 1" in text and "paper Table 2" in text and "## Machine" in text

@@ -258,8 +258,15 @@ def bench_render(data_dir: str | None, sizes: tuple[int, ...], repeats: int, cyc
     return rows
 
 
+def _paths() -> list[str]:
+    from ..gpu.compute_forward import supported
+
+    return ["compute", "vertex"] if supported() else ["vertex"]
+
+
 def bench_reflector_scaling(data_dir: str | None, segments: tuple[int, ...], repeats: int) -> list[dict]:
-    """Frame time against reflector triangle count: UV-sphere mirrors in place of the teapot, 37k points."""
+    """Frame time against reflector triangle count: UV-sphere mirrors in place of the teapot, 37k
+    points, each forward path."""
     from ..gpu.renderer import ReflectionRenderer
     from .shapes import uv_sphere
 
@@ -269,22 +276,46 @@ def bench_reflector_scaling(data_dir: str | None, segments: tuple[int, ...], rep
     for seg in segments:
         sv, sf = uv_sphere(0.5 * float(np.min(hi - lo)), seg, seg // 2, center=tuple(0.5 * (lo + hi)))
         inputs, _ = _frame_inputs(scene, scene["points"], reflector=(sv, sf))
-        r = ReflectionRenderer(budget_mb=2048)
-        m = _render_times(r, inputs, repeats)
-        t, st = m["times"], m["stats"]
-        rows.append(
-            {
-                "reflector_triangles": int(len(sf)),
-                "cameras": st["cameras"],
-                "candidate_pairs": st["candidate_pairs"],
-                "construction_ms": t["construction"],
-                "culling_ms": t["culling"],
-                "projection_ms": t["projection_raster"],
-                "total_ms": t["total"],
-            }
-        )
-        r.free()
+        for path in _paths():
+            r = ReflectionRenderer(budget_mb=2048, forward_path=path)
+            rows.append({"reflector_triangles": int(len(sf)), **_scaling_row(r, inputs, repeats)})
+            r.free()
     return rows
+
+
+def bench_point_scaling(data_dir: str | None, sizes: tuple[int, ...], repeats: int) -> list[dict]:
+    """Frame time against point count beyond Table 2 (the teapot reflector), with level of detail,
+    each forward path."""
+    from ..gpu.renderer import ReflectionRenderer
+
+    rows = []
+    for n in sizes:
+        scene = bench_core.bench_scene(data_dir, points=n)
+        inputs, kd_ms = _frame_inputs(scene, scene["points"])
+        inputs.lod_px = DEFAULT_LOD_PX
+        for path in _paths():
+            r = ReflectionRenderer(budget_mb=4096, forward_path=path)
+            rows.append({"points": int(n), "kdtree_ms": round(kd_ms, 1), **_scaling_row(r, inputs, repeats)})
+            r.free()
+    return rows
+
+
+def _scaling_row(renderer: object, inputs: object, repeats: int) -> dict:
+    m = _render_times(renderer, inputs, repeats)
+    t, st = m["times"], m["stats"]
+    return {
+        "forward_path": st["forward_path"],
+        "cameras": st["cameras"],
+        "coarse_reflectors": st["coarse_reflectors"],
+        "candidate_pairs": st["candidate_pairs"],
+        "candidate_points": st["candidate_points"],
+        "construction_ms": t["construction"],
+        "culling_ms": t["culling"],
+        "projection_ms": t["projection_raster"],
+        "total_ms": t["total"],
+        "cpu_ms": round(m["cpu_ms"], 1),
+        "gpu_ms": round(m["gpu_ms"], 1),
+    }
 
 
 def _table(rows: list[dict], cols: list[tuple[str, str]]) -> str:
@@ -415,15 +446,45 @@ def markdown(result: dict) -> str:
                 result["reflector_scaling"],
                 [
                     ("triangles", "reflector_triangles"),
+                    ("forward path", "forward_path"),
                     ("cameras", "cameras"),
+                    ("coarse", "coarse_reflectors"),
                     ("candidate pairs", "candidate_pairs"),
                     ("construction ms", "construction_ms"),
                     ("culling ms", "culling_ms"),
                     ("projection + raster ms", "projection_ms"),
                     ("total ms", "total_ms"),
+                    ("CPU ms", "cpu_ms"),
+                    ("GPU ms", "gpu_ms"),
                 ],
             ),  # fmt: skip
+            "`coarse`: 1 where the mirror's cameras were built on its clustered copy (its triangles are",
+            "smaller than a camera needs on screen; `core/reflector_lod.py`).",
+            "",
         ]
+        if result.get("point_scaling"):
+            out += [
+                "## Scaling with points (teapot reflector, level of detail)",
+                "",
+                _table(
+                    result["point_scaling"],
+                    [
+                        ("points", "points"),
+                        ("forward path", "forward_path"),
+                        ("kd-tree ms", "kdtree_ms"),
+                        ("candidate pairs", "candidate_pairs"),
+                        ("points projected", "candidate_points"),
+                        ("construction ms", "construction_ms"),
+                        ("culling ms", "culling_ms"),
+                        ("projection + raster ms", "projection_ms"),
+                        ("total ms", "total_ms"),
+                        ("CPU ms", "cpu_ms"),
+                        ("GPU ms", "gpu_ms"),
+                    ],
+                ),  # fmt: skip
+                "The kd-tree is built once per object (preprocessing), not per frame.",
+                "",
+            ]
     out += _compare_section()
     return "\n".join(out) + "\n"
 
@@ -496,8 +557,11 @@ def main(args: argparse.Namespace) -> int:
         # Table 2 rows: the keys the issue names (scene, points, reflector_triangles, kdtree_ms, ...).
         result["rows"] = bench_render(data, sizes, args.repeats, cycles=True)
         print("reflector scaling ...", flush=True)
-        segs = (16, 32) if args.quick else (16, 32, 64, 96, 128)
+        segs = (16, 32) if args.quick else (16, 32, 64, 128, 256, 448)  # 448: 200k triangles
         result["reflector_scaling"] = bench_reflector_scaling(data, segs, args.repeats)
+        if not args.quick:
+            print("point scaling ...", flush=True)
+            result["point_scaling"] = bench_point_scaling(data, (1_000_000, 2_000_000), args.repeats)
     text = markdown(result)
     with outs:
         if args.json:
