@@ -115,7 +115,10 @@ def _frame_inputs(scene: dict, points: np.ndarray, reflector: tuple | None = Non
     lo, hi = scene["reflector"][0].min(0), scene["reflector"][0].max(0)
     view = look_at(scene["eye"], 0.5 * (lo + hi), (0.0, 1.0, 0.0))
     proj = perspective(FOV, RESOLUTION[0] / RESOLUTION[1], 0.05, 100.0)
-    inputs = FrameInputs(view, proj, RESOLUTION, [Reflector("teapot", tv, tf, tn)], [src])
+    # Keyed as a scene's reflector is (scene_cache.world_key): what depends on its geometry only (its
+    # clustered copy, GPU batches) is kept between frames, so a frame costs what the viewport pays.
+    key = ("bench reflector", hash((np.asarray(tv).tobytes(), np.asarray(tf).tobytes())))
+    inputs = FrameInputs(view, proj, RESOLUTION, [Reflector("teapot", tv, tf, tn, key=key)], [src])
     return inputs, kd_ms
 
 
