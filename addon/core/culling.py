@@ -364,20 +364,12 @@ def cull(
     Returns:
         A :class:`CullResult`.
     """
-    va, _ = _cameras(v, d)
-    n_cam = len(va)
     setup = cull_setup(tree, v, d, t_max, margin, t_box)
-    cam_lo, cam_hi, planes, live, unbounded = (
-        setup.cam_lo,
-        setup.cam_hi,
-        setup.planes,
-        setup.live,
-        setup.unbounded,
-    )
+    n_cam = len(setup.cam_lo)
     # |n| per plane (N, P, 3): the box's half extents along it give the corner farthest inside.
-    aplanes = np.abs(planes[..., :3])
+    aplanes = np.abs(setup.planes[..., :3])
 
-    cam = live.astype(np.int64)
+    cam = setup.live.astype(np.int64)
     node = np.zeros(len(cam), dtype=np.int64)
     levels: list[dict] = [{"depth": -1, "tested": int(n_cam), "passed": int(len(cam))}]
     out_cam: list[np.ndarray] = []
@@ -392,7 +384,7 @@ def cull(
         for s in range(0, len(cam), CHUNK_PAIRS):  # chunks of pairs, bounding temporaries
             sl = slice(s, s + CHUNK_PAIRS)
             lo, hi = tree.node_lo[node[sl]], tree.node_hi[node[sl]]
-            keep[sl] = _inside_hulls(cam[sl], lo, hi, cam_lo, cam_hi, planes, aplanes)
+            keep[sl] = _inside_hulls(cam[sl], lo, hi, setup.cam_lo, setup.cam_hi, setup.planes, aplanes)
         if facing_away is not None:
             some = np.flatnonzero(keep)
             keep[some] = ~np.asarray(facing_away(cam[some], node[some]), dtype=bool)
@@ -425,7 +417,7 @@ def cull(
         rc, rl = rc[ok], rl[ok]
     pc = np.concatenate(rep_cam) if rep_cam else np.zeros(0, dtype=np.int64)
     pn = np.concatenate(rep_node) if rep_node else np.zeros(0, dtype=np.int64)
-    return cull_result(tree, rc, rl, pc, pn, levels, unbounded, prefilter_pairs=n_pre)
+    return cull_result(tree, rc, rl, pc, pn, levels, setup.unbounded, prefilter_pairs=n_pre)
 
 
 def cull_result(

@@ -28,7 +28,7 @@ import numpy as np
 
 from .kdtree import KDTree
 
-__all__ = ["NodeCones", "node_cones", "facing_away_test", "ANGLE_MARGIN", "BASE_SLACK"]
+__all__ = ["NodeCones", "node_cones", "facing_away_test", "widened", "ANGLE_MARGIN", "BASE_SLACK"]
 
 ANGLE_MARGIN = 1e-3  # radians added to every cone's half-angle
 # Barycentric slack the test allows a projection's base point: a level-of-detail representative may
@@ -84,7 +84,7 @@ def node_cones(tree: KDTree, positions: np.ndarray, normals: np.ndarray) -> Node
     )
 
 
-def _widened(v: np.ndarray, slack: float) -> np.ndarray:
+def widened(v: np.ndarray, slack: float) -> np.ndarray:
     """(N, 3, 3) the vertices of each triangle with barycentrics in [-slack, 1 + 2 slack]."""
     s = float(slack)
     total = v.sum(axis=1, keepdims=True)
@@ -97,7 +97,7 @@ def facing_away_test(
     """``f(cam (K,), node (K,)) -> (K,) bool``: True where every point of the node faces away from
     every base point of the camera (see the module docstring). v: (N, 3, 3) the cameras' base
     vertices in the tree's object space (the reflector triangles themselves, not a shifted start)."""
-    w = _widened(np.asarray(v, np.float64), slack)
+    w = widened(np.asarray(v, np.float64), slack)
 
     def test(cam: np.ndarray, node: np.ndarray) -> np.ndarray:
         a = cones.axis[node]

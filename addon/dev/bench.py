@@ -321,6 +321,18 @@ def _scaling_row(renderer: object, inputs: object, repeats: int) -> dict:
     }
 
 
+#: The columns both scaling tables share (``_scaling_row``).
+SCALING_COLUMNS = [
+    ("candidate pairs", "candidate_pairs"),
+    ("construction ms", "construction_ms"),
+    ("culling ms", "culling_ms"),
+    ("projection + raster ms", "projection_ms"),
+    ("total ms", "total_ms"),
+    ("CPU ms", "cpu_ms"),
+    ("GPU ms", "gpu_ms"),
+]
+
+
 def _table(rows: list[dict], cols: list[tuple[str, str]]) -> str:
     head = "| " + " | ".join(h for h, _ in cols) + " |\n|" + "---:|" * len(cols) + "\n"
     body = "".join("| " + " | ".join(_fmt(r.get(k)) for _, k in cols) + " |\n" for r in rows)
@@ -452,13 +464,7 @@ def markdown(result: dict) -> str:
                     ("forward path", "forward_path"),
                     ("cameras", "cameras"),
                     ("coarse", "coarse_reflectors"),
-                    ("candidate pairs", "candidate_pairs"),
-                    ("construction ms", "construction_ms"),
-                    ("culling ms", "culling_ms"),
-                    ("projection + raster ms", "projection_ms"),
-                    ("total ms", "total_ms"),
-                    ("CPU ms", "cpu_ms"),
-                    ("GPU ms", "gpu_ms"),
+                    *SCALING_COLUMNS,
                 ],
             ),  # fmt: skip
             "`coarse`: 1 where the mirror's cameras were built on its clustered copy (its triangles are",
@@ -475,14 +481,9 @@ def markdown(result: dict) -> str:
                         ("points", "points"),
                         ("forward path", "forward_path"),
                         ("kd-tree ms", "kdtree_ms"),
-                        ("candidate pairs", "candidate_pairs"),
+                        SCALING_COLUMNS[0],
                         ("points projected", "candidate_points"),
-                        ("construction ms", "construction_ms"),
-                        ("culling ms", "culling_ms"),
-                        ("projection + raster ms", "projection_ms"),
-                        ("total ms", "total_ms"),
-                        ("CPU ms", "cpu_ms"),
-                        ("GPU ms", "gpu_ms"),
+                        *SCALING_COLUMNS[1:],
                     ],
                 ),  # fmt: skip
                 "The kd-tree is built once per object (preprocessing), not per frame.",

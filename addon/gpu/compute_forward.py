@@ -121,12 +121,16 @@ class ComputeForward:
         that overflows them is drawn once more with larger ones.
         """
         totals = [int(x.pairs.count.sum()) for x in frame.work]
-        if any(t >= MAX_PAIRS_PER_SOURCE for t in totals) or any(
-            x.cloud.n_points >= MAX_PAIRS_PER_SOURCE for x in frame.work
-        ):  # also the projection records' point ids, float32
+        if any(t >= MAX_PAIRS_PER_SOURCE for t in totals):
             raise MemoryError(
                 f"{max(totals):,} candidate points in one object exceed the compute path's "
                 f"{MAX_PAIRS_PER_SOURCE:,}; lower the point density"
+            )
+        points = max((x.cloud.n_points for x in frame.work), default=0)
+        if points >= MAX_PAIRS_PER_SOURCE:  # the projection records hold point ids in float32
+            raise MemoryError(
+                f"{points:,} points in one object exceed the compute path's {MAX_PAIRS_PER_SOURCE:,}; "
+                "lower the point density"
             )
         # A pair has a valid projection about as often as not, rarely more than one (multiple roots).
         capacity = max(self._capacity, sum(totals) // 2 + 4096)
@@ -163,7 +167,6 @@ class ComputeForward:
         splats = gpu_shaders.get("forward_splats")
         records_ints = {"record_capacity": capacity, "record_shift": RECORD_SHIFT}
         proj_counter = self._image("proj_counter", (1, 1), "R32UI")
-        projections = 0
         for item, total, model, spacing in zip(frame.work, totals, frame.models, frame.spacing, strict=True):
             if total == 0:
                 continue
@@ -195,7 +198,6 @@ class ComputeForward:
             with GPU_CLOCK:
                 gpu.compute.dispatch(project, *_groups(total, "forward_project"), 1)
             found = int(np.asarray(read_texture_data(proj_counter), np.uint32).ravel()[0])
-            projections += found
             if found > capacity:  # grow the images (run() draws again) before splatting any
                 return color, position, {"splat_records": found, "invocations": int(sum(totals))}
             if found == 0:
@@ -243,7 +245,7 @@ class ComputeForward:
         )
         with GPU_CLOCK:
             gpu.compute.dispatch(resolve, -(-w // 8), -(-h // 8), 1)
-        info = {"splat_records": records, "invocations": int(sum(totals)), "projections": projections}
+        info = {"splat_records": records, "invocations": int(sum(totals))}
         if PROFILE:
             sync(color)
             info["pass_ms"] = [

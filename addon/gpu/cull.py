@@ -16,7 +16,7 @@ import numpy as np
 
 from ... import gpu_shaders
 from ..core.culling import CullResult, cull_result, cull_setup
-from ..core.facing import BASE_SLACK, _widened
+from ..core.facing import BASE_SLACK, widened
 from ..core.frame import Source
 from ..core.kdtree import KDTree
 from ..core.lod import BINS, camera_bounds
@@ -98,14 +98,14 @@ def gpu_cull(
     ppb: np.ndarray | None = None,
     lod_px: float | None = None,
     tables: tuple[object, object] | None = None,
-    lists: _Pool | None = None,
+    lists: CullLists | None = None,
     t_box: np.ndarray | None = None,
 ) -> CullResult:
     """``core.culling.cull`` on the GPU, with its ``facing_away`` test from ``cones`` (against the
     base triangles ``v_base``) and its level of detail from ``node_radius``, ``ppb`` and ``lod_px``
     (as ``core.frame`` builds them). ``tables``: :func:`node_tables` of this tree, when kept;
-    ``lists``: the list images to reuse (a :class:`CullLists`), else new ones."""
-    pool = lists if lists is not None else _Pool()
+    ``lists``: the list images to reuse, else new ones."""
+    pool = lists if lists is not None else CullLists()
 
     va = np.asarray(v, np.float64)
     n_cam = len(va)
@@ -121,7 +121,7 @@ def gpu_cull(
     cam_rows[:, 1, :3] = _f32_up(setup.cam_hi)
     facing = cones is not None and v_base is not None
     if facing:
-        cam_rows[:, 2:5, :3] = _widened(np.asarray(v_base, np.float64), BASE_SLACK)
+        cam_rows[:, 2:5, :3] = widened(np.asarray(v_base, np.float64), BASE_SLACK)
     lod = lod_px is not None and ppb is not None and node_radius is not None
     lod_rows = np.zeros((n_cam, LOD_TEXELS, 4), np.float32)  # read (and ignored) without lod too
     if lod:
@@ -153,8 +153,9 @@ def gpu_cull(
     return cull_result(tree, rc, rl, pc, pn, levels, setup.unbounded)
 
 
-class _Pool:
-    """A traversal's list images, kept between levels and frames and grown when too small."""
+class CullLists:
+    """A traversal's list images, kept between levels and frames and grown when too small
+    (``ReflectionRenderer`` owns one and frees it with itself)."""
 
     def __init__(self) -> None:
         self._tex: dict[str, object] = {}
@@ -179,12 +180,8 @@ class _Pool:
         self._tex.clear()
 
 
-class CullLists(_Pool):
-    """The list images one renderer's culling keeps (``ReflectionRenderer`` owns one; free with it)."""
-
-
 def _traverse(
-    pool: _Pool, first: object, n: int, samplers: dict, ints: dict, lod_px: float, capacity: int
+    pool: CullLists, first: object, n: int, samplers: dict, ints: dict, lod_px: float, capacity: int
 ) -> tuple[list[dict], int, int]:
     """Every level from the (camera, root) pairs in ``first``; returns the levels' statistics and the
     leaf and representative pair counts (their lists hold the first ``capacity`` of each)."""

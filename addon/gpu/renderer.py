@@ -560,8 +560,9 @@ class ReflectionRenderer:
                 lamp = (*(tile.position + origin), 1.0) if tile.kind == PERSPECTIVE else (0.0, 0.0, 0.0, 0.0)
                 shader.uniform_float("lamp", lamp)
                 for o in occluders:
+                    batch = self._mesh_batch("shadow_depth", o.key, o.vertices, o.faces, None)
                     with GPU_CLOCK:
-                        self._mesh_batch("shadow_depth", o.key, o.vertices, o.faces, None).draw(shader)
+                        batch.draw(shader)
         gpu.state.viewport_set(*viewport)
         rows = shadow_table(tiles, len(lights))
         table = texture_rgba32f(rows.reshape(-1, 4), rows.shape[1])[0]
@@ -651,8 +652,9 @@ class ReflectionRenderer:
             shader.uniform_float("viewproj", _mat(inputs.view_proj))
             shader.uniform_float("color", (1.0, 1.0, 1.0, 1.0))
             for m in meshes:
+                batch = self._mesh_batch("depth_only", m.key, m.vertices, m.faces, None)
                 with GPU_CLOCK:
-                    self._mesh_batch("depth_only", m.key, m.vertices, m.faces, None).draw(shader)
+                    batch.draw(shader)
 
     # -- whole frames -------------------------------------------------------------------------------
     def draw(self, inputs: FrameInputs) -> dict:

@@ -75,13 +75,18 @@ class GPUClock:
 
     def __init__(self) -> None:
         self.seconds = 0.0
+        self._depth = 0  # nested uses count once, from the outermost
 
     def __enter__(self) -> GPUClock:
-        self._t0 = time.perf_counter()
+        if self._depth == 0:
+            self._t0 = time.perf_counter()
+        self._depth += 1
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self.seconds += time.perf_counter() - self._t0
+        self._depth -= 1
+        if self._depth == 0:
+            self.seconds += time.perf_counter() - self._t0
 
 
 #: The process's clock: read-backs below and the renderer's draws and dispatches run under it; the
