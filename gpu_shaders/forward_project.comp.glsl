@@ -40,7 +40,7 @@ float bary_per_px(C3RC cam)
   return 1.0 / sqrt(max(lmin, 1.0e-12));
 }
 
-void append(int cam, int point, float t, vec3 abc)
+void append(int cam, int point, float t, vec3 abc, float share)
 {
   int slot = int(imageAtomicAdd(proj_counter, ivec2(0), 1u));
   if (slot >= record_capacity) {
@@ -48,7 +48,7 @@ void append(int cam, int point, float t, vec3 abc)
   }
   ivec2 at = ivec2(slot & ((1 << record_shift) - 1), slot >> record_shift);
   imageStore(proj_tab, at, vec4(t, abc));
-  imageStore(proj_ids, at, vec4(float(cam), float(point), 0.0, 0.0));  // exact: both below 2^24
+  imageStore(proj_ids, at, vec4(float(cam), float(point), share, 0.0));  // ids exact: below 2^24
 }
 
 void main()
@@ -97,8 +97,11 @@ void main()
     bool ok = !(one_sided && dot(n, P - B) > 0.0);
     ok = ok && !(own && distance(P, B) < gap);  // the camera's own surface or its neighbours'
     ok = ok && (frame.viewproj * vec4(B, 1.0)).w > 0.0;
+    // Within the slack of an edge the neighbouring camera takes the representative too: each takes
+    // a share that ramps across the edge (half on it), so the two sum to one instead of two.
+    float share = slack > 0.0 ? clamp(0.5 + 0.5 * min(min(abc.x, abc.y), abc.z) / slack, 0.0, 1.0) : 1.0;
     if (ok) {
-      append(cam_id, point, t, abc);
+      append(cam_id, point, t, abc, share);
     }
   }
 }

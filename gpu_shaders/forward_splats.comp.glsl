@@ -7,6 +7,11 @@
 
 #define CORE 0.7  // the part of a splat's radius that writes visibility
 #define SQRT2 1.41421356
+// A representative's splat radius in its own spacings (sqrt(its points) sample spacings): far less
+// than a sample's footprint_k, as representatives (the means of kd-tree cells) lie on a near-regular
+// grid, unlike random samples. A wider one spills its weight over the points drawn beside it and grows
+// silhouettes (2.5: 1.6 % spurious pixels on the box in a sphere mirror at lod_px 1; 1.25: 0.2 %).
+#define REP_FOOTPRINT_K 1.25
 
 // The sample's footprint on screen: F (columns s1, s2) maps an offset of one sample spacing sp along
 // the point's two tangents (normal n) to pixels, through the camera (the projection's Jacobian, see
@@ -79,14 +84,16 @@ void main()
   vec3 B = abc.x * cam.v1 + abc.y * cam.v2 + abc.z * cam.v3;
   vec4 c = frame.viewproj * vec4(B, 1.0);
   vec2 xy = (c.xy / c.w * 0.5 + 0.5) * vec2(frame.width, frame.height);
-  // An elliptical splat (EWA): the sample's footprint scaled to footprint_k spacings, widened by a
+  // An elliptical splat (EWA): the sample's footprint scaled to footprint_k spacings (a
+  // representative's to REP_FOOTPRINT_K of its own), widened by a
   // pixel-size low-pass (radius r_min_px) so tiny ones still reach a pixel centre, and capped at
   // r_max_px. Its covariance S = k^2 F F^T + r_min^2 I; a pixel at offset q has d^2 = q^T S^-1 q.
   // The weight makes a surface sampled at that spacing sum to about 1 anywhere, so half of that
   // marks its silhouette (pass 3).
   vec2 s1, s2, dd;
   bool bounded = footprint(cam, abc, P, t, n, B, sp, s1, s2, dd);
-  float k2 = frame.footprint_k * frame.footprint_k, r2 = frame.r_min_px * frame.r_min_px;
+  float kk = p_obj.w > 1.0 ? REP_FOOTPRINT_K : frame.footprint_k;
+  float k2 = kk * kk, r2 = frame.r_min_px * frame.r_min_px;
   vec3 S = bounded ? k2 * vec3(dot(vec2(s1.x, s2.x), vec2(s1.x, s2.x)), dot(vec2(s1.x, s2.x), vec2(s1.y, s2.y)),
                                dot(vec2(s1.y, s2.y), vec2(s1.y, s2.y)))
                    : vec3(0.0);  // (xx, xy, yy)
@@ -110,7 +117,7 @@ void main()
     S = l2 * vec3(1.0, 0.0, 1.0) + (l1 - l2) * E;
   }
   float detS = S.x * S.z - S.y * S.y;
-  float norm = cell * 3.0 / (3.14159265 * sqrt(max(detS, 1e-12)));
+  float norm = ids.z * cell * 3.0 / (3.14159265 * sqrt(max(detS, 1e-12)));
   vec3 Si = vec3(S.z, -S.y, S.x) / max(detS, 1e-12);  // S^-1 as (xx, xy, yy)
   float depth = distance(P, B) * frame.depth_scale;
   // Points within this push-back depth of the front surface blend with it: the world extent of the

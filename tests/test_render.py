@@ -282,8 +282,10 @@ def alhazen_scores(out, inp):
 
 
 def dense_sphere_scene(offset=(0.0, 0.0, 0.0), **kw):
-    """sphere_scene with 300k points, everything (eye, mirror, box) moved by ``offset``."""
+    """sphere_scene with 300k points, everything (eye, mirror, box) moved by ``offset``; the box's
+    points one-sided, as a Blender scene's are (view_inputs.build_inputs)."""
     o = np.asarray(offset, np.float64)
+    kw.setdefault("cull_backfacing_points", True)
     src = S.source("box", *BOX, (0.1, 0.8, 0.1), 300000, S.translation(*(BOX_AT + o)))
     v, f, n = S.sphere_reflector()
     inp = S.inputs((v + o, f, n), [(src, BOX)], eye=o + (0, -4, 0.8), target=o + (0.3, 0, 0), splat_px=1.0,
@@ -300,8 +302,13 @@ def test_compute_splats_are_sub_pixel_accurate_on_the_sphere(gpu_info):
     assert out["stats"].forward_path == "compute" and out["stats"].splat_records > 0
     median, p95, holes, spurious = alhazen_scores(out, inp)
     assert median <= 0.35 and p95 <= 0.8, (median, p95)  # the vertex path: 0.57 / 0.70 at 1-px splats
+    # Measured 0.3 % / 0.2 % (2 and 1 of 643 pixels, each half covered by the box).
     assert holes <= 0.005, holes
-    assert spurious <= 0.03, spurious  # measured about 2 %: the issue's 0.5 % is not met yet
+    assert spurious <= 0.005, spurious
+    # Two-sided points: along the silhouettes the back faces' points add their weight to the front
+    # faces' (the same depth at a shared edge), and the silhouettes grow (measured 1.9 %).
+    two_sided = dense_sphere_scene(lod_px=None, cull_backfacing_points=False)
+    assert alhazen_scores(r.render(two_sided, aov=True), two_sided)[3] > spurious
     r.free()
 
 
@@ -323,13 +330,17 @@ def test_level_of_detail_keeps_the_reflection_accurate(gpu_info, path):
         scores[lod], stats[lod] = alhazen_scores(out, inp), out["stats"]
     full, lod = scores[None], scores[1.0]
     assert stats[None].representatives == 0 and stats[1.0].representatives > 1000
-    assert stats[1.0].candidate_points < 0.8 * stats[None].candidate_points
-    assert stats[1.0].represented_points > 100_000
+    # Measured 0.82 (0.65 before a node was represented for all of its cameras or none: one_cut).
+    assert stats[1.0].candidate_points < 0.9 * stats[None].candidate_points
+    assert stats[1.0].represented_points > 50_000  # measured 92k
     assert abs(lod[0] - full[0]) <= 0.1, (lod, full)  # median geometric error, px
     assert lod[1] <= full[1] + 0.2, (lod, full)  # p95
-    # Measured: holes 0 -> 0.3 % on the compute path (2 of 643 pixels), 0 on the vertex path.
     assert lod[2] <= full[2] + 0.01, (lod, full)
-    assert lod[3] <= full[3] + 0.02, (lod, full)  # spurious: 1.9 -> 3.1 % (compute)
+    assert lod[3] <= full[3] + 0.01, (lod, full)
+    if path == "compute":
+        # The issue's bars at the default level of detail. Measured 0.5 % / 0.2 % (3 and 1 of 643
+        # pixels); 1.9 % spurious before one_cut and the representatives' narrower splats.
+        assert lod[2] <= 0.005 and lod[3] <= 0.005, lod
     r.free()
 
 
