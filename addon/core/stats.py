@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 
@@ -31,6 +32,9 @@ class FrameStats:
     represented_points: int = 0  # the (camera, point) pairs those representatives stand for
     prefilter_pairs: int = 0
     valid_ratio: float | None = None  # sampled fraction of candidate points with a valid projection
+    # What computes valid_ratio when to_dict() first needs it: a sampled diagnostic of the plan (about
+    # 15 ms of numpy), so a frame nobody reads the statistics of does not pay for it.
+    valid_ratio_source: Callable[[], float | None] | None = field(default=None, repr=False, compare=False)
     # construction, culling, upload, cpu_plan, projection_raster, composite, total, shader_compile,
     # preprocess: whichever the path that drew the frame measured.
     times_ms: dict[str, float] = field(default_factory=dict)
@@ -56,5 +60,9 @@ class FrameStats:
     diffuse: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict:
-        """A JSON-ready copy."""
-        return asdict(self)
+        """A JSON-ready copy (``valid_ratio`` computed here the first time it is asked for)."""
+        if self.valid_ratio is None and self.valid_ratio_source is not None:
+            self.valid_ratio = self.valid_ratio_source()
+        out = asdict(self)
+        del out["valid_ratio_source"]
+        return out

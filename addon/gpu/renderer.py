@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 import time
 from dataclasses import dataclass, field, replace
-from functools import partial
+from functools import cache, partial
 
 import gpu
 import numpy as np
@@ -278,8 +278,14 @@ class ReflectionRenderer:
             culler=partial(gpu_cull_source, lists=self._cull_lists) if self.cull_path == "gpu" else None,
         )
         plan.stats.cull_path = self.cull_path
-        plan.stats.valid_ratio = sample_valid_ratio(
-            plan, [s.drawable()[0] for s in sources], [s.matrix_world for s in sources], inputs.eye
+        plan.stats.valid_ratio_source = cache(
+            partial(
+                sample_valid_ratio,
+                plan,
+                [s.drawable()[0] for s in sources],
+                [s.matrix_world for s in sources],
+                inputs.eye.copy(),
+            )
         )
         plan.stats.mirror_points = int(sum(len(s.positions) for s in sources if s.mirror))
         self._plan, self._plan_key, self._plan_sources = plan, key, sources

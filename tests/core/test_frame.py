@@ -90,3 +90,17 @@ def test_multi_root_flag_is_kept_only_where_a_fold_can_reach_an_object():
     world = pts[idx] + src.matrix_world[:3, 3]
     res = project(make_c3rcs(plan.cams.v, plan.cams.d), cam[single], world[single])
     assert single.sum() > 1000 and res.count.max() <= 1
+
+
+def test_the_valid_ratio_is_sampled_only_when_the_statistics_are_read():
+    from dataclasses import replace
+
+    from c3rc_reflections.addon.core.stats import FrameStats
+
+    calls = []
+    s = FrameStats(valid_ratio_source=lambda: calls.append(1) or 0.25)
+    copy = replace(s)  # the renderer's per-frame copy of the plan's statistics
+    assert calls == []
+    d = copy.to_dict()
+    assert d["valid_ratio"] == 0.25 and "valid_ratio_source" not in d and calls == [1]
+    assert copy.to_dict()["valid_ratio"] == 0.25 and calls == [1]  # once per copy
