@@ -221,13 +221,11 @@ SPECS: dict[str, ShaderSpec] = {
             ("INT", "n_planes"),
             ("INT", "use_lod"),
             ("INT", "use_facing"),
-            ("INT", "phase"),
             ("FLOAT", "lod_px"),
         ),  # fmt: skip
         samplers=("cam_tex", "planes_tex", "lod_tex", "node_tex", "cone_tex"),
         images=(
-            ("RGBA32F", "FLOAT_2D", "pairs_img", "RW"),
-            ("R32UI", "UINT_2D_ATOMIC", "veto_img", "RW"),
+            ("RGBA32F", "FLOAT_2D", "pairs_img", "READ"),
             ("RGBA32F", "FLOAT_2D", "next_img", "WRITE"),
             ("RGBA32F", "FLOAT_2D", "leaf_img", "WRITE"),
             ("RGBA32F", "FLOAT_2D", "rep_img", "WRITE"),

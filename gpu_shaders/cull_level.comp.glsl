@@ -6,11 +6,6 @@
 // its own counter. Tests only ever keep more than the float64 reference: each comparison allows the
 // float32 rounding of its terms (culling never loses a valid projection).
 //
-// With level of detail a level takes two dispatches, so that a node is represented for all of its
-// cameras or for none (core/culling.py's one_cut): phase 1 tests every pair, stores its outcome in
-// the pair's z and marks in veto_img the nodes some camera cannot represent; phase 2 routes each
-// kept pair. Phase 0 does both at once (no level of detail: nothing to agree on).
-//
 // Per-camera tables (2^12 texels a row, `stride` texels a camera): cam_tex (lo, hi; the widened base
 // triangle's three vertices), planes_tex (n_planes planes), lod_tex (LOD_TEXELS: see gpu/cull.py).
 // Per node: node_tex (lo + first child, hi + child count, the representative's radius), cone_tex
@@ -74,14 +69,16 @@ float node_magnification(int cam, vec3 lo, vec3 hi)
   return max(m1, m2);
 }
 
-#define DROPPED 0.0
-#define KEPT 1.0
-#define REPRESENTABLE 2.0
-
-// The tests of cull() for one pair: DROPPED, KEPT, or REPRESENTABLE (kept, and its representative
-// may stand for its points through this camera).
-float test_pair(int cam, int node, vec3 lo, vec3 hi)
+void main()
 {
+  int i = int(gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x);
+  if (i >= n_pairs) {
+    return;
+  }
+  vec4 pr = imageLoad(pairs_img, ivec2(i & ((1 << SHIFT) - 1), i >> SHIFT));
+  int cam = int(pr.x + 0.5), node = int(pr.y + 0.5);
+  vec4 n0 = at(node_tex, node * NODE_TEXELS), n1 = at(node_tex, node * NODE_TEXELS + 1);
+  vec3 lo = n0.xyz, hi = n1.xyz;
   vec3 clo = at(cam_tex, cam * CAM_TEXELS).xyz, chi = at(cam_tex, cam * CAM_TEXELS + 1).xyz;
   bool keep = all(lessThanEqual(lo, chi)) && all(greaterThanEqual(hi, clo));
   vec3 centre = 0.5 * (lo + hi), half_size = 0.5 * (hi - lo);
@@ -107,48 +104,12 @@ float test_pair(int cam, int node, vec3 lo, vec3 hi)
     }
   }
   if (!keep) {
-    return DROPPED;
+    return;
   }
+  imageAtomicAdd(counters, ivec2(3, 0), 1u);  // passed: the level's statistic
   // Level of detail (0 x inf, a point-sized node at a fold, is NaN: not representable).
   float radius = at(node_tex, node * NODE_TEXELS + 2).x;
-  return use_lod == 1 && radius * node_magnification(cam, lo, hi) <= lod_px ? REPRESENTABLE : KEPT;
-}
-
-void main()
-{
-  int i = int(gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x);
-  if (i >= n_pairs) {
-    return;
-  }
-  ivec2 pair_at = ivec2(i & ((1 << SHIFT) - 1), i >> SHIFT);
-  vec4 pr = imageLoad(pairs_img, pair_at);
-  int cam = int(pr.x + 0.5), node = int(pr.y + 0.5);
-  ivec2 node_at = ivec2(node & ((1 << SHIFT) - 1), node >> SHIFT);
-  vec4 n0 = at(node_tex, node * NODE_TEXELS), n1 = at(node_tex, node * NODE_TEXELS + 1);
-  float state;
-  if (phase == 2) {
-    state = pr.z;
-    if (state == REPRESENTABLE && imageLoad(veto_img, node_at).r != 0u) {
-      state = KEPT;  // another camera needs this node's points
-    }
-  }
-  else {
-    state = test_pair(cam, node, n0.xyz, n1.xyz);
-    if (state != DROPPED) {
-      imageAtomicAdd(counters, ivec2(3, 0), 1u);  // passed: the level's statistic
-    }
-    if (phase == 1) {
-      imageStore(pairs_img, pair_at, vec4(pr.xy, state, 0.0));
-      if (state == KEPT) {
-        imageStore(veto_img, node_at, uvec4(1u));
-      }
-      return;
-    }
-  }
-  if (state == DROPPED) {
-    return;
-  }
-  if (state == REPRESENTABLE) {
+  if (use_lod == 1 && radius * node_magnification(cam, lo, hi) <= lod_px) {
     emit(2, pr.xy);
     return;
   }

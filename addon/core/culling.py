@@ -31,7 +31,6 @@ __all__ = [
     "hull_planes",
     "t_max_for_box",
     "cull",
-    "one_cut",
     "expand_pairs",
     "to_object_space",
 ]
@@ -324,20 +323,6 @@ def cull_setup(
     return CullSetup(cam_lo, cam_hi, planes, live, unbounded)
 
 
-def one_cut(rep: np.ndarray, node: np.ndarray, n_nodes: int) -> np.ndarray:
-    """``rep`` (a level's per-pair level-of-detail test) where it holds for every pair of its node.
-
-    A node's points fall on several cameras. Were one camera to draw the node's representative while a
-    neighbour drew the points themselves, the points under both would be counted twice: splat weights
-    sum to about 2 there and silhouettes grow (measured on a box in a sphere mirror: 1.9 % spurious
-    pixels at lod_px 1, 0.2 % without level of detail). So a node is represented for all of its
-    cameras or for none, a cut of the tree as in QSplat.
-    """
-    vetoed = np.zeros(n_nodes, dtype=bool)
-    vetoed[node[~rep]] = True
-    return rep & ~vetoed[node]
-
-
 def cull(
     tree: KDTree,
     v: ArrayLike,
@@ -370,9 +355,8 @@ def cull(
         max_pairs: raise ValueError if a level would test more pairs than this (a memory guard).
         margin: outward margin of the hull planes and camera bounds (see :func:`hull_planes`).
         representable: level of detail: a surviving (camera, node) pair for which it returns True is
-            emitted as a representative pair and not descended (leaves included), where it holds for
-            every camera that keeps the node (:func:`one_cut`). Culling itself is unchanged, so a
-            representative is only ever used for a node that passed every test.
+            emitted as a representative pair and not descended (leaves included). Culling itself is
+            unchanged, so a representative is only ever used for a node that passed every test.
         facing_away: one-sided points: a (camera, node) pair for which it returns True is dropped, as
             the forward phase would drop each of its projections (``core/facing.py``).
         t_box: :func:`t_max_for_box` of these cameras and the tree's root box, where already known.
@@ -407,7 +391,7 @@ def cull(
         levels.append({"depth": depth, "tested": int(len(cam)), "passed": int(np.count_nonzero(keep))})
         cam, node = cam[keep], node[keep]
         if representable is not None and len(cam):
-            rep = one_cut(np.asarray(representable(cam, node), dtype=bool), node, tree.n_nodes)
+            rep = np.asarray(representable(cam, node), dtype=bool)
             rep_cam.append(cam[rep])
             rep_node.append(node[rep])
             cam, node = cam[~rep], node[~rep]

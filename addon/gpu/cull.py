@@ -142,7 +142,7 @@ def gpu_cull(
     lod_value = float(lod_px) if lod else 0.0
     capacity = max(pool.rows("leaf_img"), pool.rows("rep_img"), 1) * WIDTH
     for _attempt in range(2):  # a traversal that overflows the leaf or representative lists runs again
-        out = _traverse(pool, first, len(live), samplers, ints, lod_value, capacity, tree.n_nodes)
+        out = _traverse(pool, first, len(live), samplers, ints, lod_value, capacity)
         levels_run, n_leaf, n_rep = out
         if max(n_leaf, n_rep) <= capacity:
             break
@@ -181,14 +181,7 @@ class CullLists:
 
 
 def _traverse(
-    pool: CullLists,
-    first: object,
-    n: int,
-    samplers: dict,
-    ints: dict,
-    lod_px: float,
-    capacity: int,
-    n_nodes: int,
+    pool: CullLists, first: object, n: int, samplers: dict, ints: dict, lod_px: float, capacity: int
 ) -> tuple[list[dict], int, int]:
     """Every level from the (camera, root) pairs in ``first``; returns the levels' statistics and the
     leaf and representative pair counts (their lists hold the first ``capacity`` of each)."""
@@ -197,10 +190,6 @@ def _traverse(
     shader = gpu_shaders.get("cull_level")
     counters = gpu.types.GPUTexture((4, 1), format="R32UI")
     counters.clear(format="UINT", value=(0,))
-    # Nodes some camera cannot represent (one_cut); each node is in one level only: one clear.
-    veto = gpu.types.GPUTexture((WIDTH, max(1, -(-n_nodes // WIDTH))), format="R32UI")
-    veto.clear(format="UINT", value=(0,))
-    phases = (1, 2) if ints["use_lod"] else (0,)
     leaf_img, rep_img = pool.get("leaf_img", capacity), pool.get("rep_img", capacity)
     levels: list[dict] = []
     pairs_img, before = first, np.zeros(4, np.int64)
@@ -211,31 +200,28 @@ def _traverse(
         next_img = pool.get("next_a" if depth % 2 == 0 else "next_b", 8 * n)
         # Images before push constants: on OpenGL, Blender binds the image units through uniforms,
         # and a push constant set first was seen overwritten by an image's unit (n_pairs read 4).
+        bind(
+            shader,
+            samplers=samplers,
+            images={
+                "pairs_img": pairs_img,
+                "next_img": next_img,
+                "leaf_img": leaf_img,
+                "rep_img": rep_img,
+                "counters": counters,
+            },
+        )
+        for name, value in {
+            **ints,
+            "n_pairs": n,
+            "next_base": int(before[0]),
+            "out_capacity": capacity,
+        }.items():
+            shader.uniform_int(name, value)
+        shader.uniform_float("lod_px", lod_px)
         groups = -(-n // LOCAL)
-        for phase in phases:
-            bind(
-                shader,
-                samplers=samplers,
-                images={
-                    "pairs_img": pairs_img,
-                    "veto_img": veto,
-                    "next_img": next_img,
-                    "leaf_img": leaf_img,
-                    "rep_img": rep_img,
-                    "counters": counters,
-                },
-            )
-            for name, value in {
-                **ints,
-                "phase": phase,
-                "n_pairs": n,
-                "next_base": int(before[0]),
-                "out_capacity": capacity,
-            }.items():
-                shader.uniform_int(name, value)
-            shader.uniform_float("lod_px", lod_px)
-            with GPU_CLOCK:
-                gpu.compute.dispatch(shader, min(groups, MAX_GROUPS_X), -(-groups // MAX_GROUPS_X), 1)
+        with GPU_CLOCK:
+            gpu.compute.dispatch(shader, min(groups, MAX_GROUPS_X), -(-groups // MAX_GROUPS_X), 1)
         now = np.asarray(read_texture_data(counters), np.uint32).ravel()[:4].astype(np.int64)  # waits
         levels.append({"depth": depth, "tested": int(n), "passed": int(now[3] - before[3])})
         pairs_img, n = next_img, int(now[0] - before[0])

@@ -186,29 +186,3 @@ def test_lod_px_must_be_a_number_or_none():
     with pytest.raises(ValueError, match="lod_px"):
         plan_frame([sphere()], EYE, VIEW_PROJ, SIZE, [src], lod_px=-1.0)
     assert plan_frame([sphere()], EYE, VIEW_PROJ, SIZE, [src], lod_px=None).stats.representatives == 0
-
-
-def test_a_node_is_represented_for_all_of_its_cameras_or_for_none():
-    """No point is drawn both as itself and through its node's representative (one_cut): were it, its
-    splat weights would sum to about 2 and silhouettes would grow."""
-    from c3rc_reflections.addon.core.culling import one_cut
-
-    rep = np.array([True, False, True, True, True])
-    node = np.array([4, 4, 7, 7, 9])  # node 4: one of its cameras cannot represent it
-    assert one_cut(rep, node, 10).tolist() == [False, False, True, True, True]
-
-    src = make_source(200_000, mesh=shapes.teapot_like())
-    plan = plan_frame([sphere()], EYE, VIEW_PROJ, SIZE, [src], lod_px=1.0).sources[0]
-    n, tree = src.tree.n_points, src.tree
-    is_rep = plan.start >= n
-    nodes = np.unique(plan.start[is_rep] - n)
-    assert len(nodes) > 100
-    lo, hi = tree.node_start[nodes], tree.node_start[nodes] + tree.node_count[nodes]
-    order = np.argsort(lo)
-    lo, hi = lo[order], hi[order]
-    # Represented nodes are disjoint (one cut) and no leaf pair's points lie under one of them.
-    assert (lo[1:] >= hi[:-1]).all()
-    first = plan.start[~is_rep]
-    k = np.searchsorted(lo, first, side="right") - 1
-    under = (k >= 0) & (first < hi[np.maximum(k, 0)])
-    assert not under.any(), int(under.sum())
