@@ -10,7 +10,8 @@
 // A representative's splat radius in its own spacings (sqrt(its points) sample spacings): far less
 // than a sample's footprint_k, as representatives (the means of kd-tree cells) lie on a near-regular
 // grid, unlike random samples. A wider one spills its weight over the points drawn beside it and grows
-// silhouettes (2.5: 1.6 % spurious pixels on the box in a sphere mirror at lod_px 1; 1.25: 0.2 %).
+// silhouettes (with the shared edges of forward_project: 2.5 gives 1.1 % spurious pixels on the box
+// in a sphere mirror at lod_px 1, 1.25 gives 0.5 %).
 #define REP_FOOTPRINT_K 1.25
 
 // The sample's footprint on screen: F (columns s1, s2) maps an offset of one sample spacing sp along
