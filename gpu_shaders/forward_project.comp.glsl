@@ -99,8 +99,9 @@ void main()
     ok = ok && (frame.viewproj * vec4(B, 1.0)).w > 0.0;
     // Within the slack of an edge the neighbouring camera takes the representative too: each takes
     // a share that ramps across the edge (half on it), so the two sum to one instead of two (box in
-    // a sphere mirror at lod_px 1: 0.9 % spurious pixels without it, 0.5 % with it). Where the neighbour does not take it (its own
-    // level of detail chose the points) the weight falls short: the teapot's holes 2.3 -> 3.1 %.
+    // a sphere mirror at lod_px 1: 0.9 % spurious pixels without it, 0.5 % with it). Where the
+    // neighbour does not take it (its own level of detail chose the points) the weight falls short:
+    // the teapot's holes 2.3 -> 3.1 %.
     float share = slack > 0.0 ? clamp(0.5 + 0.5 * min(min(abc.x, abc.y), abc.z) / slack, 0.0, 1.0) : 1.0;
     if (ok) {
       append(cam_id, point, t, abc, share);
