@@ -40,16 +40,24 @@ def hit_box(o, d, lo, hi):
     return np.where((tmax >= np.maximum(tmin, 0)), np.maximum(tmin, 0), np.inf)
 
 
-def sphere_reflection_hits(view_proj, viewport, center, radius, lo, hi):
-    """Bool (H, W): the exact sphere mirror reflects the box [lo, hi] at this pixel."""
+def sphere_reflections(view_proj, viewport, center, radius, boxes):
+    """(mirror, hits), bool (H, W) each: where the exact sphere mirror is, and where it reflects one of
+    the axis-aligned ``boxes`` ((lo, hi) pairs)."""
     o, d = pixel_rays(view_proj, viewport)
     t = hit_sphere(o, d, np.asarray(center), radius)
-    hit = np.isfinite(t)
-    p = o + np.where(hit, t, 0)[..., None] * d
+    mirror = np.isfinite(t)
+    p = o + np.where(mirror, t, 0)[..., None] * d
     n = (p - center) / radius
     r = d - 2 * np.sum(d * n, -1, keepdims=True) * n
-    tb = hit_box(p + 1e-9 * n, r, np.asarray(lo), np.asarray(hi))
-    return hit & np.isfinite(tb)
+    seen = np.zeros(mirror.shape, bool)
+    for lo, hi in boxes:  # a few boxes, each over every pixel at once
+        seen |= np.isfinite(hit_box(p + 1e-9 * n, r, np.asarray(lo), np.asarray(hi)))
+    return mirror, mirror & seen
+
+
+def sphere_reflection_hits(view_proj, viewport, center, radius, lo, hi):
+    """Bool (H, W): the exact sphere mirror reflects the box [lo, hi] at this pixel."""
+    return sphere_reflections(view_proj, viewport, center, radius, [(lo, hi)])[1]
 
 
 def cap_reflection_points(view_proj, viewport, radius, opening_deg, lo, hi):

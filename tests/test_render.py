@@ -341,7 +341,8 @@ def test_level_of_detail_keeps_the_reflection_accurate(gpu_info, path):
         # pixels); 1.9 % spurious before representatives splatted at their own size and shared the
         # edges of their cameras. What is left: where one camera draws a node's representative and a
         # neighbour its points, those count twice or not at all. One cut of the tree for every
-        # camera removed it (0.5 % / 0.2 %) but cost 40 % more candidates on the bench's frame.
+        # camera removed it (0.5 % / 0.2 %) but took the bench's 37k frame from 292k candidate
+        # points to 462k.
         assert lod[2] <= 0.01 and lod[3] <= 0.01, lod
     r.free()
 

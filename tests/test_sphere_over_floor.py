@@ -22,21 +22,6 @@ BOXES = [((-15.0, -15.0, -0.2), (15.0, 15.0, 0.0)), ((1.3, -1.3, 0.0), (1.9, -0.
          ((-6.4, 4.6, 0.0), (-5.6, 5.4, 3.0))]  # fmt: skip
 
 
-def exact_sphere(view_proj, viewport):
-    """(mirror, hits), bool (H, W) each: where the exact unit sphere at CENTRE is, and where it
-    reflects one of BOXES."""
-    o, d = raytrace.pixel_rays(view_proj, viewport)
-    t = raytrace.hit_sphere(o, d, CENTRE, 1.0)
-    mirror = np.isfinite(t)
-    p = o + np.where(mirror, t, 0)[..., None] * d
-    n = p - CENTRE
-    r = d - 2 * np.sum(d * n, -1, keepdims=True) * n
-    seen = np.zeros(mirror.shape, bool)
-    for lo, hi in BOXES:
-        seen |= np.isfinite(raytrace.hit_box(p + 1e-9 * n, r, np.asarray(lo), np.asarray(hi)))
-    return mirror, mirror & seen
-
-
 def outline(mask):
     """The pixels of ``mask`` with a 4-neighbour outside it."""
     m = np.pad(mask, 1)
@@ -50,7 +35,7 @@ def scores(out, inp):
     triangles fall under the footprint threshold (both leave the environment in a 1-px ring)."""
     pos = out["position"]
     shows = np.isfinite(pos[..., 0])
-    mirror, expected = exact_sphere(inp.view_proj, inp.viewport)
+    mirror, expected = raytrace.sphere_reflections(inp.view_proj, inp.viewport, CENTRE, 1.0, BOXES)
     rim = outline(mirror)
     n = int((expected & ~rim).sum())
     assert n > 5000  # the floor fills the lower half of the mirror (measured 6.6k pixels)
