@@ -45,6 +45,7 @@ class ShaderSpec:
     frame_block: bool = False  # the forward phase's C3RCFrame uniform block
     contract: bool = False  # the projection contract's macros (core.contract)
     view_lut: bool = False  # the view table's range macros (core.view_lut)
+    culling: bool = False  # the culling reference's margins (core.culling, core.facing)
     images: tuple[tuple[str, str, str, str], ...] = ()  # compute: (format, type, name, READ/WRITE/RW)
     local_size: tuple[int, int, int] | None = None  # set: a compute shader
 
@@ -66,6 +67,16 @@ class ShaderSpec:
 
             info.define("C3RC_LUT_LOG2_MIN", f"{LOG2_MIN:.6f}")
             info.define("C3RC_LUT_LOG2_MAX", f"{LOG2_MAX:.6f}")
+        if self.culling:
+            from ..addon.core.culling import REL_EDGE, REL_EXTENT
+            from ..addon.core.facing import BASE_SLACK
+
+            for macro, value in (
+                ("REL_EDGE", REL_EDGE),
+                ("REL_EXTENT", REL_EXTENT),
+                ("BASE_SLACK", BASE_SLACK),
+            ):
+                info.define(macro, f"{value!r}")
         if self.frame_block:
             info.typedef_source(C3RC_FRAME.glsl())
             info.uniform_buf(0, C3RC_FRAME.name, "frame")
@@ -211,14 +222,27 @@ SPECS: dict[str, ShaderSpec] = {
     ),
     # The compute forward phase (gpu/compute_forward.py): projections, splats, their weighted sums,
     # the resolve.
-    # The backward phase's kd-tree traversal, one level a dispatch (gpu/cull.py).
+    # The backward phase's per-camera bounds and hull planes (gpu/cull.py), then its kd-tree
+    # traversal, one level a dispatch.
+    "cull_setup": ShaderSpec(
+        "cull_setup.comp.glsl",
+        push=(("INT", "n_cams"), ("VEC4", "root_box_lo"), ("VEC4", "root_box_hi")),
+        samplers=("cams_in",),
+        culling=True,
+        images=(
+            ("RGBA32F", "FLOAT_2D", "cam_img", "WRITE"),
+            ("RGBA32F", "FLOAT_2D", "planes_img", "WRITE"),
+            ("RGBA32F", "FLOAT_2D", "first_img", "WRITE"),
+            ("R32UI", "UINT_2D_ATOMIC", "counters", "RW"),
+        ),  # fmt: skip
+        local_size=(64, 1, 1),
+    ),
     "cull_level": ShaderSpec(
         "cull_level.comp.glsl",
         push=(
             ("INT", "n_pairs"),
             ("INT", "next_base"),
             ("INT", "out_capacity"),
-            ("INT", "n_planes"),
             ("INT", "use_lod"),
             ("INT", "use_facing"),
             ("FLOAT", "lod_px"),

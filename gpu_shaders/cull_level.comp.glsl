@@ -6,22 +6,31 @@
 // its own counter. Tests only ever keep more than the float64 reference: each comparison allows the
 // float32 rounding of its terms (culling never loses a valid projection).
 //
-// Per-camera tables (2^12 texels a row, `stride` texels a camera): cam_tex (lo, hi; the widened base
-// triangle's three vertices), planes_tex (n_planes planes), lod_tex (LOD_TEXELS: see gpu/cull.py).
+// Per-camera tables (2^12 texels a row, `stride` texels a camera), written by cull_setup.comp.glsl
+// (Blender's dispatch ends with a texture-fetch barrier):
+// cam_tex (lo + plane count, hi; the widened base triangle's three vertices), planes_tex (MAX_PLANES
+// a camera, the first `count` used); and lod_tex (LOD_TEXELS: see gpu/cull.py).
 // Per node: node_tex (lo + first child, hi + child count, the representative's radius), cone_tex
 // (axis + sin half-angle, centre + bounding radius, min axis . P; read only with `facing`).
 
 #define SHIFT 12
 #define CAM_TEXELS 5
+#define MAX_PLANES 16
 #define NODE_TEXELS 3
 #define CONE_TEXELS 3
 #define LOD_TEXELS 23
 #define BINS 16
 #define REL32 4.0e-6  // relative slack of a float32 comparison of a few products and sums
+#define REL_PLANE 1.0e-6  // the same for a box against a plane (16 ulps)
 
 vec4 at(sampler2D tex, int index)
 {
   return texelFetch(tex, ivec2(index & ((1 << SHIFT) - 1), index >> SHIFT), 0);
+}
+
+vec4 cam_row(int index)
+{
+  return at(cam_tex, index);
 }
 
 // A leaf pair (list 1) or a representative pair (list 2), both lists running over the levels; the
@@ -79,22 +88,25 @@ void main()
   int cam = int(pr.x + 0.5), node = int(pr.y + 0.5);
   vec4 n0 = at(node_tex, node * NODE_TEXELS), n1 = at(node_tex, node * NODE_TEXELS + 1);
   vec3 lo = n0.xyz, hi = n1.xyz;
-  vec3 clo = at(cam_tex, cam * CAM_TEXELS).xyz, chi = at(cam_tex, cam * CAM_TEXELS + 1).xyz;
+  vec4 c0 = cam_row(cam * CAM_TEXELS);
+  vec3 clo = c0.xyz, chi = cam_row(cam * CAM_TEXELS + 1).xyz;
   bool keep = all(lessThanEqual(lo, chi)) && all(greaterThanEqual(hi, clo));
   vec3 centre = 0.5 * (lo + hi), half_size = 0.5 * (hi - lo);
-  for (int p = 0; p < n_planes; p++) {
-    vec4 pl = at(planes_tex, cam * n_planes + p);
+  int n_planes = int(c0.w + 0.5);
+  for (int p = 0; p < n_planes && keep; p++) {
+    vec4 pl = at(planes_tex, cam * MAX_PLANES + p);
     float nc = dot(pl.xyz, centre), nh = dot(abs(pl.xyz), half_size);
-    // Rounding of each product and sum is below REL32 of the sum of their magnitudes.
-    if (nc - nh + pl.w > REL32 * (dot(abs(pl.xyz), abs(centre)) + nh + abs(pl.w))) {
+    // The rounding of the centre and half size, of each product and of each sum is below REL_PLANE
+    // of the sum of their magnitudes (at most about 9 float32 ulps; cull_setup's planes are exact).
+    if (nc - nh + pl.w > REL_PLANE * (dot(abs(pl.xyz), abs(centre)) + nh + abs(pl.w))) {
       keep = false;
     }
   }
-  if (use_facing == 1) {
+  if (keep && use_facing == 1) {
     vec4 cone_a = at(cone_tex, node * CONE_TEXELS), cone_b = at(cone_tex, node * CONE_TEXELS + 1);
     vec4 cone_c = at(cone_tex, node * CONE_TEXELS + 2);  // every point faces away from every point of the (widened) base: no candidate
-    vec3 w1 = at(cam_tex, cam * CAM_TEXELS + 2).xyz, w2 = at(cam_tex, cam * CAM_TEXELS + 3).xyz;
-    vec3 w3 = at(cam_tex, cam * CAM_TEXELS + 4).xyz;
+    vec3 w1 = cam_row(cam * CAM_TEXELS + 2).xyz, w2 = cam_row(cam * CAM_TEXELS + 3).xyz;
+    vec3 w3 = cam_row(cam * CAM_TEXELS + 4).xyz;
     vec3 axis = cone_a.xyz;
     float max_b = max(max(dot(axis, w1), dot(axis, w2)), dot(axis, w3));
     float reach = max(max(distance(w1, cone_b.xyz), distance(w2, cone_b.xyz)), distance(w3, cone_b.xyz)) + cone_b.w;

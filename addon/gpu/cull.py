@@ -1,13 +1,14 @@
-"""The backward phase on the GPU (paper sec. 8's next step): the kd-tree traversal of
-``core.culling.cull`` in compute shaders, one dispatch a tree level.
+"""The backward phase on the GPU (paper sec. 8's next step): ``core.culling.cull`` in compute shaders.
 
-The per-camera part stays in numpy (``culling.cull_setup``: bounds and hull planes; the level of
-detail's binned bounds, ``lod.camera_bounds``; the widened base triangles of ``facing``). Each level
-runs one invocation per (camera, node) pair with the reference's tests in float32, every comparison
-widened by its rounding, so the GPU keeps every pair the float64 reference keeps (and at most a few
-more); survivors go to three lists through counters: representatives, leaves, and the next level's
-pairs. A read-back of the counters ends each level. ``core.culling.cull`` stays the reference and the
-fallback; ``gpu_cull_source`` has the signature of ``core.frame.cull_source``.
+The per-camera part runs first, one invocation a camera (cull_setup.comp.glsl: ``culling.cull_setup``'s
+bounds and hull planes, with the root box's bound on the rays, and the widened base triangles of
+``facing``); the level of detail's binned bounds (``lod.camera_bounds``) stay in numpy. Then the
+kd-tree traversal, one dispatch a tree level, one invocation per (camera, node) pair with the
+reference's tests in float32. Every bound and comparison is widened by its rounding, so the GPU keeps
+every pair the float64 reference keeps (and at most a few more); survivors go to three lists through
+counters: representatives, leaves, and the next level's pairs. A read-back of the counters ends each
+dispatch. ``core.culling.cull`` stays the reference and the fallback; ``gpu_cull_source`` has the
+signature of ``core.frame.cull_source``.
 """
 
 from __future__ import annotations
@@ -15,14 +16,16 @@ from __future__ import annotations
 import numpy as np
 
 from ... import gpu_shaders
-from ..core.culling import CullResult, cull_result, cull_setup
-from ..core.facing import BASE_SLACK, widened
+from ..core.culling import CullResult, cull_result
 from ..core.frame import Source
 from ..core.kdtree import KDTree
 from ..core.lod import BINS, camera_bounds
 from .targets import GPU_CLOCK, bind, read_texture_data, texture_rgba32f
 
 WIDTH = 1 << 12  # every table and list is 2^12 texels a row (cull_level.comp.glsl's SHIFT)
+CAM_IN = 10  # per camera into the setup: c = v_0 (w: the bound on t or -1), v_i - c, d_i, the facing base
+CAM_TEXELS = 5  # per camera out of it: lo + plane count, hi, the widened base (cull_level.comp.glsl)
+MAX_PLANES = 16
 LOD_TEXELS = 23  # per camera: u, u_min; u_max, b_min, b_max, pixels; t0, scale, log_ratio; 80 table values
 MAX_ROWS = 16384
 MAX_GROUPS_X = 32768
@@ -87,6 +90,54 @@ def _lod_rows(bounds: object, n: int, cams: np.ndarray) -> np.ndarray:
     return rows
 
 
+def _setup(
+    pool: CullLists,
+    tree: KDTree,
+    va: np.ndarray,
+    da: np.ndarray,
+    v_base: np.ndarray,
+    t_box: np.ndarray | None,
+) -> tuple[int, int]:
+    """``core.culling.cull_setup`` on the GPU (cull_setup.comp.glsl): each camera's bounds, hull planes
+    and widened base into the pool's ``cam_img`` and ``planes_img``, the live cameras' root pairs into
+    ``first_img``. Returns the live and the unbounded camera counts."""
+    import gpu
+
+    n_cam = len(va)
+    rows = np.zeros((n_cam, CAM_IN, 4), np.float32)
+    # Each camera relative to its first vertex, rounded to float32, the differences taken in float64.
+    c = va[:, 0].astype(np.float32)
+    rows[:, 0, :3] = c
+    rows[:, 0, 3] = -1.0 if t_box is None else np.where(np.isinf(t_box), np.inf, _f32_up(t_box))
+    rows[:, 1:4, :3] = va - c[:, None, :].astype(np.float64)
+    rows[:, 4:7, :3] = da
+    rows[:, 7:10, :3] = v_base
+    cams_in = _tex(rows)
+    counters = gpu.types.GPUTexture((4, 1), format="R32UI")
+    counters.clear(format="UINT", value=(0,))
+    root_lo, root_hi = np.zeros(4, np.float32), np.zeros(4, np.float32)
+    root_lo[:3], root_hi[:3] = _f32_down(tree.node_lo[0]), _f32_up(tree.node_hi[0])
+    shader = gpu_shaders.get("cull_setup")
+    bind(
+        shader,
+        samplers={"cams_in": cams_in},
+        images={
+            "cam_img": pool.get("cam_img", CAM_TEXELS * n_cam),
+            "planes_img": pool.get("planes_img", MAX_PLANES * n_cam),
+            "first_img": pool.get("first_img", n_cam),
+            "counters": counters,
+        },
+    )
+    shader.uniform_int("n_cams", n_cam)
+    shader.uniform_float("root_box_lo", root_lo)
+    shader.uniform_float("root_box_hi", root_hi)
+    groups = -(-n_cam // LOCAL)
+    with GPU_CLOCK:
+        gpu.compute.dispatch(shader, min(groups, MAX_GROUPS_X), -(-groups // MAX_GROUPS_X), 1)
+    now = np.asarray(read_texture_data(counters), np.uint32).ravel()[:2].astype(np.int64)  # waits
+    return int(now[0]), int(now[1])
+
+
 def gpu_cull(
     tree: KDTree,
     v: np.ndarray,
@@ -104,45 +155,40 @@ def gpu_cull(
     """``core.culling.cull`` on the GPU, with its ``facing_away`` test from ``cones`` (against the
     base triangles ``v_base``) and its level of detail from ``node_radius``, ``ppb`` and ``lod_px``
     (as ``core.frame`` builds them). ``tables``: :func:`node_tables` of this tree, when kept;
-    ``lists``: the list images to reuse, else new ones."""
+    ``lists``: the list images to reuse, else new ones; ``t_box``: ``t_max_for_box`` of the root
+    box when the caller has it (else the setup shader computes it)."""
     pool = lists if lists is not None else CullLists()
 
     va = np.asarray(v, np.float64)
+    da = np.asarray(d, np.float64)
     n_cam = len(va)
-    setup = cull_setup(tree, va, d, t_box=t_box)
-    live = setup.live
-    n_planes = setup.planes.shape[1]
-    levels: list[dict] = [{"depth": -1, "tested": int(n_cam), "passed": int(len(live))}]
     empty = np.zeros(0, np.int64)
-    if len(live) == 0:
-        return cull_result(tree, empty, empty, empty, empty, levels, setup.unbounded)
-    cam_rows = np.zeros((n_cam, 5, 4), np.float32)
-    cam_rows[:, 0, :3] = _f32_down(setup.cam_lo)
-    cam_rows[:, 1, :3] = _f32_up(setup.cam_hi)
+    if n_cam == 0:
+        levels = [{"depth": -1, "tested": 0, "passed": 0}]
+        return cull_result(tree, empty, empty, empty, empty, levels, np.zeros(0, bool))
     facing = cones is not None and v_base is not None
-    if facing:
-        cam_rows[:, 2:5, :3] = widened(np.asarray(v_base, np.float64), BASE_SLACK)
+    n_live, n_unbounded = _setup(pool, tree, va, da, va if v_base is None else v_base, t_box)
+    unbounded = np.ones(n_unbounded, bool)  # cull_result only counts them
+    levels: list[dict] = [{"depth": -1, "tested": int(n_cam), "passed": n_live}]
+    if n_live == 0:
+        return cull_result(tree, empty, empty, empty, empty, levels, unbounded)
     lod = lod_px is not None and ppb is not None and node_radius is not None
     lod_rows = np.zeros((n_cam, LOD_TEXELS, 4), np.float32)  # read (and ignored) without lod too
-    if lod:
-        bounds = camera_bounds(
-            va[live], np.asarray(d, np.float64)[live], ppb[live], tree.node_lo[0], tree.node_hi[0]
-        )
+    if lod:  # for the live cameras only, read back from the first level's pairs
+        live = np.sort(_pairs(pool.get("first_img", 0), n_live)[0])
+        bounds = camera_bounds(va[live], da[live], ppb[live], tree.node_lo[0], tree.node_hi[0])
         assert bounds.table is not None and bounds.table.shape[1:] == (5, BINS)
         lod_rows = _lod_rows(bounds, n_cam, live)
     node_tex, cone_tex = tables or node_tables(tree, node_radius, cones if facing else None)
-    cam_tex, lod_tex = _tex(cam_rows), _tex(lod_rows)
-    planes_tex = _tex(setup.planes.astype(np.float32))
-    pairs = np.zeros((len(live), 4), np.float32)
-    pairs[:, 0] = live
-    first = _tex(pairs)
-    samplers = {"cam_tex": cam_tex, "planes_tex": planes_tex, "lod_tex": lod_tex, "node_tex": node_tex}
-    samplers["cone_tex"] = cone_tex
-    ints = {"n_planes": n_planes, "use_lod": int(lod), "use_facing": int(facing)}
+    lod_tex = _tex(lod_rows)
+    samplers = {"lod_tex": lod_tex, "node_tex": node_tex, "cone_tex": cone_tex}
+    samplers |= {"cam_tex": pool.get("cam_img", 0), "planes_tex": pool.get("planes_img", 0)}
+    ints = {"use_lod": int(lod), "use_facing": int(facing)}
     lod_value = float(lod_px) if lod else 0.0
     capacity = max(pool.rows("leaf_img"), pool.rows("rep_img"), 1) * WIDTH
     for _attempt in range(2):  # a traversal that overflows the leaf or representative lists runs again
-        out = _traverse(pool, first, len(live), samplers, ints, lod_value, capacity)
+        first = pool.get("first_img", 0)
+        out = _traverse(pool, first, n_live, samplers, ints, lod_value, capacity)
         levels_run, n_leaf, n_rep = out
         if max(n_leaf, n_rep) <= capacity:
             break
@@ -150,7 +196,7 @@ def gpu_cull(
     levels += levels_run
     rc, rl = _pairs(pool.get("leaf_img", n_leaf), n_leaf)
     pc, pn = _pairs(pool.get("rep_img", n_rep), n_rep)
-    return cull_result(tree, rc, rl, pc, pn, levels, setup.unbounded)
+    return cull_result(tree, rc, rl, pc, pn, levels, unbounded)
 
 
 class CullLists:

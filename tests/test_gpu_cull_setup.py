@@ -1,0 +1,75 @@
+"""The GPU culling's per-camera part (cull_setup.comp.glsl: bounds, hull planes, the root box's bound on
+the rays) against the float64 reference (core/culling.py) on stiff cameras: diverging, near-parallel,
+rays that are never bounded, and a scene far from the origin. The GPU must keep every (camera, leaf)
+pair the reference keeps, and not many more."""
+
+import numpy as np
+import pytest
+
+from c3rc_reflections.addon.core.culling import cull, t_max_for_box
+from c3rc_reflections.addon.core.kdtree import build_kdtree
+
+pytestmark = pytest.mark.gpu
+
+
+def _cameras(rng: np.random.Generator, n: int, spread: float) -> tuple[np.ndarray, np.ndarray]:
+    """Small base triangles on a unit sphere, rays leaving it around the outward normal; ``spread``:
+    how far the three rays of a camera differ."""
+    centre = rng.normal(size=(n, 3))
+    centre /= np.linalg.norm(centre, axis=1, keepdims=True)
+    v = centre[:, None, :] + 0.05 * rng.normal(size=(n, 3, 3))
+    d = centre[:, None, :] + 0.5 * rng.normal(size=(n, 1, 3)) + spread * rng.normal(size=(n, 3, 3))
+    return v, d / np.linalg.norm(d, axis=2, keepdims=True)
+
+
+def _pairs(res) -> set[tuple[int, int]]:
+    return set(zip(res.cam.tolist(), res.leaf.tolist(), strict=True))
+
+
+def _gpu_cull(tree, v, d, t_box=None):
+    from c3rc_reflections.addon.gpu.compute_forward import supported
+    from c3rc_reflections.addon.gpu.cull import gpu_cull
+
+    if not supported():
+        pytest.skip("Blender 4.5 culls in numpy only (its compute images store one channel)")
+    return gpu_cull(tree, v, d, t_box=t_box)
+
+
+@pytest.mark.parametrize("offset", [0.0, 1e3, 1e5])
+@pytest.mark.parametrize("spread", [0.2, 1e-6])  # diverging, and near-parallel rays
+def test_gpu_setup_keeps_what_the_reference_keeps(gpu_info, offset, spread):
+    rng = np.random.default_rng(7)
+    o = np.array([offset, -0.5 * offset, 0.25 * offset])
+    pts = rng.uniform(-3.0, 3.0, size=(20_000, 3))
+    pts = pts[np.linalg.norm(pts, axis=1) > 1.2] + o  # around the unit sphere the cameras sit on
+    tree = build_kdtree(pts.astype(np.float32))
+    v, d = _cameras(rng, 600, spread)
+    v = v + o
+    ref = cull(tree, v, d)
+    assert len(ref) > 2000
+    # The setup computes the root box's bound on the rays itself, or takes the CPU's.
+    for t_box in (None, t_max_for_box(v, d, tree.node_lo[0], tree.node_hi[0])):
+        gpu = _gpu_cull(tree, v, d, t_box)
+        missing = _pairs(ref) - _pairs(gpu)
+        assert not missing, f"{len(missing)} pairs lost, e.g. {sorted(missing)[:3]}"
+        # Not many more. At 1e5 from the origin float32 coordinates are 0.008 apart and the level
+        # test's rounding slack about 0.2 units, against cameras 0.05 across: measured 1.45-1.5x the
+        # reference's pairs there (2.1x before the setup moved to the GPU, with its float64 planes).
+        assert len(gpu) <= (1.02 * len(ref) + 32 if offset < 1e4 else 1.6 * len(ref))
+        assert gpu.stats["levels"][0]["passed"] == ref.stats["levels"][0]["passed"]
+
+
+def test_gpu_setup_keeps_everything_for_unbounded_cameras(gpu_info):
+    """Rays around the origin's direction (the direction triangle holds 0) cannot be bounded: the
+    reference keeps every leaf for them, and so must the GPU."""
+    rng = np.random.default_rng(3)
+    tree = build_kdtree(rng.uniform(-2.0, 2.0, size=(5000, 3)).astype(np.float32))
+    v, d = _cameras(rng, 40, 0.2)
+    d[:5] = [[1.0, 0.0, 0.0], [-0.5, 0.8, 0.0], [-0.5, -0.8, 0.0]]  # centroid 0
+    ref = cull(tree, v, d)
+    gpu = _gpu_cull(tree, v, d)
+    assert ref.stats["unbounded_cameras"] == gpu.stats["unbounded_cameras"] == 5
+    leaves = np.flatnonzero(tree.node_child_count == 0)
+    for cam in range(5):
+        assert np.array_equal(np.sort(gpu.leaf[gpu.cam == cam]), leaves)
+    assert not _pairs(ref) - _pairs(gpu)
