@@ -226,15 +226,17 @@ SPECS: dict[str, ShaderSpec] = {
     # traversal, one level a dispatch.
     "cull_setup": ShaderSpec(
         "cull_setup.comp.glsl",
-        push=(("INT", "n_cams"), ("VEC4", "root_box_lo"), ("VEC4", "root_box_hi")),
+        push=(("INT", "n_cams"), ("INT", "use_lod"), ("VEC4", "root_box_lo"), ("VEC4", "root_box_hi")),
         samplers=("cams_in",),
         culling=True,
         images=(
             ("RGBA32F", "FLOAT_2D", "cam_img", "WRITE"),
             ("RGBA32F", "FLOAT_2D", "planes_img", "WRITE"),
             ("RGBA32F", "FLOAT_2D", "first_img", "WRITE"),
+            ("RGBA32F", "FLOAT_2D", "lod_img", "WRITE"),
             ("R32UI", "UINT_2D_ATOMIC", "counters", "RW"),
         ),  # fmt: skip
+        vertex_lib=("cull_common.glsl", "cull_lod_bounds.glsl"),
         local_size=(64, 1, 1),
     ),
     "cull_level": ShaderSpec(

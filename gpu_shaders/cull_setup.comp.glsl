@@ -15,9 +15,9 @@
 // In:  cams_in (CAM_IN texels a camera: c with w = the CPU's bound on t or -1; v_0 - c..v_2 - c
 //      (differences taken in float64); d_0..d_2; the base vertices of the facing test). Out: cam_img (CAM_TEXELS a camera: lo + plane count,
 //      hi, widened base), planes_img (MAX_PLANES a camera), first_img (the live cameras' root pairs),
-//      counters (0: live cameras, 1: unbounded cameras).
+//      counters (0: live cameras, 1: unbounded cameras); with use_lod, lod_img (cull_lod_bounds.glsl;
+//      the pixels per barycentric unit come in v_0 - c's w).
 
-#define SHIFT 12
 #define CAM_IN 10
 #define CAM_TEXELS 5
 #define MAX_PLANES 16
@@ -25,13 +25,6 @@
 #define REL_ROUND 1.0e-6   // float32 rounding of a point and of a dot product with it (16 ulps), relative
 #define ULPS_8 4.8e-7    // 8 float32 ulps: a sum, a difference or a 3-term dot product, relative
 #define REL_DEGENERATE 1.0e-5  // a bound computed from quantities this small (relative) is not trusted
-#define root_lo (root_box_lo.xyz)  // the tree's root box (vec4 push constants: no vec3 padding rules)
-#define root_hi (root_box_hi.xyz)
-
-ivec2 xy_of(int index)
-{
-  return ivec2(index & ((1 << SHIFT) - 1), index >> SHIFT);
-}
 
 vec3 fetch(int index)
 {
@@ -112,6 +105,9 @@ void main()
   vec3 d[3] = vec3[3](fetch(base + 4), fetch(base + 5), fetch(base + 6));
   vec3 b[3] = vec3[3](fetch(base + 7), fetch(base + 8), fetch(base + 9));
   float t = c0.w >= 0.0 ? c0.w : t_max_for_box(v, d, c);
+  if (use_lod == 1) {
+    lod_bounds(cam, c, v, d, texelFetch(cams_in, xy_of(base + 1), 0).w);
+  }
   bool unbounded = isinf(t);
 
   int out_base = cam * CAM_TEXELS;

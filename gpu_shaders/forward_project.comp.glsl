@@ -9,8 +9,11 @@
 
 int find_pair(int i)
 {
-  // Largest p with prefix(p) <= i: prefix_tex holds the exclusive prefix sum of the pairs' counts.
-  int lo = 0, hi = pair_count - 1;
+  // Largest p with prefix(p) <= i: prefix_tex holds the exclusive prefix sum of the pairs' counts (x)
+  // and, per work group, the pair of its first invocation (y), which bound the search.
+  int group = i / int(gl_WorkGroupSize.x), groups = (total + int(gl_WorkGroupSize.x) - 1) / int(gl_WorkGroupSize.x);
+  int lo = int(fetch(prefix_tex, group, frame.pairs_shift).y);
+  int hi = group + 1 < groups ? int(fetch(prefix_tex, group + 1, frame.pairs_shift).y) : pair_count - 1;
   while (lo < hi) {
     int mid = (lo + hi + 1) >> 1;
     if (int(fetch(prefix_tex, mid, frame.pairs_shift).x) <= i) {

@@ -73,3 +73,39 @@ def test_gpu_setup_keeps_everything_for_unbounded_cameras(gpu_info):
     for cam in range(5):
         assert np.array_equal(np.sort(gpu.leaf[gpu.cam == cam]), leaves)
     assert not _pairs(ref) - _pairs(gpu)
+
+
+@pytest.mark.parametrize("spread", [0.2, 0.02, 1e-6])
+def test_gpu_lod_bounds_match_the_reference(gpu_info, spread):
+    """The level of detail's binned magnification bounds (cull_lod_bounds.glsl) against
+    ``lod.camera_bounds`` in float64: the same terms, the same bins at infinity (folds), and every
+    finite bound at least the reference's (up to float32 rounding) and rarely much above it."""
+    from c3rc_reflections.addon.core.lod import camera_bounds
+    from c3rc_reflections.addon.gpu.compute_forward import supported
+    from c3rc_reflections.addon.gpu.cull import LOD_TEXELS, lod_rows, setup_tables
+
+    if not supported():
+        pytest.skip("Blender 4.5 culls in numpy only (its compute images store one channel)")
+    rng = np.random.default_rng(11)
+    pts = rng.uniform(-3.0, 3.0, size=(20_000, 3))
+    tree = build_kdtree(pts[np.linalg.norm(pts, axis=1) > 1.2].astype(np.float32))
+    v, d = _cameras(rng, 600, spread)
+    ppb = rng.uniform(10.0, 100.0, len(v))
+    ppb[:10] = np.inf  # base triangles reaching behind the eye
+    gpu = setup_tables(tree, v, d, ppb)
+    live = gpu["live"]
+    assert len(live) > 500
+    bounds = camera_bounds(v[live], d[live], ppb[live], tree.node_lo[0], tree.node_hi[0])
+    ref = lod_rows(bounds, len(v), live)[live]
+    got = gpu["lod"][live]
+    assert got.shape[1] == LOD_TEXELS
+    # u, u_min; u_max, b_min, b_max, pixels; t0, scale, log ratio.
+    np.testing.assert_allclose(got[:, :3], ref[:, :3], rtol=1e-4, atol=1e-5)
+    table_ref = ref[:, 3:].reshape(len(live), -1)[:, :80]
+    table_got = got[:, 3:].reshape(len(live), -1)[:, :80]
+    assert np.array_equal(np.isinf(table_ref), np.isinf(table_got))
+    assert np.isinf(table_got).any() and np.isfinite(table_got).mean() > 0.7
+    fin = np.isfinite(table_ref)
+    ratio = table_got[fin] / table_ref[fin]
+    assert ratio.min() >= 1.0 - 2e-5
+    assert np.median(ratio) <= 1.001 and np.percentile(ratio, 99) <= 1.01

@@ -1,8 +1,8 @@
 """The backward phase on the GPU (paper sec. 8's next step): ``core.culling.cull`` in compute shaders.
 
 The per-camera part runs first, one invocation a camera (cull_setup.comp.glsl: ``culling.cull_setup``'s
-bounds and hull planes, with the root box's bound on the rays, and the widened base triangles of
-``facing``); the level of detail's binned bounds (``lod.camera_bounds``) stay in numpy. Then the
+bounds and hull planes, with the root box's bound on the rays; the widened base triangles of
+``facing``; the level of detail's binned bounds, ``lod.camera_bounds``, cull_lod_bounds.glsl). Then the
 kd-tree traversal, one dispatch a tree level, one invocation per (camera, node) pair with the
 reference's tests in float32. Every bound and comparison is widened by its rounding, so the GPU keeps
 every pair the float64 reference keeps (and at most a few more); survivors go to three lists through
@@ -19,7 +19,6 @@ from ... import gpu_shaders
 from ..core.culling import CullResult, cull_result
 from ..core.frame import Source
 from ..core.kdtree import KDTree
-from ..core.lod import BINS, camera_bounds
 from .targets import GPU_CLOCK, bind, read_texture_data, texture_rgba32f
 
 WIDTH = 1 << 12  # every table and list is 2^12 texels a row (cull_level.comp.glsl's SHIFT)
@@ -76,7 +75,9 @@ def node_tables(tree: KDTree, radius: np.ndarray | None, cones: object | None) -
     return node_tex, _tex(c)
 
 
-def _lod_rows(bounds: object, n: int, cams: np.ndarray) -> np.ndarray:
+def lod_rows(bounds: object, n: int, cams: np.ndarray) -> np.ndarray:
+    """(n, LOD_TEXELS, 4) the setup's level-of-detail rows from numpy's ``lod.camera_bounds`` of the
+    cameras ``cams`` (float64, the table rounded up): the reference the GPU's rows are tested against."""
     rows = np.zeros((n, LOD_TEXELS, 4), np.float32)
     b = bounds
     rows[cams, 0, :3] = b.u
@@ -97,10 +98,12 @@ def _setup(
     da: np.ndarray,
     v_base: np.ndarray,
     t_box: np.ndarray | None,
+    ppb: np.ndarray | None = None,
 ) -> tuple[int, int]:
     """``core.culling.cull_setup`` on the GPU (cull_setup.comp.glsl): each camera's bounds, hull planes
     and widened base into the pool's ``cam_img`` and ``planes_img``, the live cameras' root pairs into
-    ``first_img``. Returns the live and the unbounded camera counts."""
+    ``first_img``; with ``ppb`` (pixels per barycentric unit) the level of detail's bounds into
+    ``lod_img`` (``lod.camera_bounds``). Returns the live and the unbounded camera counts."""
     import gpu
 
     n_cam = len(va)
@@ -110,6 +113,8 @@ def _setup(
     rows[:, 0, :3] = c
     rows[:, 0, 3] = -1.0 if t_box is None else np.where(np.isinf(t_box), np.inf, _f32_up(t_box))
     rows[:, 1:4, :3] = va - c[:, None, :].astype(np.float64)
+    if ppb is not None:
+        rows[:, 1, 3] = _f32_up(np.asarray(ppb, np.float64))
     rows[:, 4:7, :3] = da
     rows[:, 7:10, :3] = v_base
     cams_in = _tex(rows)
@@ -125,10 +130,12 @@ def _setup(
             "cam_img": pool.get("cam_img", CAM_TEXELS * n_cam),
             "planes_img": pool.get("planes_img", MAX_PLANES * n_cam),
             "first_img": pool.get("first_img", n_cam),
+            "lod_img": pool.get("lod_img", LOD_TEXELS * n_cam if ppb is not None else 1),
             "counters": counters,
         },
     )
     shader.uniform_int("n_cams", n_cam)
+    shader.uniform_int("use_lod", int(ppb is not None))
     shader.uniform_float("root_box_lo", root_lo)
     shader.uniform_float("root_box_hi", root_hi)
     groups = -(-n_cam // LOCAL)
@@ -167,21 +174,16 @@ def gpu_cull(
         levels = [{"depth": -1, "tested": 0, "passed": 0}]
         return cull_result(tree, empty, empty, empty, empty, levels, np.zeros(0, bool))
     facing = cones is not None and v_base is not None
-    n_live, n_unbounded = _setup(pool, tree, va, da, va if v_base is None else v_base, t_box)
+    lod = lod_px is not None and ppb is not None and node_radius is not None
+    base = va if v_base is None else v_base
+    n_live, n_unbounded = _setup(pool, tree, va, da, base, t_box, ppb if lod else None)
     unbounded = np.ones(n_unbounded, bool)  # cull_result only counts them
     levels: list[dict] = [{"depth": -1, "tested": int(n_cam), "passed": n_live}]
     if n_live == 0:
         return cull_result(tree, empty, empty, empty, empty, levels, unbounded)
-    lod = lod_px is not None and ppb is not None and node_radius is not None
-    lod_rows = np.zeros((n_cam, LOD_TEXELS, 4), np.float32)  # read (and ignored) without lod too
-    if lod:  # for the live cameras only, read back from the first level's pairs
-        live = np.sort(_pairs(pool.get("first_img", 0), n_live)[0])
-        bounds = camera_bounds(va[live], da[live], ppb[live], tree.node_lo[0], tree.node_hi[0])
-        assert bounds.table is not None and bounds.table.shape[1:] == (5, BINS)
-        lod_rows = _lod_rows(bounds, n_cam, live)
     node_tex, cone_tex = tables or node_tables(tree, node_radius, cones if facing else None)
-    lod_tex = _tex(lod_rows)
-    samplers = {"lod_tex": lod_tex, "node_tex": node_tex, "cone_tex": cone_tex}
+    # Without the level of detail the table is bound but never read (use_lod 0).
+    samplers = {"lod_tex": pool.get("lod_img", 1), "node_tex": node_tex, "cone_tex": cone_tex}
     samplers |= {"cam_tex": pool.get("cam_img", 0), "planes_tex": pool.get("planes_img", 0)}
     ints = {"use_lod": int(lod), "use_facing": int(facing)}
     lod_value = float(lod_px) if lod else 0.0
@@ -307,3 +309,26 @@ def gpu_cull_source(
         lists=lists,
         t_box=t_box,
     )
+
+
+def setup_tables(
+    tree: KDTree, v: np.ndarray, d: np.ndarray, ppb: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
+    """The setup's tables read back (for tests): ``cam`` (N, CAM_TEXELS, 4), ``planes`` (N, MAX_PLANES,
+    4) of which ``cam[:, 0, 3]`` are used, ``live`` (sorted camera ids), and with ``ppb`` ``lod``
+    (N, LOD_TEXELS, 4)."""
+    pool = CullLists()
+    va, da = np.asarray(v, np.float64), np.asarray(d, np.float64)
+    n = len(va)
+    n_live, _ = _setup(pool, tree, va, da, va, None, ppb)
+
+    def read(name: str, texels: int) -> np.ndarray:
+        data = np.asarray(read_texture_data(pool.get(name, 0)), np.float32).reshape(-1, 4)
+        return data[: n * texels].reshape(n, texels, 4)
+
+    out = {"cam": read("cam_img", CAM_TEXELS), "planes": read("planes_img", MAX_PLANES)}
+    out["live"] = np.sort(_pairs(pool.get("first_img", 0), n_live)[0])
+    if ppb is not None:
+        out["lod"] = read("lod_img", LOD_TEXELS)
+    pool.clear()
+    return out
