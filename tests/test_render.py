@@ -337,13 +337,11 @@ def test_level_of_detail_keeps_the_reflection_accurate(gpu_info, path):
     assert lod[2] <= full[2] + 0.01, (lod, full)
     assert lod[3] <= full[3] + 0.01, (lod, full)
     if path == "compute":
-        # At the default level of detail: measured 0.6 % holes and 0.5 % spurious (4 and 3 of 643
-        # pixels); 1.9 % spurious before representatives splatted at their own size and shared the
-        # edges of their cameras. What is left: where one camera draws a node's representative and a
-        # neighbour its points, those count twice or not at all. One cut of the tree for every
-        # camera removed it (0.5 % / 0.2 %) but took the bench's 37k frame from 292k candidate
-        # points to 462k.
-        assert lod[2] <= 0.01 and lod[3] <= 0.01, lod
+        # At the default level of detail: measured 0.3 % holes and 0.2 % spurious (2 and 1 of 643
+        # pixels), as with every point drawn. Before: 1.9 % spurious with representatives splatted
+        # at their points' size and drawn whole by both cameras of a shared edge; 0.6 % / 0.5 % with
+        # the box's edge nodes represented by their means, inside the box (lod.NORMAL_AGREEMENT 0.7).
+        assert lod[2] <= 0.005 and lod[3] <= 0.005, lod
     r.free()
 
 

@@ -45,8 +45,13 @@ __all__ = [
 #: 2 px by 0.1 px.
 DEFAULT_LOD_PX = 1.0
 #: A node whose unit normals average to a shorter vector than this (its points face different ways: both
-#: sides of a thin part, a sharp edge) has no representative: one normal would shade and cull it wrongly.
-NORMAL_AGREEMENT = 0.7
+#: sides of a thin part, a sharp edge) has no representative: one normal would shade and cull it wrongly,
+#: and its mean lies inside the object, off its surface, so the reflected silhouette moves. Two faces
+#: meeting at 90 degrees in equal shares average to 0.71, at 51 degrees to 0.9. Measured (dense box in a
+#: sphere mirror, level of detail 1 px): 0.7 gave 0.6 % holes and 0.5 % spurious pixels along the box's
+#: reflected silhouette, 0.9 gives 0.3 % / 0.2 % (as with every point drawn) for 5 % more candidates
+#: there and 0.5 % more on the bench's teapot + bunny.
+NORMAL_AGREEMENT = 0.9
 
 
 @dataclass(frozen=True)
