@@ -345,22 +345,22 @@ def plan_frame(
     fn = np.cross(cams.v[:, 1] - cams.v[:, 0], cams.v[:, 2] - cams.v[:, 0])
     planar = planar_cameras(normals[f], fn)
     multi = np.zeros(cams.count, bool)
-    t_boxes: dict[int, np.ndarray] = {}
     if multiple_projections and cams.count and sources:
         mp = multi_projection_intervals(cams)
         # Only where a fold lies within the t-range the diffuse objects occupy: near-parallel cameras
-        # fold far beyond every object (measured: 99.8 % of the flagged ones beyond 10 L).
-        reach = np.zeros(cams.count)
-        for i, src in enumerate(sources):  # a handful of objects
-            if src.mirror:
+        # fold far beyond every object (measured: 99.8 % of the flagged ones beyond 10 L). That
+        # range is needed for the flagged cameras only (a few percent of them).
+        flagged = np.flatnonzero(mp.possible & ~planar)
+        reach = np.zeros(len(flagged))
+        for src in sources:  # a handful of objects
+            if src.mirror or not len(flagged):
                 continue  # a reflector's own points: its box holds the cameras; their first root suffices
-            v_obj, d_obj = to_object_space(cams.v, cams.d, src.matrix_world)
+            v_obj, d_obj = to_object_space(cams.v[flagged], cams.d[flagged], src.matrix_world)
             lo, hi = src.tree.node_lo[0], src.tree.node_hi[0]
-            t_boxes[i] = t_max_for_box(v_obj, d_obj, lo, hi)  # culling bounds the rays by it too
-            reach = np.maximum(reach, t_boxes[i])
-        folds_in_reach = np.any(np.where(np.isfinite(mp.t_lo), mp.t_lo, np.inf) <= reach[:, None], axis=1)
-        multi = mp.possible & folds_in_reach & ~planar
-        stats_multi_far = int(np.count_nonzero(mp.possible & ~folds_in_reach & ~planar))
+            reach = np.maximum(reach, t_max_for_box(v_obj, d_obj, lo, hi))
+        t_fold = np.where(np.isfinite(mp.t_lo[flagged]), mp.t_lo[flagged], np.inf)
+        multi[flagged] = np.any(t_fold <= reach[:, None], axis=1)
+        stats_multi_far = int(len(flagged) - np.count_nonzero(multi))
     else:
         stats_multi_far = 0
     t1 = time.perf_counter()
@@ -369,7 +369,7 @@ def plan_frame(
     untouched = 0
     prefilter = 0
     ppb = pixels_per_bary(cams.v, vp, viewport) if lod_px is not None and cams.count else None
-    for i, src in enumerate(sources):  # a handful of objects per scene, not a per-point loop
+    for src in sources:  # a handful of objects per scene, not a per-point loop
         tree = src.tree
         empty = np.zeros(0, np.int64)
         res_cam = res_start = res_count = empty
@@ -382,7 +382,7 @@ def plan_frame(
                 # rays (the same rays, so the same projections): the points of a camera's own surface
                 # around it are no candidates (measured on the bench's teapot: 25 % fewer candidates).
                 v_obj = v_obj + (MIRROR_T_MIN * cams.L)[:, None, None] * d_obj
-            res = culler(src, v_obj, d_obj, v_base, ppb, lod_px, t_box=t_boxes.get(i))
+            res = culler(src, v_obj, d_obj, v_base, ppb, lod_px)
             prefilter += res.stats["prefilter_pairs"]
             n_rep, n_represented = res.stats["representatives"], res.stats["represented_points"]
             res_cam = np.concatenate([res.cam, res.rep_cam])
