@@ -7,6 +7,7 @@ so that a rigid move changes the matrix alone.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import bpy
@@ -144,6 +145,28 @@ def check_finite(name: str, vertices: np.ndarray, matrix: np.ndarray) -> None:
         )
 
 
+#: orient()'s results by mesh content (vertex count, triangle count, hashes of positions, triangles and
+#: normals): the headless commands read a scene once per frame without the viewport's change
+#: tracking, and orienting is most of a read (teapot example: 17 of 30 ms). Content keys cannot go
+#: stale; a few meshes are kept, read-only.
+_ORIENTED: OrderedDict[tuple, tuple] = OrderedDict()
+ORIENTED_KEPT = 16
+
+
+def _oriented(key: tuple, vertices: np.ndarray, tris: np.ndarray, normals: np.ndarray) -> tuple:
+    hit = _ORIENTED.get(key)
+    if hit is not None:
+        _ORIENTED.move_to_end(key)
+        return hit
+    faces, vnormals, two_sided, closed = orient(vertices, tris.astype(np.int64), normals.astype(np.float64))
+    for a in (faces, vnormals):
+        a.flags.writeable = False
+    _ORIENTED[key] = out = (faces, vnormals, two_sided, closed)
+    while len(_ORIENTED) > ORIENTED_KEPT:
+        _ORIENTED.popitem(last=False)
+    return out
+
+
 def read_mesh(
     obj: bpy.types.Object,
     depsgraph: bpy.types.Depsgraph,
@@ -195,8 +218,8 @@ def read_mesh(
         vertices = co.reshape(nv, 3).astype(np.float64)
         matrix = np.array(obj.matrix_world if matrix_world is None else matrix_world, np.float64)
         check_finite(obj.name, vertices, matrix)
-        faces, vnormals, two_sided, closed = orient(
-            vertices, tris.reshape(nt, 3).astype(np.int64), normals.reshape(nv, 3).astype(np.float64)
+        faces, vnormals, two_sided, closed = _oriented(
+            (*key, hash(normals.tobytes())), vertices, tris.reshape(nt, 3), normals.reshape(nv, 3)
         )
         # Triangles that orient() re-wound swap their last two corners: per-corner data follows.
         swapped = faces[:, 1] != tris.reshape(nt, 3)[:, 1]
