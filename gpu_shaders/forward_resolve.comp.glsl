@@ -3,6 +3,7 @@
 // it; w says whether the mirror's own points won there).
 #define FIXED 65536.0
 #define COLOR_FIXED 4096.0
+#define FILL_NEIGHBOURS 7  // a one-pixel hole has 8, the end of a one-pixel crack 7, a pixel in it 6
 
 ivec2 acc_at(int x, int y, int c)  // as forward_accumulate.comp.glsl lays the sums out
 {
@@ -22,11 +23,23 @@ void main()
   }
   float w = acc(px, 0);
   // Splat weights sum to about 1 on a sampled surface: below half, the pixel centre is outside it
-  // (its silhouette), so the pixel stays empty and silhouettes do not grow.
+  // (its silhouette), so the pixel stays empty and silhouettes do not grow. Except in a crack: a
+  // pixel some splat reaches, with at least FILL_NEIGHBOURS of its 8 neighbours covered, lies inside
+  // the surface (where two cameras' shares of a level-of-detail representative fell short, or
+  // neighbouring splats leave a gap where the mirror magnifies). Outside a straight silhouette 3
+  // neighbours are covered, outside a concave corner 5: silhouettes still do not grow.
   if (w < 0.5 * FIXED) {
-    imageStore(color_out, px, vec4(0.0));
-    imageStore(position_out, px, vec4(0.0));
-    return;
+    int covered = 0;
+    for (int k = 0; k < 9 && w > 0.0; k++) {
+      ivec2 q = px + ivec2(k % 3 - 1, k / 3 - 1);
+      bool inside = k != 4 && all(greaterThanEqual(q, ivec2(0))) && all(lessThan(q, ivec2(width, height)));
+      covered += inside && acc(q, 0) >= 0.5 * FIXED ? 1 : 0;
+    }
+    if (covered < FILL_NEIGHBOURS) {
+      imageStore(color_out, px, vec4(0.0));
+      imageStore(position_out, px, vec4(0.0));
+      return;
+    }
   }
   vec3 c = vec3(acc(px, 1), acc(px, 2), acc(px, 3)) * (FIXED / COLOR_FIXED) / w;
   vec3 p = vec3(acc(px, 4), acc(px, 5), acc(px, 6)) / w;

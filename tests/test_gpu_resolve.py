@@ -1,0 +1,86 @@
+"""The compute path's resolve pass (forward_resolve.comp.glsl) on hand-made weight sums: a pixel under
+half weight shows only inside a crack (enough covered neighbours), never along a silhouette, and never
+where no splat reaches its centre."""
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.gpu
+
+
+def _resolve(weights: np.ndarray) -> np.ndarray:
+    """(H, W) bool: the pixels the resolve shows for these weight sums (row 0 at the bottom). The sums
+    are made by the accumulation pass itself, from one splat record a pixel: a point-sized ellipse on
+    its centre (the kernel is 1 there) with the pixel's weight and colour 0.5."""
+    import gpu
+
+    from c3rc_reflections import gpu_shaders
+    from c3rc_reflections.addon.gpu.compute_forward import RECORD_SHIFT, read_texture, supported
+    from c3rc_reflections.addon.gpu.targets import bind
+
+    if not supported():
+        pytest.skip("the compute path needs Blender 5.0 or newer")
+    h, w = weights.shape
+    ys, xs = np.nonzero(weights > 0)
+    n = len(xs)
+    width = 1 << RECORD_SHIFT
+    assert n <= width
+    depth = 0.5  # float bits 0x3F000000: the kind bit (the lowest) 0, a diffuse point's
+
+    def records(rows: np.ndarray) -> object:
+        data = np.zeros((width, 4), np.float32)
+        data[:n] = rows
+        return gpu.types.GPUTexture(
+            (width, 1), format="RGBA32F", data=gpu.types.Buffer("FLOAT", data.size, data.ravel())
+        )
+
+    ones = np.ones(n)
+    rec = {
+        "rec_geo": records(np.c_[xs + 0.5, ys + 0.5, depth * ones, weights[ys, xs]]),
+        "rec_ell": records(np.c_[16.0 * ones, 0.0 * ones, 16.0 * ones, ones]),  # 0.25 px across
+        "rec_col": records(np.c_[0.5 * ones, 0.5 * ones, 0.5 * ones, 0.0 * ones]),
+        "rec_pos": records(np.c_[0.5 * ones, 0.5 * ones, 0.5 * ones, ones]),
+    }
+    depth_img = gpu.types.GPUTexture((w, h), format="R32UI")
+    depth_img.clear(format="UINT", value=(int(np.float32(depth).view(np.uint32)),))
+    counter = gpu.types.GPUTexture((1, 1), format="R32UI")
+    counter.clear(format="UINT", value=(n,))
+    accum = gpu.types.GPUTexture((4 * w, 2 * h), format="R32UI")
+    accum.clear(format="UINT", value=(0,))
+    size = {"width": w, "height": h}
+    shader = bind(
+        gpu_shaders.get("forward_accumulate"),
+        ints={"total": width, "record_shift": RECORD_SHIFT, **size},
+        images={**rec, "depth_img": depth_img, "accum_img": accum, "counter_img": counter},
+    )
+    gpu.compute.dispatch(shader, -(-n // 64), 1, 1)
+    color = gpu.types.GPUTexture((w, h), format="RGBA32F")
+    position = gpu.types.GPUTexture((w, h), format="RGBA32F")
+    shader = bind(
+        gpu_shaders.get("forward_resolve"),
+        ints=size,
+        images={"accum_img": accum, "color_out": color, "position_out": position},
+    )
+    gpu.compute.dispatch(shader, -(-w // 8), -(-h // 8), 1)
+    out = read_texture(color)
+    shown = out[..., 3] > 0.5
+    assert np.allclose(out[shown][:, :3], 0.5, atol=1e-3)  # filled pixels keep their own colour
+    return shown
+
+
+def test_cracks_fill_and_silhouettes_do_not_grow(gpu_info):
+    w = np.zeros((24, 24))
+    w[4:20, 4:12] = 1.0  # a covered square, its right edge at column 11
+    w[8, 8] = 0.3  # a one-pixel hole inside: 8 covered neighbours -> shown
+    w[12, 5:9] = 0.3  # a short crack: its ends have 7 covered neighbours, its inside 6
+    w[16, 8] = 0.0  # no splat reaches this centre: stays empty however it is surrounded
+    w[4:20, 12] = 0.3  # the silhouette's fringe: 3 covered neighbours -> stays empty
+    w[2, 2] = 0.3  # a lone fringe pixel outside
+    shown = _resolve(w)
+    assert shown[8, 8]
+    assert shown[12, 5] and shown[12, 8] and not shown[12, 6] and not shown[12, 7]
+    assert not shown[16, 8]
+    assert not shown[4:20, 12].any() and not shown[2, 2]
+    expected = w >= 0.5  # and nothing else shows
+    expected[8, 8] = expected[12, 5] = expected[12, 8] = True
+    assert np.array_equal(shown, expected)
