@@ -70,8 +70,9 @@ def test_sphere_over_floor_against_the_exact_answer(blank_file, gpu_info, path):
     median, p95, holes, spurious, rim_holes = scores(renderer.render(inp, aov=True), inp)
     renderer.free()
     if path == "compute":
-        # Measured 0.11 / 0.35 px, holes 0.3 % (isolated pixels along the cube's reflected outline:
-        # the cube's splat cores hide the floor where its weight stays under half), spurious 0.2 %.
+        # Measured 0.11 / 0.35 px, holes 0.1 % (isolated pixels along the cube's reflected outline:
+        # the cube's splat cores hide the floor where its weight stays under half; 0.3 % before the
+        # resolve filled cracks), spurious 0.2 %.
         assert median <= 0.35 and p95 <= 0.8, (median, p95)
         assert holes <= 0.005 and spurious <= 0.005, (holes, spurious)
     else:
