@@ -29,15 +29,21 @@ def dish_hits(view_proj, viewport):
     return np.isfinite(points[..., 0]), mirror
 
 
-def frame(renderer, density):
+def render_dish(renderer, density, **kw):
+    """(shown, expected, on the mirror) per pixel: what the renderer shows of the cube, and the exact
+    cap's."""
     cube = shapes.box((2 * HALF,) * 3)
     count = max(int(density * 6 * (2 * HALF) ** 2), 2000)
     src = S.source("cube", *cube, (0.9, 0.5, 0.05), count, S.translation(*CUBE_AT))
     inp = S.inputs(dish(), [(src, cube)], eye=EYE, target=TARGET, fov_deg=FOV_DEG, size=(SIZE, SIZE),
-                   splat_px=2.0, background=(0.0, 0.0, 1.0))  # fmt: skip
+                   splat_px=2.0, background=(0.0, 0.0, 1.0), **kw)  # fmt: skip
     out = renderer.render(inp, aov=True)
     expected, mirror = dish_hits(inp.view_proj, inp.viewport)
-    shown = np.isfinite(out["position"][..., 0])
+    return np.isfinite(out["position"][..., 0]), expected, mirror
+
+
+def frame(renderer, density):
+    shown, expected, mirror = render_dish(renderer, density)
     holes = (expected & ~shown).sum() / expected.sum()
     spurious = (shown & mirror & ~expected).sum() / (mirror & ~expected).sum()
     return holes, spurious
@@ -60,6 +66,22 @@ def test_a_dish_with_an_object_at_its_focus_has_no_holes(path_renderer):
     # Measured: compute 1.2 % / 0.9 %, vertex 0.8 % / 2.7 % (the issue asks for at most 2 % holes).
     assert holes <= 0.02, holes
     assert spurious <= 0.05, spurious
+
+
+def test_multiple_projections_fill_pixels_of_the_dish(path_renderer):
+    """Near the focus a camera's reflected rays cross, so a cube point can lie on one camera's rays two
+    or three times (paper sec. 5.1). Some pixels only those further roots fill, and there the exact
+    cap shows the cube too."""
+    v, f, n = dish()
+    density = needed_density(v, f, n, EYE, focal_px(), CUBE_AT - HALF, CUBE_AT + HALF, 2.0)
+    shown = {mp: render_dish(path_renderer, density, multiple_projections=mp) for mp in (True, False)}
+    expected = shown[True][1]
+    only = shown[True][0] & ~shown[False][0]
+    # Measured: compute 18 pixels, all on the cube's exact reflection, none lost; the vertex path 2
+    # (its 2-px splats and hole filling cover most of the others already).
+    assert only.sum() >= (10 if path_renderer.forward_path == "compute" else 1), only.sum()
+    assert (only & expected).sum() >= 0.9 * only.sum()
+    assert (shown[False][0] & ~shown[True][0]).sum() <= 0.1 * only.sum()
 
 
 def test_the_flat_rule_leaves_the_dish_full_of_holes(gpu_info):
