@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .c3rc import C3RCSet
-from .cubic import solve_cubic
+from .cubic import solve_quadratic
 
 __all__ = ["MultiProjection", "ray_side_quadratics", "multi_projection_intervals"]
 
@@ -70,20 +70,13 @@ def ray_side_quadratics(cams: C3RCSet) -> np.ndarray:
     dimensionless, in the cameras' dtype.
     """
     d = cams.d
-    return np.stack(
-        [
-            np.sum(d * cams.n0[:, None], -1),
-            np.sum(d * cams.n1[:, None], -1),
-            np.sum(d * cams.n2[:, None], -1),
-        ],
-        axis=-1,
-    )
+    return np.stack([np.einsum("nij,nj->ni", d, n) for n in (cams.n0, cams.n1, cams.n2)], axis=-1)
 
 
 def _min_g(q: np.ndarray, s: np.ndarray) -> np.ndarray:
     # q (N, 3, 3), s (N, M) -> min_j g_j(s) (N, M)
     g = q[:, None, :, 0] + s[..., None] * (q[:, None, :, 1] + s[..., None] * q[:, None, :, 2])
-    return np.min(g, axis=-1)
+    return np.minimum(np.minimum(g[..., 0], g[..., 1]), g[..., 2])  # a short axis: faster than min()
 
 
 def multi_projection_intervals(cams: C3RCSet) -> MultiProjection:
@@ -96,9 +89,8 @@ def multi_projection_intervals(cams: C3RCSet) -> MultiProjection:
     """
     q = ray_side_quadratics(cams).astype(np.float64)
     n = q.shape[0]
-    roots, real = solve_cubic(q[..., 0], q[..., 1], q[..., 2], np.zeros_like(q[..., 0]))
-    r = np.where(real & (roots > 0), roots, np.inf).reshape(n, 9)
-    r = np.sort(r, axis=1)[:, :6]
+    roots, real = solve_quadratic(q[..., 0], q[..., 1], q[..., 2])
+    r = np.sort(np.where(real & (roots > 0), roots, np.inf).reshape(n, 6), axis=1)
     bp = np.concatenate([np.zeros((n, 1)), r, np.full((n, 1), np.inf)], axis=1)  # (n, 8)
     lo, hi = bp[:, :-1], bp[:, 1:]  # (n, 7) segments
     seg_ok = np.isfinite(lo) & (hi > lo)

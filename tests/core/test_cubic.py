@@ -124,3 +124,59 @@ def test_broadcast_and_sorted():
     np.testing.assert_allclose(s[0], [1, 2, 3], atol=1e-12)
     real = s[1][m[1]]
     assert np.all(np.diff(real) >= 0)
+
+
+# -- solve_quadratic: the same contract, two slots ------------------------------------------------
+
+
+def test_quadratic_known_roots_both_dtypes():
+    from c3rc_reflections.addon.core.cubic import solve_quadratic
+
+    rng = np.random.default_rng(5)
+    r = np.sort(rng.uniform(-3, 3, size=(5000, 2)), axis=1)
+    r = r[np.diff(r, axis=1)[:, 0] > 0.1]
+    lead = rng.choice([-1, 1], len(r)) * 10 ** rng.uniform(-3, 3, len(r))
+    c2, c1, c0 = lead, -lead * r.sum(1), lead * r.prod(1)
+    s, m = solve_quadratic(c0, c1, c2)
+    assert s.dtype == np.float64 and m.all()
+    np.testing.assert_allclose(s, r, rtol=0, atol=1e-10)
+    s32, m32 = solve_quadratic(*(x.astype(np.float32) for x in (c0, c1, c2)))
+    assert s32.dtype == np.float32 and m32.all()
+    np.testing.assert_allclose(s32, r, rtol=0, atol=2e-5 * 3)  # a few float32 ulps of |r| <= 3
+
+
+def test_quadratic_agrees_with_the_cubic_solver_on_random_coefficients():
+    from c3rc_reflections.addon.core.cubic import solve_quadratic
+
+    rng = np.random.default_rng(6)
+    c = rng.normal(size=(3, 20000)) * 10 ** rng.uniform(-4, 4, size=(3, 20000))
+    s, m = solve_quadratic(c[0], c[1], c[2])
+    sc, mc = solve_cubic(c[0], c[1], c[2], np.zeros(20000))
+    assert np.array_equal(m.sum(1), mc.sum(1))
+    both = m.sum(1) == 2
+    np.testing.assert_allclose(s[both], sc[both][:, :2], rtol=1e-9, atol=1e-12)
+
+
+def test_quadratic_stiff_cases():
+    from c3rc_reflections.addon.core.cubic import solve_quadratic
+
+    # Degree drop: a vanishing square term leaves the linear root; a huge one is dropped.
+    s, m = solve_quadratic(np.array([2.0, 2.0, 1.0, 0.0]), np.array([-1.0, -1.0, 0.0, 0.0]),
+                           np.array([0.0, 1e-40, 0.0, 0.0]))  # fmt: skip
+    assert m[0].sum() == 1 and s[0][m[0]][0] == pytest.approx(2.0)
+    assert m[1].sum() == 1 and s[1][m[1]][0] == pytest.approx(2.0)  # the other root, 1e40, is dropped
+    assert not m[2].any() and not m[3].any()  # a nonzero constant; all zero (every t): no roots
+    # A double root in both slots, exactly; complex roots none.
+    s, m = solve_quadratic(np.array([1.0, 1.0]), np.array([-2.0, 0.0]), np.array([1.0, 1.0]))
+    assert m[0].all() and np.array_equal(s[0], [1.0, 1.0]) and not m[1].any()
+    # No overflow or NaN at extreme magnitudes, float32 included.
+    for dt in (np.float32, np.float64):
+        big = np.finfo(dt).max / 4
+        s, m = solve_quadratic(
+            np.array([-big / 2], dt), np.array([big / 2], dt), np.array([big], dt)
+        )  # (t + 1)(t - 0.5)
+        assert np.isfinite(s).all() and m.all()
+        np.testing.assert_allclose(np.sort(s[0]), [-1.0, 0.5], rtol=1e-5)
+    # Cancellation: roots 1e-8 and 1e8 both to full relative precision in float64.
+    s, m = solve_quadratic(np.array([1.0]), np.array([-(1e8 + 1e-8)]), np.array([1.0]))
+    np.testing.assert_allclose(s[0], [1e-8, 1e8], rtol=1e-14)
