@@ -12,10 +12,10 @@ from c3rc_reflections.addon.core.views import look_at, perspective
 from c3rc_reflections.addon.dev import shapes
 
 
-def source(name, verts, faces, color, count, matrix=None, seed=0, vertex_normals=None):
+def source(name, verts, faces, color, count, matrix=None, seed=0, vertex_normals=None, leaf_size=64):
     fc = np.tile(np.asarray([*color, 1.0], np.float32), (len(faces), 1))
     pts = sample_mesh(verts, faces, count=count, face_colors=fc, seed=seed, vertex_normals=vertex_normals)
-    tree = build_kdtree(pts.positions, leaf_size=64)
+    tree = build_kdtree(pts.positions, leaf_size=leaf_size)
     m = np.eye(4) if matrix is None else np.asarray(matrix, np.float64)
     p = np.asarray(verts, np.float64)[np.asarray(faces)]
     area = float(0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1).sum())

@@ -345,6 +345,28 @@ def test_level_of_detail_keeps_the_reflection_accurate(gpu_info, path):
     r.free()
 
 
+def test_leaves_larger_than_a_work_group_render_the_same(gpu_info):
+    """Large kd-tree leaves (`c3rc compare`'s leaf-size sweep, or points the tree cannot split) give
+    (camera, leaf) pairs of more points than pass 1a's work groups have invocations, so more groups
+    than pairs: the frame draws (it raised once) and shows what the default 64-point leaves show."""
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    r = ReflectionRenderer()
+    shown = {}
+    for leaf in (64, 2048):
+        src = S.source(f"box {leaf}", *BOX, (0.1, 0.8, 0.1), 60000, S.translation(*BOX_AT), leaf_size=leaf)
+        v, f, n = S.sphere_reflector()
+        inp = S.inputs((v, f, n), [(src, BOX)], eye=(0, -4, 0.8), target=(0.3, 0, 0), splat_px=1.0,
+                       background=(0.0, 0.0, 1.0), cull_backfacing_points=True, lod_px=None)  # fmt: skip
+        out = r.render(inp, aov=True)
+        if leaf == 2048:  # the case under test: more groups of 64 candidate points than pairs
+            assert out["stats"].candidate_points > 64 * out["stats"].candidate_pairs
+        shown[leaf] = np.isfinite(out["position"][..., 0])
+    r.free()
+    assert shown[64].sum() > 500
+    assert (shown[64] ^ shown[2048]).sum() <= 0.02 * shown[64].sum()
+
+
 def test_compute_splats_keep_their_accuracy_far_from_the_origin(gpu_info):
     """Everything moved by 1e5: the frame is drawn relative to the reflectors, so float32 holds."""
     r = compute_renderer()

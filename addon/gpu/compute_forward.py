@@ -172,14 +172,15 @@ class ComputeForward:
                 continue
             pairs = item.pairs
             rows = np.stack([pairs.cam, pairs.start, pairs.count, item.multi.astype(np.int64)], 1)
-            prefix = np.zeros((pairs.n_pairs, 4), np.float32)
             excl = np.cumsum(pairs.count) - pairs.count
-            prefix[:, 0] = excl
             # Channel 1, per work group of pass 1a: the pair of its first invocation, so each
-            # invocation's binary search runs over its group's few pairs (groups <= pairs: a pair
-            # holds at most a leaf's points, fewer than a group's invocations).
+            # invocation's binary search runs over its group's pairs. A leaf the kd-tree could not
+            # split (coincident points) may hold more points than a group has invocations, so
+            # there may be more groups than pairs: the table is as long as the longer of the two.
             step = gpu_shaders.SPECS["forward_project"].local_size[0]
             first = np.searchsorted(excl, np.arange(0, total, step), side="right") - 1
+            prefix = np.zeros((max(pairs.n_pairs, len(first)), 4), np.float32)
+            prefix[: pairs.n_pairs, 0] = excl
             prefix[: len(first), 1] = first
             # Kept in locals until the dispatch: a texture Python no longer references is freed.
             pairs_tex = texture_rgba32f(rows.astype(np.float32), 1 << PAIRS_SHIFT)[0]
