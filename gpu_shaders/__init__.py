@@ -29,6 +29,20 @@ def source(name: str) -> str:
     return path.read_text()
 
 
+def culling_defines() -> dict[str, str]:
+    """The macros the GPU culling's shaders share with Python: gpu/cull.py's table layout, the level of
+    detail's bins (core/lod.py) and the float64 reference's margins (core/culling.py, core/facing.py)."""
+    from ..addon.core.culling import REL_EDGE, REL_EXTENT
+    from ..addon.core.facing import BASE_SLACK
+    from ..addon.core.lod import BINS
+    from ..addon.gpu.cull import CAM_IN, CAM_TEXELS, LOD_TEXELS, MAX_PLANES, WIDTH
+
+    ints = {"SHIFT": WIDTH.bit_length() - 1, "CAM_IN": CAM_IN, "CAM_TEXELS": CAM_TEXELS}
+    ints |= {"MAX_PLANES": MAX_PLANES, "LOD_TEXELS": LOD_TEXELS, "BINS": BINS}
+    floats = {"REL_EDGE": REL_EDGE, "REL_EXTENT": REL_EXTENT, "BASE_SLACK": BASE_SLACK}
+    return {k: str(int(v)) for k, v in ints.items()} | {k: repr(float(v)) for k, v in floats.items()}
+
+
 @dataclass(frozen=True)
 class ShaderSpec:
     """What one shader declares: sources, vertex inputs, push constants, samplers, varyings."""
@@ -45,7 +59,7 @@ class ShaderSpec:
     frame_block: bool = False  # the forward phase's C3RCFrame uniform block
     contract: bool = False  # the projection contract's macros (core.contract)
     view_lut: bool = False  # the view table's range macros (core.view_lut)
-    culling: bool = False  # the culling reference's margins (core.culling, core.facing)
+    culling: bool = False  # the GPU culling's table layout and the reference's margins (culling_defines)
     images: tuple[tuple[str, str, str, str], ...] = ()  # compute: (format, type, name, READ/WRITE/RW)
     local_size: tuple[int, int, int] | None = None  # set: a compute shader
 
@@ -68,15 +82,8 @@ class ShaderSpec:
             info.define("C3RC_LUT_LOG2_MIN", f"{LOG2_MIN:.6f}")
             info.define("C3RC_LUT_LOG2_MAX", f"{LOG2_MAX:.6f}")
         if self.culling:
-            from ..addon.core.culling import REL_EDGE, REL_EXTENT
-            from ..addon.core.facing import BASE_SLACK
-
-            for macro, value in (
-                ("REL_EDGE", REL_EDGE),
-                ("REL_EXTENT", REL_EXTENT),
-                ("BASE_SLACK", BASE_SLACK),
-            ):
-                info.define(macro, f"{value!r}")
+            for macro, value in culling_defines().items():
+                info.define(macro, value)
         if self.frame_block:
             info.typedef_source(C3RC_FRAME.glsl())
             info.uniform_buf(0, C3RC_FRAME.name, "frame")
@@ -257,6 +264,8 @@ SPECS: dict[str, ShaderSpec] = {
             ("RGBA32F", "FLOAT_2D", "rep_img", "WRITE"),
             ("R32UI", "UINT_2D_ATOMIC", "counters", "RW"),
         ),  # fmt: skip
+        culling=True,
+        vertex_lib=("cull_common.glsl",),
         local_size=(64, 1, 1),
     ),
     "forward_project": ShaderSpec(

@@ -13,24 +13,13 @@
 // Per node: node_tex (lo + first child, hi + child count, the representative's radius), cone_tex
 // (axis + sin half-angle, centre + bounding radius, min axis . P; read only with `facing`).
 
-#define SHIFT 12
-#define CAM_TEXELS 5
-#define MAX_PLANES 16
 #define NODE_TEXELS 3
 #define CONE_TEXELS 3
-#define LOD_TEXELS 23
-#define BINS 16
-#define REL32 4.0e-6  // relative slack of a float32 comparison of a few products and sums
 #define REL_PLANE 1.0e-6  // the same for a box against a plane (16 ulps)
 
 vec4 at(sampler2D tex, int index)
 {
-  return texelFetch(tex, ivec2(index & ((1 << SHIFT) - 1), index >> SHIFT), 0);
-}
-
-vec4 cam_row(int index)
-{
-  return at(cam_tex, index);
+  return texelFetch(tex, xy_of(index), 0);
 }
 
 // A leaf pair (list 1) or a representative pair (list 2), both lists running over the levels; the
@@ -38,7 +27,7 @@ vec4 cam_row(int index)
 void emit(int list, vec2 pair)
 {
   int slot = int(imageAtomicAdd(counters, ivec2(list, 0), 1u));
-  ivec2 xy = ivec2(slot & ((1 << SHIFT) - 1), slot >> SHIFT);
+  ivec2 xy = xy_of(slot);
   if (slot >= out_capacity) {
     return;
   }
@@ -84,12 +73,12 @@ void main()
   if (i >= n_pairs) {
     return;
   }
-  vec4 pr = imageLoad(pairs_img, ivec2(i & ((1 << SHIFT) - 1), i >> SHIFT));
+  vec4 pr = imageLoad(pairs_img, xy_of(i));
   int cam = int(pr.x + 0.5), node = int(pr.y + 0.5);
   vec4 n0 = at(node_tex, node * NODE_TEXELS), n1 = at(node_tex, node * NODE_TEXELS + 1);
   vec3 lo = n0.xyz, hi = n1.xyz;
-  vec4 c0 = cam_row(cam * CAM_TEXELS);
-  vec3 clo = c0.xyz, chi = cam_row(cam * CAM_TEXELS + 1).xyz;
+  vec4 c0 = at(cam_tex, cam * CAM_TEXELS);
+  vec3 clo = c0.xyz, chi = at(cam_tex, cam * CAM_TEXELS + 1).xyz;
   bool keep = all(lessThanEqual(lo, chi)) && all(greaterThanEqual(hi, clo));
   vec3 centre = 0.5 * (lo + hi), half_size = 0.5 * (hi - lo);
   int n_planes = int(c0.w + 0.5);
@@ -105,8 +94,8 @@ void main()
   if (keep && use_facing == 1) {
     vec4 cone_a = at(cone_tex, node * CONE_TEXELS), cone_b = at(cone_tex, node * CONE_TEXELS + 1);
     vec4 cone_c = at(cone_tex, node * CONE_TEXELS + 2);  // every point faces away from every point of the (widened) base: no candidate
-    vec3 w1 = cam_row(cam * CAM_TEXELS + 2).xyz, w2 = cam_row(cam * CAM_TEXELS + 3).xyz;
-    vec3 w3 = cam_row(cam * CAM_TEXELS + 4).xyz;
+    vec3 w1 = at(cam_tex, cam * CAM_TEXELS + 2).xyz, w2 = at(cam_tex, cam * CAM_TEXELS + 3).xyz;
+    vec3 w3 = at(cam_tex, cam * CAM_TEXELS + 4).xyz;
     vec3 axis = cone_a.xyz;
     float max_b = max(max(dot(axis, w1), dot(axis, w2)), dot(axis, w3));
     float reach = max(max(distance(w1, cone_b.xyz), distance(w2, cone_b.xyz)), distance(w3, cone_b.xyz)) + cone_b.w;
@@ -134,7 +123,7 @@ void main()
   for (int k = 0; k < count; k++) {  // 8 children at most: next_capacity = 8 x the level's pairs fits
     int slot = first + k;
     {
-      imageStore(next_img, ivec2(slot & ((1 << SHIFT) - 1), slot >> SHIFT), vec4(pr.x, n0.w + float(k), 0.0, 0.0));
+      imageStore(next_img, xy_of(slot), vec4(pr.x, n0.w + float(k), 0.0, 0.0));
     }
   }
 }

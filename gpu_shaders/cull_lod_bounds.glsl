@@ -5,8 +5,6 @@
 // is drawn as its representative only where the reference would allow it too, up to those ulps.
 // The edges and directions are translation-free, so the base may be given relative to any point c.
 
-#define LOD_TEXELS 23
-#define BINS 16
 #define LOD_LEVELS 5   // sparse-table levels: maxima over 1, 2, 4, 8, 16 bins
 #define REL_DET 1.0e-5 // float32 allowance on the determinant, relative to its terms' magnitudes
 #define REL_MAG 1.0e-5 // and on the bound
@@ -91,7 +89,7 @@ void lod_bounds(int cam, vec3 c, vec3 v[3], vec3 d[3], float pixels)
   // The root box's t-range, as node_magnification computes a node's (the same rounding allowance).
   bool ok = u_min > 0.0;
   float p_hi = dot(max(u * root_lo, u * root_hi), vec3(1.0)), p_lo = dot(min(u * root_lo, u * root_hi), vec3(1.0));
-  float slack = 4.0e-6 * (dot(abs(u), max(abs(root_lo), abs(root_hi))) + abs(b_min) + abs(b_max));
+  float slack = REL32 * (dot(abs(u), max(abs(root_lo), abs(root_hi))) + abs(b_min) + abs(b_max));
   float t_lo = ok ? max((p_lo - slack - b_max) / u_max, 0.0) : 0.0;
   float t_hi = ok ? max((p_hi + slack - b_min) / u_min, t_lo) : 0.0;
   float edge = max(length(e1), length(e2));

@@ -18,10 +18,6 @@
 //      counters (0: live cameras, 1: unbounded cameras); with use_lod, lod_img (cull_lod_bounds.glsl;
 //      the pixels per barycentric unit come in v_0 - c's w).
 
-#define CAM_IN 10
-#define CAM_TEXELS 5
-#define MAX_PLANES 16
-// REL_EDGE, REL_EXTENT (core/culling.py's margin) and BASE_SLACK (core/facing.py) come defined.
 #define REL_ROUND 1.0e-6   // float32 rounding of a point and of a dot product with it (16 ulps), relative
 #define ULPS_8 4.8e-7    // 8 float32 ulps: a sum, a difference or a 3-term dot product, relative
 #define REL_DEGENERATE 1.0e-5  // a bound computed from quantities this small (relative) is not trusted

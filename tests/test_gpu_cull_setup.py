@@ -26,12 +26,17 @@ def _pairs(res) -> set[tuple[int, int]]:
     return set(zip(res.cam.tolist(), res.leaf.tolist(), strict=True))
 
 
-def _gpu_cull(tree, v, d, t_box=None):
+def _needs_compute():
     from c3rc_reflections.addon.gpu.compute_forward import supported
-    from c3rc_reflections.addon.gpu.cull import gpu_cull
 
     if not supported():
         pytest.skip("Blender 4.5 culls in numpy only (its compute images store one channel)")
+
+
+def _gpu_cull(tree, v, d, t_box=None):
+    from c3rc_reflections.addon.gpu.cull import gpu_cull
+
+    _needs_compute()
     return gpu_cull(tree, v, d, t_box=t_box)
 
 
@@ -81,11 +86,9 @@ def test_gpu_lod_bounds_match_the_reference(gpu_info, spread):
     ``lod.camera_bounds`` in float64: the same terms, the same bins at infinity (folds), and every
     finite bound at least the reference's (up to float32 rounding) and rarely much above it."""
     from c3rc_reflections.addon.core.lod import camera_bounds
-    from c3rc_reflections.addon.gpu.compute_forward import supported
     from c3rc_reflections.addon.gpu.cull import LOD_TEXELS, lod_rows, setup_tables
 
-    if not supported():
-        pytest.skip("Blender 4.5 culls in numpy only (its compute images store one channel)")
+    _needs_compute()
     rng = np.random.default_rng(11)
     pts = rng.uniform(-3.0, 3.0, size=(20_000, 3))
     tree = build_kdtree(pts[np.linalg.norm(pts, axis=1) > 1.2].astype(np.float32))

@@ -16,7 +16,7 @@ def _resolve(weights: np.ndarray) -> np.ndarray:
 
     from c3rc_reflections import gpu_shaders
     from c3rc_reflections.addon.gpu.compute_forward import RECORD_SHIFT, read_texture, supported
-    from c3rc_reflections.addon.gpu.targets import bind
+    from c3rc_reflections.addon.gpu.targets import bind, texture_rgba32f
 
     if not supported():
         pytest.skip("the compute path needs Blender 5.0 or newer")
@@ -28,11 +28,7 @@ def _resolve(weights: np.ndarray) -> np.ndarray:
     depth = 0.5  # float bits 0x3F000000: the kind bit (the lowest) 0, a diffuse point's
 
     def records(rows: np.ndarray) -> object:
-        data = np.zeros((width, 4), np.float32)
-        data[:n] = rows
-        return gpu.types.GPUTexture(
-            (width, 1), format="RGBA32F", data=gpu.types.Buffer("FLOAT", data.size, data.ravel())
-        )
+        return texture_rgba32f(rows, width)[0]
 
     ones = np.ones(n)
     rec = {

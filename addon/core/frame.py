@@ -448,18 +448,16 @@ def cull_source(
     v_base: np.ndarray,
     ppb: np.ndarray | None,
     lod_px: float | None,
-    t_box: np.ndarray | None = None,
 ) -> CullResult:
     """The backward phase for one source, in numpy: its kd-tree against the cameras (v, d) in its
     object space (v may start along the rays: a mirror's own points skip its own surface), with the
     normal cones' test against the base triangles ``v_base`` where the source has cones, and the level
-    of detail where ``ppb`` (pixels per barycentric unit, per camera) is given; ``t_box`` as in
-    :func:`core.culling.cull`."""
+    of detail where ``ppb`` (pixels per barycentric unit, per camera) is given."""
     cones = src.node_cones()
     # Nodes whose every point faces away from the camera's base show nothing through it.
     away = None if cones is None else facing_away_test(cones, v_base)
     rep_test = None if ppb is None or lod_px is None else _representable(src, v, d, ppb, lod_px)
-    return cull(src.tree, v, d, None, representable=rep_test, facing_away=away, t_box=t_box)
+    return cull(src.tree, v, d, None, representable=rep_test, facing_away=away)
 
 
 def _representable(src: Source, v: np.ndarray, d: np.ndarray, ppb: np.ndarray, lod_px: float) -> Callable:

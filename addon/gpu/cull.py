@@ -21,7 +21,7 @@ from ..core.frame import Source
 from ..core.kdtree import KDTree
 from .targets import GPU_CLOCK, bind, read_texture_data, texture_rgba32f
 
-WIDTH = 1 << 12  # every table and list is 2^12 texels a row (cull_level.comp.glsl's SHIFT)
+WIDTH = 1 << 12  # every table and list is 2^12 texels a row (the shaders' SHIFT: gpu_shaders.culling_defines)
 CAM_IN = 10  # per camera into the setup: c = v_0 (w: the bound on t or -1), v_i - c, d_i, the facing base
 CAM_TEXELS = 5  # per camera out of it: lo + plane count, hi, the widened base (cull_level.comp.glsl)
 MAX_PLANES = 16
@@ -286,7 +286,6 @@ def gpu_cull_source(
     ppb: np.ndarray | None,
     lod_px: float | None,
     lists: CullLists | None = None,
-    t_box: np.ndarray | None = None,
 ) -> CullResult:
     """``core.frame.cull_source`` on the GPU: the same tests for one source; its node tables are kept
     with the source's other per-tree data, the list images in ``lists``."""
@@ -307,7 +306,6 @@ def gpu_cull_source(
         lod_px=lod_px,
         tables=tables,
         lists=lists,
-        t_box=t_box,
     )
 
 
