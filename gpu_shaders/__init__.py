@@ -29,15 +29,23 @@ def source(name: str) -> str:
     return path.read_text()
 
 
+# The GPU culling's table layout (gpu/cull.py fills and reads these tables; culling_defines gives the
+# shaders the same numbers).
+CULL_WIDTH = 1 << 12  # every table and list is 2^12 texels a row (the shaders' SHIFT)
+CAM_IN = 10  # per camera into the setup: c = v_0 (w: the bound on t or -1), v_i - c, d_i, the facing base
+CAM_TEXELS = 5  # per camera out of it: lo + plane count, hi, the widened base
+MAX_PLANES = 16
+LOD_TEXELS = 23  # per camera: u, u_min; u_max, b_min, b_max, pixels; t0, scale, log_ratio; 80 table values
+
+
 def culling_defines() -> dict[str, str]:
-    """The macros the GPU culling's shaders share with Python: gpu/cull.py's table layout, the level of
+    """The macros the GPU culling's shaders share with Python: the table layout above, the level of
     detail's bins (core/lod.py) and the float64 reference's margins (core/culling.py, core/facing.py)."""
     from ..addon.core.culling import REL_EDGE, REL_EXTENT
     from ..addon.core.facing import BASE_SLACK
     from ..addon.core.lod import BINS
-    from ..addon.gpu.cull import CAM_IN, CAM_TEXELS, LOD_TEXELS, MAX_PLANES, WIDTH
 
-    ints = {"SHIFT": WIDTH.bit_length() - 1, "CAM_IN": CAM_IN, "CAM_TEXELS": CAM_TEXELS}
+    ints = {"SHIFT": CULL_WIDTH.bit_length() - 1, "CAM_IN": CAM_IN, "CAM_TEXELS": CAM_TEXELS}
     ints |= {"MAX_PLANES": MAX_PLANES, "LOD_TEXELS": LOD_TEXELS, "BINS": BINS}
     floats = {"REL_EDGE": REL_EDGE, "REL_EXTENT": REL_EXTENT, "BASE_SLACK": BASE_SLACK}
     return {k: str(int(v)) for k, v in ints.items()} | {k: repr(float(v)) for k, v in floats.items()}

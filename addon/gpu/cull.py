@@ -21,11 +21,9 @@ from ..core.frame import Source
 from ..core.kdtree import KDTree
 from .targets import GPU_CLOCK, bind, read_texture_data, texture_rgba32f
 
-WIDTH = 1 << 12  # every table and list is 2^12 texels a row (the shaders' SHIFT: gpu_shaders.culling_defines)
-CAM_IN = 10  # per camera into the setup: c = v_0 (w: the bound on t or -1), v_i - c, d_i, the facing base
-CAM_TEXELS = 5  # per camera out of it: lo + plane count, hi, the widened base (cull_level.comp.glsl)
-MAX_PLANES = 16
-LOD_TEXELS = 23  # per camera: u, u_min; u_max, b_min, b_max, pixels; t0, scale, log_ratio; 80 table values
+WIDTH = gpu_shaders.CULL_WIDTH  # the tables' layout lives with the shaders (gpu_shaders.culling_defines)
+CAM_IN, CAM_TEXELS = gpu_shaders.CAM_IN, gpu_shaders.CAM_TEXELS
+MAX_PLANES, LOD_TEXELS = gpu_shaders.MAX_PLANES, gpu_shaders.LOD_TEXELS
 MAX_ROWS = 16384
 MAX_GROUPS_X = 32768
 LOCAL = 64
