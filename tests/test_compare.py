@@ -172,6 +172,26 @@ def test_position_coded_cycles_pass_matches_the_mirror_image_on_a_planar_mirror(
     assert sha256(path) == before
 
 
+@pytest.mark.cycles
+def test_exact_glossy_turns_filter_glossy_off_for_the_comparison_only(scene_files):
+    import bpy
+
+    from c3rc_reflections.addon.dev.compare import passes, pipeline
+    from c3rc_reflections.addon.dev.compare.scene_state import edits
+
+    bpy.ops.wm.open_mainfile(filepath=str(scene_files["planar_mirror"]))
+    cy = bpy.context.scene.cycles
+    cy.blur_glossy = 0.7
+    view = pipeline.resolve_view(None, None, None, "32x32")
+    with edits() as log:
+        passes.common_settings(log, view)
+        assert cy.blur_glossy == 0.0
+    assert cy.blur_glossy == pytest.approx(0.7)  # the user's setting is back
+    with edits() as log:
+        passes.common_settings(log, view, exact_glossy=False)
+        assert cy.blur_glossy == pytest.approx(0.7)
+
+
 # -- the command ------------------------------------------------------------------------------------------
 @pytest.mark.gpu
 @pytest.mark.cycles
@@ -215,6 +235,9 @@ def test_compare_writes_the_report_with_sane_metrics_and_leaves_the_file_alone(
     cycles = [r for r in m["sweep"] if r["method"] == "Cycles"]
     assert [r["spp"] for r in cycles] == [1, 2, 4]
     assert set(m["goal"]) >= {"geom_err_px_median", "flip", "under_1px", "holds"}
+    # every Cycles render had Filter Glossy off; the scene keeps its own value (Blender's default 1)
+    assert m["reference"]["filter_glossy"] == 0.0 and m["reference"]["scene_filter_glossy"] == 1.0
+    assert bpy.context.scene.cycles.blur_glossy == 1.0
     header = (out / "sweep.csv").read_text().splitlines()[0].split(",")
     assert header[:4] == ["method", "label", "frame_s", "cold_s"]
     html = (out / "report.html").read_text()

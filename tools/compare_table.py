@@ -56,6 +56,17 @@ def row(report: dict) -> list[str]:
     return [_fmt(values[h] if key is None else c3rc.get(key)) for h, key in COLUMNS]
 
 
+def glossy(reports: list[dict]) -> str:
+    """The Cycles renders' Filter Glossy across the reports, with the scenes' own values."""
+    used = sorted({r.get("reference", {}).get("filter_glossy", "?") for r in reports}, key=str)
+    scene = sorted({r.get("reference", {}).get("scene_filter_glossy", "?") for r in reports}, key=str)
+    text = f"Filter Glossy {', '.join(f'{g:g}' if isinstance(g, float) else str(g) for g in used)}"
+    if used == [0.0]:
+        text += " (an exact mirror; `c3rc compare --no-exact-glossy` keeps the scene's value"
+        text += f", here {', '.join(f'{g:g}' if isinstance(g, float) else str(g) for g in scene)})"
+    return text
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", required=True, type=Path)
@@ -74,6 +85,7 @@ def main() -> None:
         "Regenerate with `make compare-examples` (`c3rc compare --quick --no-eevee` on every built-in",
         "example, then `tools/compare_table.py`). FLIP inside the reflector mask against a converged Cycles",
         "reference; `median px`, `holes`, `spurious`: the geometry pass (see a report's method notes).",
+        f"Every Cycles render (reference and 1 spp) with {glossy(reports)}.",
         f"Blender {first.get('blender', '?')}, GPU: {first.get('gpu', '?')}. One run; times swing 2-3x",
         "between runs on this shared machine.",
         "",

@@ -38,6 +38,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "compilation (default: on, off with --quick)",
     )
     p.add_argument("--quick", action="store_true", help="a small sweep (tests, smoke runs)")
+    p.add_argument(
+        "--exact-glossy",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="every Cycles render with Filter Glossy 0 (default: on). The scene's Filter Glossy (Blender's "
+        "default 1) blurs mirrors after a diffuse bounce to cut noise, lighting what an exact mirror does "
+        "not; --no-exact-glossy keeps the scene's value",
+    )
     p.set_defaults(func=run_compare)
 
 
@@ -63,6 +71,7 @@ def run_compare(args: argparse.Namespace) -> int:
         do_sweep=args.sweep,
         eevee=(not args.quick) if args.eevee is None else args.eevee,
         quick=args.quick,
+        exact_glossy=args.exact_glossy,
     )
     c = s["c3rc"]
     print(

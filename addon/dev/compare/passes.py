@@ -58,9 +58,17 @@ def engine_name(kind: str) -> str:
     raise RuntimeError(f"no EEVEE engine in {list(items)}")
 
 
-def common_settings(log: SceneEdits, view: View) -> None:
-    """Camera, size and output format shared by every reference render."""
+def common_settings(log: SceneEdits, view: View, exact_glossy: bool = True) -> None:
+    """Camera, size and output format shared by every reference render.
+
+    ``exact_glossy``: Cycles' Filter Glossy off (0). At its default of 1 Cycles blurs a mirror for the
+    rays after a diffuse bounce to cut noise, a bias: light the mirror reflects then reaches surfaces an
+    exact mirror never lights (the concave dish example's cube underside takes the sun that way, twice
+    as bright as with 0).
+    """
     scene = bpy.context.scene
+    if exact_glossy:
+        log.set(scene.cycles, "blur_glossy", 0.0)
     r = scene.render
     log.set(scene, "camera", view.camera)
     log.set(r, "resolution_x", view.size[0])

@@ -32,6 +32,11 @@ METHOD_NOTES = [
     "light bounced between diffuse objects, light the mirror throws "
     "onto them (a cube's underside lit by the sun's reflection in a planar mirror), more than two "
     "bounces. FLIP measures those differences too, not only geometry.",
+    "- Every Cycles render here (reference and N spp) has Filter Glossy 0 unless --no-exact-glossy: "
+    "Blender's default of 1 blurs a mirror for the rays after a diffuse bounce to cut noise, so the "
+    "mirror throws light where an exact one cannot (the concave dish example: its cube's underside, "
+    "which the dish shows magnified, takes the sun that way and is twice as bright). C3RC draws the "
+    "exact mirror, as the comparison's geometry pass does.",
     "- Geometry: Cycles sees world-position-coded emission on the diffuse objects and perfect mirrors "
     "(Glossy, roughness 0); each mask pixel holds the world point the mirror shows (point-sampled at the "
     "pixel centre), compared with the C3RC position AOV.",
@@ -92,6 +97,7 @@ def run(
     eevee: bool = False,
     quick: bool = False,
     log: Callable[[str], None] = print,
+    exact_glossy: bool = True,
 ) -> dict:
     """Run the comparison and write the report into ``out``; returns the summary (also metrics.json)."""
     if samples < 1:
@@ -99,7 +105,18 @@ def run(
     deps.check_all()
     with properties.registered():  # the roles and settings saved in the file count, as in the viewport
         return _run(
-            scene_path, out, camera, reflectors, diffuse, resolution, samples, do_sweep, eevee, quick, log
+            scene_path,
+            out,
+            camera,
+            reflectors,
+            diffuse,
+            resolution,
+            samples,
+            do_sweep,
+            eevee,
+            quick,
+            log,
+            exact_glossy,
         )
 
 
@@ -115,6 +132,7 @@ def _run(
     eevee: bool,
     quick: bool,
     log: Callable[[str], None],
+    exact_glossy: bool,
 ) -> dict:
     from ...cli.render import open_scene
     from ...gpu.init import GPUUnavailableError, ensure_gpu
@@ -132,7 +150,8 @@ def _run(
         "resolution": f"{view.size[0]}x{view.size[1]}",
     }
     with tempfile.TemporaryDirectory(prefix="c3rc_compare_") as tmp, edits() as state:
-        passes.common_settings(state, view)
+        scene_filter_glossy = float(bpy.context.scene.cycles.blur_glossy)
+        passes.common_settings(state, view, exact_glossy)
         ctx = sweep.Context(view, samples, passes.position_offset(view), Path(tmp), render_args, log)
         log(f"reference: Cycles {samples} spp at {view.size[0]}x{view.size[1]} ...")
         ctx.reference = sweep.reference(ctx)
@@ -186,7 +205,14 @@ def _run(
         "blender": bpy.app.version_string,
         "gpu": getattr(gpu, "renderer", str(gpu)),
         "view": {**render_args, "size": list(view.size)},
-        "reference": {"samples": samples, "beauty_s": ref.beauty_s, "geometry_s": ref.geometry_s},
+        "reference": {
+            "samples": samples,
+            "beauty_s": ref.beauty_s,
+            "geometry_s": ref.geometry_s,
+            # Cycles' Filter Glossy in every Cycles render of the comparison, and the scene's own
+            "filter_glossy": 0.0 if exact_glossy else scene_filter_glossy,
+            "scene_filter_glossy": scene_filter_glossy,
+        },
         "c3rc": {k: v for k, v in c3.items() if k not in ("method", "label")},
         "goal": sweep.goal(rows) if rows else None,
         "notes": notes,

@@ -218,7 +218,9 @@ def markdown(summary: dict, rows: list[dict], pngs: list[str]) -> str:
         f"{', '.join(view['reflectors'])}; diffuse {', '.join(view['diffuse'])}. "
         f"Blender {summary['blender']}, GPU {summary['gpu']}.",
         "",
-        f"Reference: Cycles CPU, {ref['samples']} spp, no denoiser ({ref['beauty_s']:.2f} s); geometry pass "
+        f"Reference: Cycles CPU, {ref['samples']} spp, no denoiser, Filter Glossy "
+        f"{ref.get('filter_glossy', 0.0):g} (the scene's: {ref.get('scene_filter_glossy', 0.0):g}) "
+        f"({ref['beauty_s']:.2f} s); geometry pass "
         f"1 spp, 0.01 px filter, one glossy bounce ({ref['geometry_s']:.2f} s). Reflector mask: "
         f"{c3['mask_px']} px, of which {c3['reference_object_px']} reflect an object and "
         f"{c3['reflector_occluded_px']} reflect another reflector part first.",
