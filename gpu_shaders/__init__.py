@@ -33,7 +33,7 @@ def source(name: str) -> str:
 # shaders the same numbers).
 CULL_WIDTH = 1 << 12  # every table and list is 2^12 texels a row (the shaders' SHIFT)
 CAM_IN = 10  # per camera into the setup: c = v_0 (w: the bound on t or -1), v_i - c, d_i, the facing base
-CAM_TEXELS = 5  # per camera out of it: lo + plane count, hi, the widened base
+CAM_TEXELS = 8  # per camera out of it: lo + plane count, hi, the widened base, the widened rays
 MAX_PLANES = 16
 LOD_TEXELS = 23  # per camera: u, u_min; u_max, b_min, b_max, pixels; t0, scale, log_ratio; 80 table values
 

@@ -29,16 +29,8 @@ int c3rc_reflector_of(sampler2D cams, int index, int shift)
   return int(texelFetch(cams, at + ivec2(1, 0), 0).w + 0.5);
 }
 
-// A reflector's own points nearer its camera's base than this lie on that base itself (t = 0, where the
-// point is its own image): they never show as its reflection. A neighbouring facet that a grazing
-// reflected ray meets a little farther does show, as Cycles shows it (its rays leave the flat
-// triangle along the smooth normal's reflection and may meet the next facet).
-#ifndef C3RC_SELF_GAP_EDGES
-#  define C3RC_SELF_GAP_EDGES 0.01
-#endif
-#ifndef C3RC_SELF_GAP_SPACINGS
-#  define C3RC_SELF_GAP_SPACINGS 0.5
-#endif
+// A reflector's own points nearer its camera's base than the self gap are its own image (see
+// core/contract.py's SELF_GAP_EDGES and SELF_GAP_SPACINGS, defined for the shaders as C3RC_SELF_GAP_*).
 float c3rc_self_gap(vec3 v1, vec3 v2, vec3 v3, float sp)
 {
   float edge = max(distance(v1, v2), max(distance(v2, v3), distance(v3, v1)));

@@ -8,8 +8,8 @@
 //
 // Per-camera tables (2^12 texels a row, `stride` texels a camera), written by cull_setup.comp.glsl
 // (Blender's dispatch ends with a texture-fetch barrier):
-// cam_tex (lo + plane count, hi; the widened base triangle's three vertices), planes_tex (MAX_PLANES
-// a camera, the first `count` used); and lod_tex (LOD_TEXELS: see gpu/cull.py).
+// cam_tex (lo + plane count, hi; the widened base triangle's three vertices, the widened rays),
+// planes_tex (MAX_PLANES a camera, the first `count` used); and lod_tex (LOD_TEXELS: see gpu/cull.py).
 // Per node: node_tex (lo + first child, hi + child count, the representative's radius), cone_tex
 // (axis + sin half-angle, centre + bounding radius, min axis . P; read only with `facing`).
 
@@ -91,7 +91,7 @@ void main()
       keep = false;
     }
   }
-  if (keep && use_facing == 1) {
+  if (keep && use_facing >= 1) {
     vec4 cone_a = at(cone_tex, node * CONE_TEXELS), cone_b = at(cone_tex, node * CONE_TEXELS + 1);
     vec4 cone_c = at(cone_tex, node * CONE_TEXELS + 2);  // every point faces away from every point of the (widened) base: no candidate
     vec3 w1 = at(cam_tex, cam * CAM_TEXELS + 2).xyz, w2 = at(cam_tex, cam * CAM_TEXELS + 3).xyz;
@@ -102,6 +102,15 @@ void main()
     float margin = REL32 * (abs(cone_c.x) + abs(max_b) + reach);
     if (cone_c.x - max_b > cone_a.w * reach + margin) {
       keep = false;
+    }
+    if (use_facing == 2) {  // a reflector's own points (t > 0): every point faces every widened ray
+      bool all_away = true;
+      for (int k = 0; k < 3; k++) {
+        vec3 w = at(cam_tex, cam * CAM_TEXELS + 5 + k).xyz;
+        float len = length(w);
+        all_away = all_away && dot(axis, w) - cone_a.w * len > 2.0 * REL32 * len;
+      }
+      keep = keep && !all_away;
     }
   }
   if (!keep) {

@@ -2,7 +2,7 @@
 // invocation per camera. It bounds the camera's rays by the root box (t_max_for_box, unless the CPU
 // gave that bound), takes the six points {v_i, v_i + t d_i} whose convex hull holds the truncated view
 // volume, and writes what every level of cull_level.comp.glsl tests a (camera, node) pair against:
-// the axis-aligned bounds, the hull's supporting planes, the widened base triangle of the facing test.
+// the axis-aligned bounds, the hull's supporting planes, the widened base triangle and rays of the facing tests.
 // A camera whose bounds reach the root box is appended to the first level's (camera, root) pairs.
 //
 // The hull is built in coordinates relative to the camera's first vertex c, so float32 keeps its
@@ -14,7 +14,7 @@
 //
 // In:  cams_in (CAM_IN texels a camera: c with w = the CPU's bound on t or -1; v_0 - c..v_2 - c
 //      (differences taken in float64); d_0..d_2; the base vertices of the facing test). Out: cam_img (CAM_TEXELS a camera: lo + plane count,
-//      hi, widened base), planes_img (MAX_PLANES a camera), first_img (the live cameras' root pairs),
+//      hi, widened base, widened rays), planes_img (MAX_PLANES a camera), first_img (the live cameras' root pairs),
 //      counters (0: live cameras, 1: unbounded cameras); with use_lod, lod_img (cull_lod_bounds.glsl;
 //      the pixels per barycentric unit come in v_0 - c's w).
 
@@ -108,8 +108,10 @@ void main()
 
   int out_base = cam * CAM_TEXELS;
   vec3 total = b[0] + b[1] + b[2];
-  for (int k = 0; k < 3; k++) {  // the facing test's base, barycentrics in [-slack, 1 + 2 slack]
+  vec3 d_total = d[0] + d[1] + d[2];
+  for (int k = 0; k < 3; k++) {  // the facing tests' base and rays, barycentrics in [-slack, 1 + 2 slack]
     imageStore(cam_img, xy_of(out_base + 2 + k), vec4((1.0 + 3.0 * BASE_SLACK) * b[k] - BASE_SLACK * total, 0.0));
+    imageStore(cam_img, xy_of(out_base + 5 + k), vec4((1.0 + 3.0 * BASE_SLACK) * d[k] - BASE_SLACK * d_total, 0.0));
   }
   if (unbounded) {  // every node is kept for it (no bounds, no planes), as in the reference
     imageAtomicAdd(counters, ivec2(1, 0), 1u);

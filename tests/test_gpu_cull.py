@@ -73,6 +73,28 @@ def test_gpu_culling_loses_no_valid_projection(plans):
     assert not np.any(valid & ~cov)
 
 
+def test_gpu_culling_of_the_mirrors_own_points_loses_nothing_that_shows(plans):
+    # A reflector's own points are culled from the self gap on, with both facing tests (core/facing.py):
+    # every projection the forward phase keeps (valid, beyond the gap, facing its base point) stays.
+    from c3rc_reflections.addon.core.contract import self_gap
+
+    plan, sources = plans["gpu"]
+    k, src = next((i, s) for i, s in enumerate(sources) if s.mirror == 1)
+    rng = np.random.default_rng(3)
+    cams = np.unique(
+        np.r_[rng.choice(plan.cams.count, 300, replace=False), rng.choice(plan.sources[k].cam, 300)]
+    )
+    sub = plan.cams.subset(cams)
+    r = project_all(sub, src.positions)  # the mirror's own points are in world space
+    x = np.asarray(src.positions)[None, :, None, :] - r.position
+    front = np.sum(np.asarray(src.normals)[None, :, None, :] * x, axis=-1) <= 0.0
+    beyond = np.linalg.norm(x, axis=-1) >= self_gap(sub.L, src.world_spacing)[:, None, None]
+    shows = (r.valid & front & beyond).any(axis=2)
+    assert shows.sum() > 200
+    cov = _covered(plan.sources[k], src.tree, plan.cams.count)[cams]
+    assert not np.any(shows & ~cov)
+
+
 def test_gpu_culling_renders_the_same_frame(plans, gpu_info):
     from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
 

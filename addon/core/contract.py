@@ -13,6 +13,12 @@ import numpy as np
 
 T_MIN_REL = -1e-4
 BARY_TOL_EPS = 64  # barycentric tolerance in units of the working precision's epsilon
+# Self-reflection: a reflector's own point nearer its camera's base than the self gap (along the ray:
+# t, the rays being unit) lies on that base itself, its own image, and never shows; a neighbouring
+# facet that a grazing ray meets a little farther does (as in Cycles). The gap is these parts of the
+# base's longest edge plus these sample spacings; the culling and the forward phase use the same one.
+SELF_GAP_EDGES = 0.01
+SELF_GAP_SPACINGS = 0.5
 
 
 def bary_tol(dtype: np.dtype | type) -> float:
@@ -30,12 +36,19 @@ def max_root_magnitude(dtype: np.dtype | type) -> float:
     return float(min(1e6 / float(fi.eps), (float(fi.max) / 64.0) ** (1.0 / 3.0)))
 
 
+def self_gap(edge: np.ndarray | float, spacing: float) -> np.ndarray | float:
+    """The self gap (world units) of cameras with longest base edge ``edge`` for points ``spacing`` apart."""
+    return SELF_GAP_EDGES * edge + SELF_GAP_SPACINGS * spacing
+
+
 def glsl_defines() -> dict[str, str]:
     """The contract in float32 as GLSL macro values (the shaders compute in float32)."""
     return {
         "C3RC_T_MIN_REL": _glsl_float(T_MIN_REL),
         "C3RC_BARY_TOL": _glsl_float(bary_tol(np.float32)),
         "C3RC_RMAX": _glsl_float(max_root_magnitude(np.float32)),
+        "C3RC_SELF_GAP_EDGES": _glsl_float(SELF_GAP_EDGES),
+        "C3RC_SELF_GAP_SPACINGS": _glsl_float(SELF_GAP_SPACINGS),
     }
 
 

@@ -17,6 +17,14 @@ the node and every base point B give x = P - B with
 delta) |x| for all of them, every normal n of the node makes an angle below 90 deg - delta with x,
 so ``n . x > 0``: every projection of every point is culled by the shader. delta (1 mrad) keeps the
 decision away from the shader's float32 rounding. The loops run over tree depths only.
+
+A reflector's own points have a second test (``d`` given): every valid projection of theirs lies
+farther than the self gap along its ray (core/contract.py), so x = t D with t > 0 and D a ray of the
+widened camera, a combination of its widened construction rays w_j with non-negative weights. If
+a . w_j > sin(theta + delta) |w_j| for the three, every normal of the node makes an angle below 90 deg
+with every such D (the rays within that circular cone form a convex set), so ``n . x > 0`` again.
+This one culls what the first cannot: a camera's own surface beside it, whose points face the way its
+rays leave (the bench's teapot: 23.6k of its pairs to 18.0k).
 """
 
 from __future__ import annotations
@@ -92,12 +100,15 @@ def widened(v: np.ndarray, slack: float) -> np.ndarray:
 
 
 def facing_away_test(
-    cones: NodeCones, v: np.ndarray, slack: float = BASE_SLACK
+    cones: NodeCones, v: np.ndarray, slack: float = BASE_SLACK, d: np.ndarray | None = None
 ) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
     """``f(cam (K,), node (K,)) -> (K,) bool``: True where every point of the node faces away from
     every base point of the camera (see the module docstring). v: (N, 3, 3) the cameras' base
-    vertices in the tree's object space (the reflector triangles themselves, not a shifted start)."""
+    vertices in the tree's object space (the reflector triangles themselves, not a shifted start);
+    ``d``: their construction rays there, for a reflector's own points only (valid projections at
+    t > 0): also True where every point faces away from every ray."""
     w = widened(np.asarray(v, np.float64), slack)
+    wd = None if d is None else widened(np.asarray(d, np.float64), slack)
 
     def test(cam: np.ndarray, node: np.ndarray) -> np.ndarray:
         a = cones.axis[node]
@@ -105,6 +116,12 @@ def facing_away_test(
         max_b = np.einsum("kx,kjx->kj", a, tri).max(axis=1)
         reach = np.linalg.norm(tri - cones.centre[node][:, None, :], axis=2).max(axis=1) + cones.radius[node]
         with np.errstate(invalid="ignore"):  # inf x 0 (a point-sized node on the base): not culled
-            return cones.lo_along[node] - max_b > cones.sin_half[node] * reach
+            away = cones.lo_along[node] - max_b > cones.sin_half[node] * reach
+        if wd is not None:
+            dirs = wd[cam]  # (K, 3, 3) the widened rays
+            lens = np.linalg.norm(dirs, axis=2)
+            along = np.einsum("kx,kjx->kj", a, dirs) - cones.sin_half[node][:, None] * lens
+            away |= (along > 0).all(axis=1)
+        return away
 
     return test

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .c3rc import C3RCSet, build_c3rcs, make_c3rcs
+from .contract import self_gap
 from .culling import CullResult, cull, t_max_for_box, to_object_space
 from .facing import NodeCones, facing_away_test, node_cones
 from .kdtree import KDTree
@@ -48,12 +49,6 @@ __all__ = [
     "plan_frame",
     "sample_valid_ratio",
 ]
-
-
-# Self-reflection: a reflector's own points nearer its camera's base than this many base edges along
-# the rays are not candidates (its own surface and its neighbours'; a grazing ray meets a concave
-# neighbour a little farther, which still shows).
-MIRROR_T_MIN = 0.5
 
 
 @dataclass
@@ -378,10 +373,13 @@ def plan_frame(
             v_obj, d_obj = to_object_space(cams.v, cams.d, src.matrix_world)
             v_base = v_obj
             if src.mirror:
-                # A reflector's own points: the view volume starts MIRROR_T_MIN base edges along the
-                # rays (the same rays, so the same projections): the points of a camera's own surface
-                # around it are no candidates (measured on the bench's teapot: 25 % fewer candidates).
-                v_obj = v_obj + (MIRROR_T_MIN * cams.L)[:, None, None] * d_obj
+                # A reflector's own points: the view volume starts the forward phase's self gap along
+                # the rays (the same rays, so the same projections): the points of a camera's own
+                # surface are no candidates. Starting farther (half an edge, as before) lost the
+                # points a junction shows close to the base (the teapot's spout seeing its body: a
+                # crack of holes once its own points lay closer than half an edge).
+                gap = self_gap(cams.L, src.world_spacing)
+                v_obj = v_obj + np.asarray(gap, v_obj.dtype)[:, None, None] * d_obj
             res = culler(src, v_obj, d_obj, v_base, ppb, lod_px)
             prefilter += res.stats["prefilter_pairs"]
             n_rep, n_represented = res.stats["representatives"], res.stats["represented_points"]
@@ -454,8 +452,9 @@ def cull_source(
     normal cones' test against the base triangles ``v_base`` where the source has cones, and the level
     of detail where ``ppb`` (pixels per barycentric unit, per camera) is given."""
     cones = src.node_cones()
-    # Nodes whose every point faces away from the camera's base show nothing through it.
-    away = None if cones is None else facing_away_test(cones, v_base)
+    # Nodes whose every point faces away from the camera's base show nothing through it; a
+    # reflector's own points (valid only beyond the self gap, t > 0) also where they face every ray.
+    away = None if cones is None else facing_away_test(cones, v_base, d=d if src.mirror else None)
     rep_test = None if ppb is None or lod_px is None else _representable(src, v, d, ppb, lod_px)
     return cull(src.tree, v, d, None, representable=rep_test, facing_away=away)
 

@@ -156,12 +156,14 @@ def gpu_cull(
     tables: tuple[object, object] | None = None,
     lists: CullLists | None = None,
     t_box: np.ndarray | None = None,
+    facing_rays: bool = False,
 ) -> CullResult:
     """``core.culling.cull`` on the GPU, with its ``facing_away`` test from ``cones`` (against the
-    base triangles ``v_base``) and its level of detail from ``node_radius``, ``ppb`` and ``lod_px``
-    (as ``core.frame`` builds them). ``tables``: :func:`node_tables` of this tree, when kept;
-    ``lists``: the list images to reuse, else new ones; ``t_box``: ``t_max_for_box`` of the root
-    box when the caller has it (else the setup shader computes it)."""
+    base triangles ``v_base``, and with ``facing_rays`` against the construction rays ``d`` too: a
+    reflector's own points, see core/facing.py) and its level of detail from ``node_radius``,
+    ``ppb`` and ``lod_px`` (as ``core.frame`` builds them). ``tables``: :func:`node_tables` of this
+    tree, when kept; ``lists``: the list images to reuse, else new ones; ``t_box``:
+    ``t_max_for_box`` of the root box when the caller has it (else the setup shader computes it)."""
     pool = lists if lists is not None else CullLists()
 
     va = np.asarray(v, np.float64)
@@ -183,7 +185,7 @@ def gpu_cull(
     # Without the level of detail the table is bound but never read (use_lod 0).
     samplers = {"lod_tex": pool.get("lod_img", 1), "node_tex": node_tex, "cone_tex": cone_tex}
     samplers |= {"cam_tex": pool.get("cam_img", 0), "planes_tex": pool.get("planes_img", 0)}
-    ints = {"use_lod": int(lod), "use_facing": int(facing)}
+    ints = {"use_lod": int(lod), "use_facing": (2 if facing_rays else 1) if facing else 0}
     lod_value = float(lod_px) if lod else 0.0
     capacity = max(pool.rows("leaf_img"), pool.rows("rep_img"), 1) * WIDTH
     for _attempt in range(2):  # a traversal that overflows the leaf or representative lists runs again
@@ -304,6 +306,7 @@ def gpu_cull_source(
         lod_px=lod_px,
         tables=tables,
         lists=lists,
+        facing_rays=bool(src.mirror),
     )
 
 

@@ -6,6 +6,7 @@ import pytest
 
 from c3rc_reflections.addon.core import facing
 from c3rc_reflections.addon.core.c3rc import build_c3rcs, weld_vertex_normals
+from c3rc_reflections.addon.core.contract import self_gap
 from c3rc_reflections.addon.core.culling import cull, expand_pairs
 from c3rc_reflections.addon.core.frame import Reflector
 from c3rc_reflections.addon.core.mirror_points import mirror_source
@@ -82,3 +83,46 @@ def test_only_one_sided_mirror_points_under_a_similarity_get_cones():
     sheared.matrix_world = np.diag([1.0, 2.0, 1.0, 1.0])
     sheared.lod_cache.clear()
     assert sheared.node_cones() is None
+
+
+@pytest.mark.parametrize(
+    ("shape", "eye"),
+    [
+        (shapes.torus(1.0, 0.35, 32, 12), (0.3, -3.0, 1.5)),
+        (shapes.teapot_like(), (2.0, -4.0, 2.5)),
+        (shapes.bowl(2.0, 24, 10, 70.0), (0.2, 0.4, 3.0)),
+    ],
+)
+def test_the_rays_test_loses_no_projection_beyond_the_self_gap(shape, eye):
+    # A reflector's own points as the frame culls them: the view volume starts at the self gap.
+    src, cams = _mirror(shape, eye)
+    gap = self_gap(cams.L, src.world_spacing)
+    v = cams.v + gap[:, None, None] * cams.d
+    cones = src.node_cones()
+    base = cull(src.tree, v, cams.d, facing_away=facing.facing_away_test(cones, cams.v))
+    rays = cull(src.tree, v, cams.d, facing_away=facing.facing_away_test(cones, cams.v, d=cams.d))
+    assert rays.stats["candidate_points"] <= base.stats["candidate_points"]
+    ids = np.sort(np.random.default_rng(2).choice(cams.count, min(cams.count, 300), replace=False))
+    sub = cams.subset(np.isin(np.arange(cams.count), ids))
+    r = project_all(sub, src.positions)
+    P = np.asarray(src.positions)[None, :, None, :]
+    n = np.asarray(src.normals)[None, :, None, :]
+    front = np.sum(n * (P - r.position), axis=-1) <= 0.0
+    beyond = np.linalg.norm(P - r.position, axis=-1) >= gap[ids][:, None, None]
+    truth = (r.valid & front & beyond).any(axis=-1)
+    assert truth.sum() > 100
+    cam_idx, pt_idx = expand_pairs(rays, src.tree)
+    kept = np.zeros((cams.count, src.tree.n_points), bool)
+    kept[cam_idx, pt_idx] = True
+    assert not np.any(truth & ~kept[ids])
+
+
+def test_the_rays_test_drops_a_cameras_own_surface_beside_it():
+    # On a mirror that curves away from itself most candidates are its own surface around each camera:
+    # their points face the way its rays leave, which the base test alone cannot see.
+    src, cams = _mirror(shapes.teapot_like(), (2.0, -4.0, 2.5))
+    v = cams.v + self_gap(cams.L, src.world_spacing)[:, None, None] * cams.d
+    cones = src.node_cones()
+    base = cull(src.tree, v, cams.d, facing_away=facing.facing_away_test(cones, cams.v))
+    rays = cull(src.tree, v, cams.d, facing_away=facing.facing_away_test(cones, cams.v, d=cams.d))
+    assert rays.stats["candidate_points"] <= 0.9 * base.stats["candidate_points"]
