@@ -200,3 +200,66 @@ def test_mirror_points_over_the_gpu_budget_leave_one_bounce_not_an_error(gpu_inf
     assert out["stats"].mirror_points_over_budget == 2
     assert out["stats"].self_reflection_px == 0
     assert np.isfinite(out["position"][..., 0]).sum() > 50  # the box still shows
+
+
+def _corner_reflector(tilt_deg=45.0, nx=4, ns=2):
+    """Two flat faces meeting at a concave crease along x (each tilted ``tilt_deg`` up from the
+    floor, 90 degrees apart at 45): each shows the other, down to the crease, where the second hit
+    lies as close to the first as we like. Coarse triangles (edges about 0.5-0.7)."""
+    c, s_ = np.cos(np.radians(tilt_deg)), np.sin(np.radians(tilt_deg))
+    xs, ss = np.linspace(-1.0, 1.0, nx + 1), np.linspace(0.0, 1.0, ns + 1)
+    verts, faces, normals = [], [], []
+    for side in (-1.0, 1.0):  # side -1: the face toward -y, its normal toward +y and up
+        base = len(verts)
+        for s in ss:
+            for x in xs:
+                verts.append((x, side * s * c, s * s_))
+                normals.append((0.0, -side * s_, c))
+        for j in range(ns):
+            for i in range(nx):
+                a = base + j * (nx + 1) + i
+                b, d, e = a + 1, a + nx + 1, a + nx + 2
+                faces += [(a, e, b), (a, d, e)] if side < 0 else [(a, b, e), (a, e, d)]
+    return np.array(verts), np.array(faces), np.array(normals)
+
+
+def _corner_exact(inp, tilt_deg=45.0):
+    """Per pixel: whether the ray meets a face and its reflection the other one (within both), and
+    the distance between the two hits."""
+    c, s_ = np.cos(np.radians(tilt_deg)), np.sin(np.radians(tilt_deg))
+    o, d = raytrace.pixel_rays(inp.view_proj, inp.viewport)
+    best_t = np.full(d.shape[:2], np.inf)
+    second = np.full(d.shape[:2], np.inf)
+    for side in (-1.0, 1.0):
+        n = np.array([0.0, -side * s_, c])
+        t = -(o @ n) / np.where(np.abs(d @ n) > 1e-12, d @ n, np.nan)
+        x = o + t[..., None] * d
+        s = x[..., 2] / s_
+        inside = np.isfinite(t) & (t > 0) & (np.abs(x[..., 0]) <= 1.0) & (s >= 0.0) & (s <= 1.0)
+        first = inside & (t < best_t)
+        r = d - 2.0 * (d @ n)[..., None] * n
+        m = np.array([0.0, side * s_, c])  # the other face's normal
+        t2 = -(x @ m) / np.where(np.abs(r @ m) > 1e-12, r @ m, np.nan)
+        x2 = x + t2[..., None] * r
+        s2 = x2[..., 2] / s_
+        meets = (t2 > 1e-9) & (np.abs(x2[..., 0]) <= 1.0) & (s2 >= 0.0) & (s2 <= 1.0)
+        best_t = np.where(first, t, best_t)
+        second = np.where(first, np.where(meets, t2, np.inf), second)
+    return np.isfinite(best_t), second
+
+
+def test_a_concave_crease_shows_its_other_side_down_to_the_crease(path_renderer):
+    # The self gap (core/contract.py) must stay far below a base edge: near the crease the second hit
+    # lies closer to the first than any edge (culling from half an edge on, as before, lost that band).
+    v, f, n = _corner_reflector()
+    src = S.source("box", *BOX, (0.1, 0.8, 0.1), 20000, S.translation(3.0, 3.0, 0.0))
+    inp = S.inputs((v, f, n), [(src, BOX)], eye=(0.25, -0.35, 3.2), target=(0.0, 0.0, 0.3), background=SKY)
+    out = path_renderer.render(inp, aov=True)
+    seen, t2 = _corner_exact(inp)
+    expected = seen & np.isfinite(t2)
+    near = expected & (t2 < 0.3)  # under half the longest base edge (0.71)
+    assert near.sum() > 300 and expected.sum() > 3000
+    mirror = out["self_reflection"]
+    # measured 0.999 (0.968 with the earlier gap of 0.01 edges + 0.5 spacings, 0 culling from half an edge)
+    assert (mirror & near).sum() >= 0.98 * near.sum(), (mirror & near).sum() / near.sum()
+    assert (mirror & expected).sum() >= 0.95 * expected.sum()

@@ -17,8 +17,10 @@ BARY_TOL_EPS = 64  # barycentric tolerance in units of the working precision's e
 # t, the rays being unit) lies on that base itself, its own image, and never shows; a neighbouring
 # facet that a grazing ray meets a little farther does (as in Cycles). The gap is these parts of the
 # base's longest edge plus these sample spacings; the culling and the forward phase use the same one.
-SELF_GAP_EDGES = 0.01
-SELF_GAP_SPACINGS = 0.5
+# Far above float32 rounding of t, far below where a concave crease shows its other side (the
+# teapot example's lid rim: 0.01 and 0.5 left a hole of 5 pixels there, 0.003 and 0.15 none).
+SELF_GAP_EDGES = 0.003
+SELF_GAP_SPACINGS = 0.15
 
 
 def bary_tol(dtype: np.dtype | type) -> float:
