@@ -60,3 +60,18 @@ def test_quick_bench_writes_table_rows(tmp_path, gpu_info):
     assert all(k["faster_than_paper"] is not None for k in result["kdtree"])
     text = md.read_text()
     assert "paper Table 1" in text and "paper Table 2" in text and "## Machine" in text
+
+
+def test_the_comparison_section_carries_the_tables_rows_and_cycles_settings(tmp_path, monkeypatch):
+    from c3rc_reflections.addon.dev import bench
+
+    page = tmp_path / "COMPARE.md"
+    monkeypatch.setattr(bench, "COMPARE_MD", page)
+    assert bench._compare_section() == []  # no page yet: no section
+    settings = "Every Cycles render (reference and 1 spp) with Filter Glossy 0."
+    page.write_text(f"# t\n\n{settings}\n\n| a |\n|---:|\n| 1 |\n")
+    section = bench._compare_section()
+    assert settings in section
+    assert section[-3:] == ["| a |", "|---:|", "| 1 |"]
+    page.write_text("# t\n\nno table\n")
+    assert bench._compare_section() == []

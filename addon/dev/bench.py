@@ -502,15 +502,19 @@ def _compare_section() -> list[str]:
     compare-examples`` (docs/COMPARE.md), so this page carries the error beside the time."""
     if not COMPARE_MD.is_file():
         return []
-    table = [line for line in COMPARE_MD.read_text().splitlines() if line.startswith("|")]
+    lines = COMPARE_MD.read_text().splitlines()
+    table = [line for line in lines if line.startswith("|")]
     if not table:
         return []
+    # The Cycles settings those figures depend on (Filter Glossy), as COMPARE.md states them.
+    settings = [line for line in lines if line.startswith("Every Cycles render")]
     return [
         "",
         "## Against Cycles, every example (from docs/COMPARE.md, `make compare-examples`)",
         "",
         "FLIP inside the reflector mask against a converged Cycles reference, under the scene's view",
         "transform, in that run (its machine and times: docs/COMPARE.md).",
+        *settings,
         "",
         *table,
     ]
