@@ -258,3 +258,30 @@ def test_compare_bad_input_exits_2_with_a_clear_message(scene_files, tmp_path, c
     assert "no object named 'Nobody'" in capsys.readouterr().err
     assert cli.run(["compare", path, "--out", str(tmp_path), "--samples", "0"]) == 2
     assert "--samples" in capsys.readouterr().err
+
+
+def test_the_examples_table_states_the_cycles_filter_glossy(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    folders = []
+    for name, used in (("a", 0.0), ("b", 0.0)):
+        folder = tmp_path / name
+        folder.mkdir()
+        row = {"method": "C3RC", "label": "scene settings", "flip": 0.1, "frame_s": 0.2}
+        ref = {"filter_glossy": used, "scene_filter_glossy": 1.0}
+        summary = {"scene": f"{name}.blend", "reference": ref, "sweep": [row]}
+        (folder / "metrics.json").write_text(json.dumps(summary))
+        folders.append(str(folder))
+    out = tmp_path / "COMPARE.md"
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "tools" / "compare_table.py"), "--out", str(out), *folders],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    text = out.read_text()
+    assert "with Filter Glossy 0 (an exact mirror;" in text and "here 1)" in text
+    assert text.count("\n| a |") == 1 and text.count("\n| b |") == 1

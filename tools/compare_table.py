@@ -58,12 +58,15 @@ def row(report: dict) -> list[str]:
 
 def glossy(reports: list[dict]) -> str:
     """The Cycles renders' Filter Glossy across the reports, with the scenes' own values."""
-    used = sorted({r.get("reference", {}).get("filter_glossy", "?") for r in reports}, key=str)
-    scene = sorted({r.get("reference", {}).get("scene_filter_glossy", "?") for r in reports}, key=str)
-    text = f"Filter Glossy {', '.join(f'{g:g}' if isinstance(g, float) else str(g) for g in used)}"
-    if used == [0.0]:
-        text += " (an exact mirror; `c3rc compare --no-exact-glossy` keeps the scene's value"
-        text += f", here {', '.join(f'{g:g}' if isinstance(g, float) else str(g) for g in scene)})"
+
+    def values(key: str) -> str:
+        found = {r.get("reference", {}).get(key) for r in reports}
+        return ", ".join(sorted(f"{v:g}" if isinstance(v, float) else "?" for v in found))
+
+    text = f"Filter Glossy {values('filter_glossy')}"
+    if values("filter_glossy") == "0":
+        scene = values("scene_filter_glossy")
+        text += f" (an exact mirror; `c3rc compare --no-exact-glossy` keeps the scene's value, here {scene})"
     return text
 
 

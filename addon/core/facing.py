@@ -24,7 +24,7 @@ widened camera, a combination of its widened construction rays w_j with non-nega
 a . w_j > sin(theta + delta) |w_j| for the three, every normal of the node makes an angle below 90 deg
 with every such D (the rays within that circular cone form a convex set), so ``n . x > 0`` again.
 This one culls what the first cannot: a camera's own surface beside it, whose points face the way its
-rays leave (the bench's teapot: 23.6k of its pairs to 18.0k).
+rays leave (the teapot example: 23.6k of its pairs to 18.0k).
 """
 
 from __future__ import annotations
