@@ -99,6 +99,41 @@ def test_where_the_mirror_sees_itself_the_mirror_pixels_are_counted_apart():
     assert g["spurious_rate"] == 0.0  # a mirror pixel is not a reflected object
 
 
+def test_a_self_seeing_pixel_is_unseen_only_where_its_area_lacks_what_is_shown():
+    from c3rc_reflections.addon.dev.compare import metrics, passes
+
+    ref, _rows, _cols = synthetic_geometry()
+    ref.kind[5:15, 5:10] = passes.KIND_REFLECTOR
+    ref.position[ref.kind != passes.KIND_OBJECT] = np.nan
+    test = np.where(ref.mask[..., None], ref.position, np.nan)
+    mirror = np.zeros(ref.mask.shape, bool)
+    mirror[5:15, 5:9] = True  # the mirror on 40 of the 50
+    test[5:7, 9] = (0.0, 0.0, 0.0)  # an object on 2, the world on the other 8
+    coverage = np.eye(4)[ref.kind]  # every pixel's area all of its centre's kind...
+    coverage[5, 9] = (0.0, 0.25, 0.0, 0.75)  # ...but one edge pixel holds an object too
+    coverage[7, 9] = (0.0, 0.0, 0.5, 0.5)  # and one the world
+    g = metrics.geometry_metrics(ref, test, mirror, coverage)
+    assert g["reflector_occluded_wrong_rate"] == pytest.approx(10 / 50)
+    assert g["reflector_occluded_unseen_rate"] == pytest.approx(8 / 50)
+    assert math.isnan(metrics.geometry_metrics(ref, test, mirror)["reflector_occluded_unseen_rate"])
+
+
+def test_kind_coverage_is_the_share_of_each_kind_among_a_pixels_samples():
+    from c3rc_reflections.addon.dev.compare import passes
+
+    offset = np.zeros(3)
+    rgba = np.zeros((4, 6, 4))  # a 2 x 3 frame at 2 x 2 samples a pixel
+    rgba[..., 3] = 1.0  # in the mask: the world unless coded
+    rgba[0, 0] = (0.6, 0.6, 0.6, 1.0)  # an object sample in pixel (0, 0)
+    rgba[:2, 2:4] = (passes.REFLECTOR_MARKER,) * 3 + (1.0,)  # pixel (0, 1): the mirror in itself
+    rgba[2:, 4:, 3] = 0.0  # pixel (1, 2): outside the mask
+    cov = passes.kind_coverage(rgba, offset, 2)
+    assert cov.shape == (2, 3, 4) and np.allclose(cov.sum(-1), 1.0)
+    assert np.allclose(cov[0, 0], (0.0, 0.25, 0.75, 0.0))
+    assert np.allclose(cov[0, 1], (0.0, 0.0, 0.0, 1.0))
+    assert np.allclose(cov[1, 2], (1.0, 0.0, 0.0, 0.0))
+
+
 def test_a_point_the_reference_does_not_show_nearby_counts_as_the_cap():
     from c3rc_reflections.addon.dev.compare import metrics
 
@@ -227,6 +262,7 @@ def test_compare_writes_the_report_with_sane_metrics_and_leaves_the_file_alone(
     assert c["geom_err_px_median"] < 2.0 and c["geom_err_px_p95"] < 4.0, c
     assert c["geom_err_world_median"] < 0.1
     assert c["hole_rate"] < 0.25 and c["spurious_rate"] < 0.25
+    assert c["reflector_occluded_px"] == 0 and c["reflector_occluded_unseen_rate"] is None  # convex: NaN
     assert 0.0 < c["flip"] < 0.5 and 0.0 < c["ssim"] <= 1.0
     methods = {r["method"] for r in m["sweep"]}
     assert {"C3RC", "Cycles", "env"} <= methods

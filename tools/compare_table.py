@@ -20,6 +20,7 @@ COLUMNS = [
     ("spurious", "spurious_rate"),
     ("mirror sees itself, C3RC shows an object", "reflector_occluded_shown_rate"),
     ("mirror sees itself, C3RC shows anything else", "reflector_occluded_wrong_rate"),
+    ("of those, nowhere in the pixel's area", "reflector_occluded_unseen_rate"),
     ("self-reflection off FLIP", None),
     ("C3RC frame ms", None),
     ("Cycles 1 spp ms", None),

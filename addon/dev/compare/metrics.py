@@ -135,9 +135,12 @@ def _pct(values: np.ndarray, q: float) -> float:
     return float(np.percentile(values, q)) if len(values) else math.nan
 
 
-def geometry_metrics(ref: Geometry, test_pos: np.ndarray, mirror: np.ndarray | None = None) -> dict:
+def geometry_metrics(
+    ref: Geometry, test_pos: np.ndarray, mirror: np.ndarray | None = None, coverage: np.ndarray | None = None
+) -> dict:
     """Geometric error, hole and spurious rates of a position map (NaN = no diffuse point) against
-    ``ref``; ``mirror`` (H, W) bool: where the test shows the mirror's own points (self-reflection)."""
+    ``ref``; ``mirror`` (H, W) bool: where the test shows the mirror's own points (self-reflection);
+    ``coverage`` (H, W, 4): the share of each KIND_* in each pixel's area (passes.kind_coverage)."""
     m = ref.mask
     shows = np.isfinite(test_pos[..., 0]) & m
     mirror = np.zeros(m.shape, bool) if mirror is None else (np.asarray(mirror, bool) & m & ~shows)
@@ -171,6 +174,11 @@ def geometry_metrics(ref: Geometry, test_pos: np.ndarray, mirror: np.ndarray | N
         "reflector_occluded_wrong_rate": (
             float((~mirror & (ref.kind == KIND_REFLECTOR)).sum() / n_refl) if n_refl else math.nan
         ),
+        # Of those, where what it shows is nowhere in the pixel's area (an edge pixel that Cycles' centre
+        # sample gives to the mirror but that also holds the world or an object does not count).
+        "reflector_occluded_unseen_rate": (
+            _unseen_rate(ref, shows, mirror, coverage) if n_refl and coverage is not None else math.nan
+        ),
         "self_reflection_px": int(mirror.sum()),
         # The mirror's own points where Cycles shows the world (its silhouettes grown) or an object.
         "self_reflection_spurious_rate": (
@@ -179,6 +187,16 @@ def geometry_metrics(ref: Geometry, test_pos: np.ndarray, mirror: np.ndarray | N
         "_px_map": px_map,
         "_shows": shows,
     }
+
+
+def _unseen_rate(ref: Geometry, shows: np.ndarray, mirror: np.ndarray, coverage: np.ndarray) -> float:
+    """The share of the pixels where Cycles' centre sample meets the mirror in itself that the test
+    shows as a kind (object, world) with no sample anywhere in the pixel."""
+    sees = ref.kind == KIND_REFLECTOR
+    object_absent = coverage[..., KIND_OBJECT] == 0
+    world_absent = coverage[..., KIND_WORLD] == 0
+    unseen = sees & ~mirror & np.where(shows, object_absent, world_absent)
+    return float(unseen.sum() / sees.sum())
 
 
 def flip_by_kind(fmap: np.ndarray, ref: Geometry) -> dict:

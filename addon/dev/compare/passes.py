@@ -246,6 +246,17 @@ def decode_geometry(rgba: np.ndarray, offset: np.ndarray, mask: np.ndarray | Non
     return Geometry(mask=m, position=pos, kind=kind)
 
 
+def kind_coverage(rgba: np.ndarray, offset: np.ndarray, factor: int) -> np.ndarray:
+    """(H, W, 4) float: the share of each KIND_* among the factor x factor point samples of every pixel,
+    from a geometry pass rendered ``factor`` times larger each way (its pixel centres a uniform grid
+    inside each pixel): what the pixel's whole area holds, where the pass itself samples its centre."""
+    kind = decode_geometry(rgba, offset).kind
+    h, w = kind.shape[0] // factor, kind.shape[1] // factor
+    blocks = kind[: h * factor, : w * factor].reshape(h, factor, w, factor)
+    kinds = (KIND_OUTSIDE, KIND_OBJECT, KIND_WORLD, KIND_REFLECTOR)
+    return np.stack([(blocks == k).mean(axis=(1, 3)) for k in kinds], axis=-1)
+
+
 def display(linear: np.ndarray) -> np.ndarray:
     """Linear -> display values under the scene's view transform, look, exposure and gamma, as the C3RC
     composite writes them (the same table, blender/view_transform.py; plain sRGB for 'Standard')."""

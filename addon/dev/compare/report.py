@@ -36,6 +36,7 @@ SWEEP_COLUMNS = [
     "spurious_rate",
     "reflector_occluded_shown_rate",
     "reflector_occluded_wrong_rate",
+    "reflector_occluded_unseen_rate",
     "self_reflection_px",
     "self_reflection_spurious_rate",
     "flip",

@@ -33,12 +33,17 @@ QUICK_CYCLES_SPP = (1, 2, 4)
 
 @dataclass
 class Reference:
-    """Converged Cycles beauty (display sRGB) and the point-sampled geometry pass of one scene state."""
+    """Converged Cycles beauty (display sRGB), the point-sampled geometry pass of one scene state and
+    what each pixel's area holds (passes.kind_coverage, COVERAGE_SAMPLES^2 point samples a pixel)."""
 
     beauty: np.ndarray
     geometry: passes.Geometry
     beauty_s: float
     geometry_s: float
+    coverage: np.ndarray | None = None
+
+
+COVERAGE_SAMPLES = 4  # the coverage pass: 4 x 4 point samples a pixel (a pass 16 times the pixels)
 
 
 @dataclass
@@ -62,7 +67,13 @@ def reference(ctx: Context, seed: int = 17) -> Reference:
         passes.cycles_settings(log, 1, filter_width=0.01)
         passes.geometry_setup(log, ctx.view, ctx.offset, cycles=True)
         raw, geometry_s = passes.render_linear(ctx.scratch)
-    return Reference(passes.display(linear), passes.decode_geometry(raw, ctx.offset), beauty_s, geometry_s)
+        render = bpy.context.scene.render
+        log.set(render, "resolution_x", COVERAGE_SAMPLES * ctx.view.size[0])
+        log.set(render, "resolution_y", COVERAGE_SAMPLES * ctx.view.size[1])
+        fine, _ = passes.render_linear(ctx.scratch)
+    coverage = passes.kind_coverage(fine, ctx.offset, COVERAGE_SAMPLES)
+    geometry = passes.decode_geometry(raw, ctx.offset)
+    return Reference(passes.display(linear), geometry, beauty_s, geometry_s, coverage)
 
 
 def score(
@@ -72,7 +83,7 @@ def score(
     returns the public values plus the maps ('_...')."""
     out = metrics.image_metrics(ref.beauty, image, ref.geometry.mask)
     pos = position if position is not None else np.full(image.shape[:2] + (3,), np.nan)
-    out.update(metrics.geometry_metrics(ref.geometry, pos, mirror))
+    out.update(metrics.geometry_metrics(ref.geometry, pos, mirror, ref.coverage))
     out.update(metrics.flip_by_kind(out["_flip_map"], ref.geometry))
     return out
 
