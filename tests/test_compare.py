@@ -134,6 +134,17 @@ def test_kind_coverage_is_the_share_of_each_kind_among_a_pixels_samples():
     assert np.allclose(cov[1, 2], (1.0, 0.0, 0.0, 0.0))
 
 
+def test_the_coverage_pass_keeps_to_its_pixel_budget():
+    from c3rc_reflections.addon.dev.compare import sweep
+
+    assert sweep.coverage_factor((256, 256)) == sweep.coverage_factor((512, 512)) == 4
+    assert sweep.coverage_factor((1000, 800)) == 2  # 4 x 4 would be 12.8 M pixels
+    assert sweep.coverage_factor((1920, 1080)) == 1  # none: 2 x 2 would pass the budget
+    for size in ((80, 80), (700, 500), (1024, 1024), (1920, 1080)):
+        k = sweep.coverage_factor(size)
+        assert k == 1 or k * k * size[0] * size[1] <= sweep.COVERAGE_MAX_PX
+
+
 def test_a_point_the_reference_does_not_show_nearby_counts_as_the_cap():
     from c3rc_reflections.addon.dev.compare import metrics
 

@@ -34,7 +34,7 @@ QUICK_CYCLES_SPP = (1, 2, 4)
 @dataclass
 class Reference:
     """Converged Cycles beauty (display sRGB), the point-sampled geometry pass of one scene state and
-    what each pixel's area holds (passes.kind_coverage, COVERAGE_SAMPLES^2 point samples a pixel)."""
+    what each pixel's area holds (passes.kind_coverage; None for views too large, coverage_factor)."""
 
     beauty: np.ndarray
     geometry: passes.Geometry
@@ -43,7 +43,15 @@ class Reference:
     coverage: np.ndarray | None = None
 
 
-COVERAGE_SAMPLES = 4  # the coverage pass: 4 x 4 point samples a pixel (a pass 16 times the pixels)
+COVERAGE_SAMPLES = 4  # the coverage pass: up to 4 x 4 point samples a pixel (16 times the pixels)
+COVERAGE_MAX_PX = 1 << 22  # ... and at most this many pixels (512 x 512 at 4 x 4; memory, time)
+
+
+def coverage_factor(size: tuple[int, int]) -> int:
+    """Point samples a pixel, each way, of the coverage pass for a ``size`` view: COVERAGE_SAMPLES, fewer
+    where that would pass COVERAGE_MAX_PX; 1 (no pass: one sample says nothing of an area) beyond."""
+    fit = int(math.isqrt(COVERAGE_MAX_PX // max(size[0] * size[1], 1)))
+    return min(COVERAGE_SAMPLES, fit) if fit >= 2 else 1
 
 
 @dataclass
@@ -67,11 +75,12 @@ def reference(ctx: Context, seed: int = 17) -> Reference:
         passes.cycles_settings(log, 1, filter_width=0.01)
         passes.geometry_setup(log, ctx.view, ctx.offset, cycles=True)
         raw, geometry_s = passes.render_linear(ctx.scratch)
-        render = bpy.context.scene.render
-        log.set(render, "resolution_x", COVERAGE_SAMPLES * ctx.view.size[0])
-        log.set(render, "resolution_y", COVERAGE_SAMPLES * ctx.view.size[1])
-        fine, _ = passes.render_linear(ctx.scratch)
-    coverage = passes.kind_coverage(fine, ctx.offset, COVERAGE_SAMPLES)
+        k, coverage = coverage_factor(ctx.view.size), None
+        if k > 1:
+            render = bpy.context.scene.render
+            log.set(render, "resolution_x", k * ctx.view.size[0])
+            log.set(render, "resolution_y", k * ctx.view.size[1])
+            coverage = passes.kind_coverage(passes.render_linear(ctx.scratch)[0], ctx.offset, k)
     geometry = passes.decode_geometry(raw, ctx.offset)
     return Reference(passes.display(linear), geometry, beauty_s, geometry_s, coverage)
 
