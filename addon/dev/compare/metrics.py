@@ -177,7 +177,7 @@ def geometry_metrics(
         # Of those, where what it shows is nowhere in the pixel's area (an edge pixel that Cycles' centre
         # sample gives to the mirror but that also holds the world or an object does not count).
         "reflector_occluded_unseen_rate": (
-            _unseen_rate(ref, shows, mirror, coverage) if n_refl and coverage is not None else math.nan
+            _unseen_px(ref, shows, mirror, coverage) / n_refl if n_refl and coverage is not None else math.nan
         ),
         "self_reflection_px": int(mirror.sum()),
         # The mirror's own points where Cycles shows the world (its silhouettes grown) or an object.
@@ -189,14 +189,11 @@ def geometry_metrics(
     }
 
 
-def _unseen_rate(ref: Geometry, shows: np.ndarray, mirror: np.ndarray, coverage: np.ndarray) -> float:
-    """The share of the pixels where Cycles' centre sample meets the mirror in itself that the test
-    shows as a kind (object, world) with no sample anywhere in the pixel."""
-    sees = ref.kind == KIND_REFLECTOR
-    object_absent = coverage[..., KIND_OBJECT] == 0
-    world_absent = coverage[..., KIND_WORLD] == 0
-    unseen = sees & ~mirror & np.where(shows, object_absent, world_absent)
-    return float(unseen.sum() / sees.sum())
+def _unseen_px(ref: Geometry, shows: np.ndarray, mirror: np.ndarray, coverage: np.ndarray) -> int:
+    """How many pixels where Cycles' centre sample meets the mirror in itself the test shows as a kind
+    (an object, the world) that no sample anywhere in the pixel holds."""
+    absent = np.where(shows, coverage[..., KIND_OBJECT], coverage[..., KIND_WORLD]) == 0
+    return int((absent & ~mirror & (ref.kind == KIND_REFLECTOR)).sum())
 
 
 def flip_by_kind(fmap: np.ndarray, ref: Geometry) -> dict:

@@ -252,9 +252,8 @@ def kind_coverage(rgba: np.ndarray, offset: np.ndarray, factor: int) -> np.ndarr
     inside each pixel): what the pixel's whole area holds, where the pass itself samples its centre."""
     kind = decode_geometry(rgba, offset).kind
     h, w = kind.shape[0] // factor, kind.shape[1] // factor
-    blocks = kind[: h * factor, : w * factor].reshape(h, factor, w, factor)
-    kinds = (KIND_OUTSIDE, KIND_OBJECT, KIND_WORLD, KIND_REFLECTOR)
-    return np.stack([(blocks == k).mean(axis=(1, 3)) for k in kinds], axis=-1)
+    one_hot = np.eye(KIND_REFLECTOR + 1)[kind[: h * factor, : w * factor]]  # indexed by KIND_*
+    return one_hot.reshape(h, factor, w, factor, -1).mean(axis=(1, 3))
 
 
 def display(linear: np.ndarray) -> np.ndarray:

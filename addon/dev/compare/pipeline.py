@@ -48,8 +48,10 @@ METHOD_NOTES = [
     "point. Pixels whose reflected ray meets a reflector first are counted apart: there C3RC should "
     "show the mirror's own points (`reflector_occluded_wrong_rate`: the share where it shows anything "
     "else; `reflector_occluded_unseen_rate`: the share where it shows an object or the world that no "
-    "sample of the pixel's area holds (the pass again at 4 x 4 point samples a pixel, fewer above "
-    "512 x 512 and none above 1024 x 1024: an edge pixel that also holds the world is not counted); "
+    "sample of the pixel's area holds (the pass again at up to "
+    f"{sweep.COVERAGE_SAMPLES} x {sweep.COVERAGE_SAMPLES} point samples a pixel, within "
+    f"{sweep.COVERAGE_MAX_PX / 1e6:.1f} M pixels: fewer for larger views, none below 2 x 2; an edge "
+    "pixel that also holds the world is not counted); "
     "`self_reflection_spurious_rate`: the share of its mirror pixels where Cycles shows no reflector).",
     "- Cycles at N spp: beauty timed with scene sync and scored against the converged reference (another "
     "seed). Its geometric error comes from the position-coded pass at N spp, point-sampled like the "
