@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
+from ..addon.core.mirror_bvh import TABLE_SHIFT as MIRROR_BVH_SHIFT
 from .blocks import C3RC_FRAME
 
 HERE = Path(__file__).resolve().parent
@@ -70,6 +71,7 @@ class ShaderSpec:
     culling: bool = False  # the GPU culling's table layout and the reference's margins (culling_defines)
     images: tuple[tuple[str, str, str, str], ...] = ()  # compute: (format, type, name, READ/WRITE/RW)
     local_size: tuple[int, int, int] | None = None  # set: a compute shader
+    defines: tuple[tuple[str, str], ...] = ()  # (macro, value)
 
     @property
     def is_compute(self) -> bool:
@@ -92,6 +94,8 @@ class ShaderSpec:
         if self.culling:
             for macro, value in culling_defines().items():
                 info.define(macro, value)
+        for macro, value in self.defines:
+            info.define(macro, value)
         if self.frame_block:
             info.typedef_source(C3RC_FRAME.glsl())
             info.uniform_buf(0, C3RC_FRAME.name, "frame")
@@ -331,6 +335,33 @@ SPECS: dict[str, ShaderSpec] = {
         contract=True,
         local_size=(64, 1, 1),
     ),
+    "forward_self": ShaderSpec(
+        "forward_self.comp.glsl",
+        push=(
+            ("MAT4", "inv_viewproj"),
+            ("INT", "rect_x"),
+            ("INT", "rect_y"),
+            ("INT", "rect_w"),
+            ("INT", "rect_h"),
+            ("INT", "record_capacity"),
+            ("INT", "record_shift"),
+            ("INT", "leaf_size"),
+            ("INT", "n_leaves"),
+            ("FLOAT", "t_min"),
+        ),  # fmt: skip
+        samplers=("bvh_nodes", "bvh_slots", "lights_tex", "env_tex"),
+        images=(
+            ("R32UI", "UINT_2D_ATOMIC", "depth_img", "RW"),
+            *_records("WRITE"),
+            ("R32UI", "UINT_2D_ATOMIC", "counter_img", "RW"),
+            ("RGBA32F", "FLOAT_2D", "self_color", "WRITE"),
+            ("RGBA32F", "FLOAT_2D", "self_pos", "WRITE"),
+        ),  # fmt: skip
+        vertex_lib=("c3rc_lamps.glsl", "c3rc_environment.glsl", "mirror_bvh.glsl"),
+        frame_block=True,
+        defines=(("MIRROR_BVH_SHIFT", str(MIRROR_BVH_SHIFT)),),
+        local_size=(8, 8, 1),
+    ),
     "forward_accumulate": ShaderSpec(
         "forward_accumulate.comp.glsl",
         push=(("INT", "total"), ("INT", "record_shift"), ("INT", "width"), ("INT", "height")),
@@ -349,6 +380,8 @@ SPECS: dict[str, ShaderSpec] = {
             ("R32UI", "UINT_2D", "accum_img", "READ"),
             ("RGBA32F", "FLOAT_2D", "color_out", "WRITE"),
             ("RGBA32F", "FLOAT_2D", "position_out", "WRITE"),
+            ("RGBA32F", "FLOAT_2D", "self_color", "READ"),
+            ("RGBA32F", "FLOAT_2D", "self_pos", "READ"),
         ),  # fmt: skip
         local_size=(8, 8, 1),
     ),

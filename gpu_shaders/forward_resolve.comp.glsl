@@ -1,6 +1,7 @@
 // Compute forward phase, pass 3: normalise the weighted sums of each pixel into its reflected colour
 // (alpha 1 where the splats cover its centre, 0 elsewhere) and its world position (relative, as pass 1 wrote
-// it; w says whether the mirror's own points won there).
+// it; w says whether the mirror's own points won there). A pixel the splats leave empty shows the
+// mirror's traced second hit where it has one.
 #define FIXED 65536.0
 #define COLOR_FIXED 4096.0
 #define FILL_NEIGHBOURS 7  // a one-pixel hole has 8, the end of a one-pixel crack 7, a pixel in it 6
@@ -36,8 +37,9 @@ void main()
       covered += inside && acc(q, 0) >= 0.5 * FIXED ? 1 : 0;
     }
     if (covered < FILL_NEIGHBOURS) {
-      imageStore(color_out, px, vec4(0.0));
-      imageStore(position_out, px, vec4(0.0));
+      vec4 traced = imageLoad(self_color, px);  // the mirror's traced second hit (forward_self)
+      imageStore(color_out, px, traced.a > 0.5 ? traced : vec4(0.0));
+      imageStore(position_out, px, traced.a > 0.5 ? vec4(imageLoad(self_pos, px).xyz, 2.0) : vec4(0.0));
       return;
     }
   }

@@ -8,10 +8,11 @@ import pytest
 pytestmark = pytest.mark.gpu
 
 
-def _resolve(weights: np.ndarray) -> np.ndarray:
+def _resolve(weights: np.ndarray, traced: np.ndarray | None = None) -> np.ndarray:
     """(H, W) bool: the pixels the resolve shows for these weight sums (row 0 at the bottom). The sums
     are made by the accumulation pass itself, from one splat record a pixel: a point-sized ellipse on
-    its centre (the kernel is 1 there) with the pixel's weight and colour 0.5."""
+    its centre (the kernel is 1 there) with the pixel's weight and colour 0.5. ``traced`` (H, W) bool:
+    where the mirror's traced second hit (colour 0.25, position 0.75) was found."""
     import gpu
 
     from c3rc_reflections import gpu_shaders
@@ -52,15 +53,30 @@ def _resolve(weights: np.ndarray) -> np.ndarray:
     gpu.compute.dispatch(shader, -(-n // 64), 1, 1)
     color = gpu.types.GPUTexture((w, h), format="RGBA32F")
     position = gpu.types.GPUTexture((w, h), format="RGBA32F")
+    hit = np.zeros((h, w), bool) if traced is None else traced
+    self_color = texture_rgba32f(np.where(hit[..., None], [0.25, 0.25, 0.25, 1.0], 0.0).reshape(-1, 4), w)[0]
+    self_pos = texture_rgba32f(np.where(hit[..., None], [0.75, 0.75, 0.75, 1.0], 0.0).reshape(-1, 4), w)[0]
     shader = bind(
         gpu_shaders.get("forward_resolve"),
         ints=size,
-        images={"accum_img": accum, "color_out": color, "position_out": position},
+        images={
+            "accum_img": accum,
+            "color_out": color,
+            "position_out": position,
+            "self_color": self_color,
+            "self_pos": self_pos,
+        },
     )
     gpu.compute.dispatch(shader, -(-w // 8), -(-h // 8), 1)
     out = read_texture(color)
+    pos = read_texture(position)
     shown = out[..., 3] > 0.5
-    assert np.allclose(out[shown][:, :3], 0.5, atol=1e-3)  # filled pixels keep their own colour
+    points = shown & (weights > 0) & ~(hit & (weights < 0.5))
+    assert np.allclose(out[points][:, :3], 0.5, atol=1e-3)  # filled pixels keep their own colour
+    assert np.allclose(pos[points][:, 3], 1.0, atol=1e-3)  # diffuse points won there
+    traced_shown = shown & ~points
+    assert np.allclose(out[traced_shown][:, :3], 0.25)  # the traced hit, shown as the mirror
+    assert np.allclose(pos[traced_shown], [0.75, 0.75, 0.75, 2.0])
     return shown
 
 
@@ -80,3 +96,16 @@ def test_cracks_fill_and_silhouettes_do_not_grow(gpu_info):
     expected = w >= 0.5  # and nothing else shows
     expected[8, 8] = expected[12, 5] = expected[12, 8] = True
     assert np.array_equal(shown, expected)
+
+
+def test_a_pixel_the_splats_leave_empty_shows_the_traced_second_hit(gpu_info):
+    """Where a diffuse splat's fringe wins a pixel's visibility with under half weight, the mirror's
+    traced second hit there shows (as the mirror: position w 2); where it has full weight, it stays."""
+    w = np.zeros((16, 16))
+    w[2:14, 2:8] = 1.0
+    w[2:14, 8] = 0.3  # the fringe
+    traced = np.zeros((16, 16), bool)
+    traced[2:14, 5:12] = True  # the mirror's second hit behind the object and beside it
+    shown = _resolve(w, traced)
+    assert shown[2:14, 2:12].all()  # the object where it has weight, then the traced hit
+    assert not shown[:2].any() and not shown[14:].any() and not shown[:, 12:].any()

@@ -263,3 +263,71 @@ def test_a_concave_crease_shows_its_other_side_down_to_the_crease(path_renderer)
     # measured 0.999 (0.968 with the earlier gap of 0.01 edges + 0.5 spacings, 0 culling from half an edge)
     assert (mirror & near).sum() >= 0.98 * near.sum(), (mirror & near).sum() / near.sum()
     assert (mirror & expected).sum() >= 0.95 * expected.sum()
+
+
+def _bowl_second_hits(inp: FrameInputs, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray:
+    """Per pixel (row 0 at the top), in float64: the eye ray meets the bowl's front side before the
+    box, and the ray reflected there (smooth normal) meets the bowl again before the box."""
+    from c3rc_reflections.addon.core.mirror_bvh import build_bvh, intersect
+
+    r = inp.reflectors[0]
+    v, f, n = (np.asarray(x, np.float64) for x in (r.vertices, r.faces, r.normals))
+    f = f.astype(np.int64)
+    bvh = build_bvh(v, f)
+    o, d = raytrace.pixel_rays(inp.view_proj, inp.viewport)
+    shape = o.shape[:2]
+    o, d = o.reshape(-1, 3), d.reshape(-1, 3)
+    t1, tri1, uv1 = intersect(bvh, v, f, o, d)
+    first = np.isfinite(t1) & (t1 < raytrace.hit_box(o, d, box_lo, box_hi))
+    i = np.flatnonzero(first)
+    w = np.c_[1 - uv1[i].sum(1), uv1[i]]
+    nn = np.einsum("ij,ijk->ik", w, n[f[tri1[i]]])
+    nn /= np.linalg.norm(nn, axis=1, keepdims=True)
+    tri = v[f[tri1[i]]]
+    face = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    face *= np.where(np.einsum("ij,ij->i", face, nn) < 0, -1.0, 1.0)[:, None]
+    front = np.einsum("ij,ij->i", face, d[i]) < 0
+    i, nn = i[front], nn[front]
+    x = o[i] + t1[i, None] * d[i]
+    rr = d[i] - 2 * np.einsum("ij,ij->i", d[i], nn)[:, None] * nn
+    t2, _, _ = intersect(bvh, v, f, x, rr, t_min=1e-6, skip=tri1[i])
+    hit = np.isfinite(t2) & (t2 < raytrace.hit_box(x, rr, box_lo, box_hi))
+    out = np.zeros(len(o), bool)
+    out[i[hit]] = True
+    return out.reshape(shape)
+
+
+def test_the_compute_path_traces_the_bowl_in_itself_where_exact_rays_meet_it(gpu_info, monkeypatch):
+    """The concave bowl's second hits (pass 1c): where its reflected rays focus, one sample of its own
+    points spans hundreds of pixels (the example's band: 5 % of the pixels where it sees itself
+    showed the cube or the sky). Traced, they match float64 rays but at the region's edges."""
+    from scipy import ndimage
+
+    from c3rc_reflections.addon.gpu import renderer as R
+    from c3rc_reflections.addon.gpu.compute_forward import supported
+
+    if not supported():
+        pytest.skip("Blender 4.5 draws with the vertex path only (its compute images store one channel)")
+    v, f, n = S.bowl_reflector()
+    at = np.array([0.25, 0.0, 1.7])
+    src = S.source("cube", *BOX, (0.9, 0.4, 0.05), 20000, S.translation(*at))
+    inp = S.inputs((v, f, n), [(src, BOX)], eye=(0.0, -3.0, 4.5), target=(0.0, 0.0, 0.6), background=SKY)
+    expected = _bowl_second_hits(inp, at - 0.3, at + 0.3)
+    assert expected.sum() > 2000
+    edge = expected ^ ndimage.binary_erosion(expected, border_value=1)
+    outside = ~ndimage.binary_dilation(expected)
+    r = R.ReflectionRenderer(forward_path="compute")
+    try:
+        out = r.render(inp, aov=True)
+        monkeypatch.setattr(R, "SECOND_HITS", False)
+        points_only = r.render(inp, aov=True)
+    finally:
+        r.free()
+    mirror = out["self_reflection"]
+    inner = expected & ~edge
+    assert (mirror & inner).sum() >= 0.995 * inner.sum(), (mirror & inner).sum() / inner.sum()
+    assert (mirror & outside).sum() <= 0.005 * expected.sum()
+    assert abs(out["stats"].second_hits - expected.sum()) <= 0.02 * expected.sum()
+    # Its own points alone miss some of it (they are what the traced hits complement).
+    assert points_only["stats"].second_hits == 0
+    assert (points_only["self_reflection"] & inner).sum() < (mirror & inner).sum()

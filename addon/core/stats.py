@@ -46,6 +46,7 @@ class FrameStats:
     forward_path: str = ""  # "compute" or "vertex": which forward phase drew the frame
     cull_path: str = ""  # "gpu" or "numpy": which backward phase planned it
     splat_records: int = 0  # compute path: root slots written (3 per candidate point)
+    second_hits: int = 0  # compute path: pixels where a reflector's traced second hit met a reflector
     points: int = 0  # sampled points of the sources drawn
     # reflectors whose cameras were built on a coarser copy (their triangles too small on screen)
     coarse_reflectors: int = 0

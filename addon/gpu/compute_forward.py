@@ -3,7 +3,9 @@
 Per source, pass 1a (forward_project) solves each candidate (camera, point) pair's cubic once and
 appends a projection record per valid root that can show; pass 1b (forward_splats) turns each of
 those into a splat record (pixel centre, push-back depth, footprint radius from the projection's
-magnification) and writes its depth into a visibility image (atomicMin over the footprint). Then for
+magnification) and writes its depth into a visibility image (atomicMin over the footprint). Where
+the reflectors can see themselves, pass 1c (forward_self) traces each pixel's second hit on them and
+adds it as a one-pixel record of their own (core/mirror_bvh.py). Then for
 the frame, pass 2 (forward_accumulate) adds every splat near the front surface
 into weighted fixed-point sums; pass 3 (forward_resolve) normalises them into the reflection image
 and the position image. llvmpipe runs compute on every core (its vertex stage on one).
@@ -71,6 +73,22 @@ class ComputeFrame:
     shadow_tex: gpu.types.GPUTexture  # the lamps' shadow atlas (core/shadows.py)
     shadow_tab: gpu.types.GPUTexture  # its table
     brdf_tex: gpu.types.GPUTexture  # the specular layer's albedo table (core/specular.py)
+    second_hits: SecondHits | None = None  # the mirror seen in itself, traced (forward_self)
+
+
+@dataclass
+class SecondHits:
+    """The reflectors that can see themselves, for pass 1c: their hierarchy's tables (relative
+    coordinates), the screen rectangle they cover, clip to relative coordinates and the nearest
+    second hit's distance."""
+
+    nodes_tex: gpu.types.GPUTexture
+    slots_tex: gpu.types.GPUTexture
+    leaf_size: int
+    n_leaves: int
+    rect: tuple[int, int, int, int]  # x, y, width, height in pixels
+    inv_viewproj: object  # mathutils.Matrix
+    t_min: float
 
 
 @dataclass
@@ -132,8 +150,10 @@ class ComputeForward:
                 f"{points:,} points in one object exceed the compute path's {MAX_PAIRS_PER_SOURCE:,}; "
                 "lower the point density"
             )
-        # A pair has a valid projection about as often as not, rarely more than one (multiple roots).
-        capacity = max(self._capacity, sum(totals) // 2 + 4096)
+        # A pair has a valid projection about as often as not, rarely more than one (multiple roots);
+        # a second hit is one record a pixel.
+        hits = frame.second_hits
+        capacity = max(self._capacity, sum(totals) // 2 + 4096 + (hits.rect[2] * hits.rect[3] if hits else 0))
         for _attempt in range(2):
             color, position, info = self._passes(frame, totals, capacity)
             if info["splat_records"] <= capacity:
@@ -156,12 +176,15 @@ class ComputeForward:
         capacity = min(capacity, *(t.width * t.height for t in (*rec.values(), *proj.values())))
         depth = self._image("depth", (w, h), "R32UI")
         accum = self._image("accum", (4 * w, 2 * h), "R32UI")
-        counter = self._image("counter", (1, 1), "R32UI")
+        counter = self._image("counter", (2, 1), "R32UI")  # records; (1, 0): the second hits among them
         color = self._image("color", (w, h), "RGBA32F")
         position = self._image("position", (w, h), "RGBA32F")
+        traced = {k: self._image(k, (w, h), "RGBA32F") for k in ("self_color", "self_pos")}
         depth.clear(format="UINT", value=(DEPTH_CLEAR,))
         accum.clear(format="UINT", value=(0,))
         counter.clear(format="UINT", value=(0,))
+        for tex in traced.values():
+            tex.clear(format="FLOAT", value=(0.0, 0.0, 0.0, 0.0))
 
         project = gpu_shaders.get("forward_project")
         splats = gpu_shaders.get("forward_splats")
@@ -228,6 +251,38 @@ class ComputeForward:
             )
             with GPU_CLOCK:
                 gpu.compute.dispatch(splats, *_groups(found, "forward_splats"), 1)
+        hits = frame.second_hits
+        if hits is not None and hits.rect[2] > 0 and hits.rect[3] > 0:
+            bind(
+                gpu_shaders.get("forward_self"),
+                blocks={"frame": frame.ubo},
+                ints={
+                    "rect_x": hits.rect[0],
+                    "rect_y": hits.rect[1],
+                    "rect_w": hits.rect[2],
+                    "rect_h": hits.rect[3],
+                    "leaf_size": hits.leaf_size,
+                    "n_leaves": hits.n_leaves,
+                    **records_ints,
+                },
+                floats={"inv_viewproj": hits.inv_viewproj, "t_min": float(hits.t_min)},
+                samplers={
+                    "bvh_nodes": hits.nodes_tex,
+                    "bvh_slots": hits.slots_tex,
+                    "lights_tex": frame.lights_tex,
+                    "env_tex": frame.env_tex,
+                },
+                images={
+                    "depth_img": depth,
+                    "counter_img": counter,
+                    **rec,
+                    **traced,
+                },
+            )
+            with GPU_CLOCK:
+                gpu.compute.dispatch(
+                    gpu_shaders.get("forward_self"), -(-hits.rect[2] // 8), -(-hits.rect[3] // 8), 1
+                )
         records = int(np.asarray(read_texture_data(counter), np.uint32).ravel()[0])  # also waits for pass 1
         t_splat = time.perf_counter()
         if records > capacity:
@@ -249,11 +304,13 @@ class ComputeForward:
         resolve = bind(
             gpu_shaders.get("forward_resolve"),
             ints=size,
-            images={"accum_img": accum, "color_out": color, "position_out": position},
+            images={"accum_img": accum, "color_out": color, "position_out": position, **traced},
         )
         with GPU_CLOCK:
             gpu.compute.dispatch(resolve, -(-w // 8), -(-h // 8), 1)
         info = {"splat_records": records, "invocations": int(sum(totals))}
+        if hits is not None:
+            info["second_hits"] = int(np.asarray(read_texture_data(counter), np.uint32).ravel()[1])
         if PROFILE:
             sync(color)
             info["pass_ms"] = [

@@ -27,11 +27,21 @@ from ..core.culling import box_corners
 from ..core.frame import FrameInputs, FramePlan, Occluder, Source, SourcePairs, plan_frame, sample_valid_ratio
 from ..core.irradiance import irradiance_coefficients, radiance_sh, uniform_sh
 from ..core.lights import pack_lights
+from ..core.mirror_bvh import TABLE_SHIFT as MIRROR_TABLE_SHIFT
+from ..core.mirror_bvh import MirrorMesh, screen_rect
 from ..core.mirror_points import mirror_sources
 from ..core.shadows import PERSPECTIVE, TILE_PX, shadow_table, shadow_tiles
 from ..core.specular import albedo_table
 from ..core.stats import FrameStats
-from .compute_forward import ComputeForward, ComputeFrame, SourceWork, read_texture, supported, sync
+from .compute_forward import (
+    ComputeForward,
+    ComputeFrame,
+    SecondHits,
+    SourceWork,
+    read_texture,
+    supported,
+    sync,
+)
 from .cull import CullLists, gpu_cull_source
 from .targets import (
     CAMS_SHIFT,
@@ -110,6 +120,10 @@ FORWARD_PATHS = ("auto", "compute", "vertex")
 CULL_PATHS = ("auto", "gpu", "numpy")
 SPLAT_RADIUS_PX = (0.5, 12.0)  # compute path: splat radius clamp (a centre within 0.5 px of a pixel's)
 FOOTPRINT_SPACINGS = 2.5  # compute path: splat radius in sample spacings (see docs/BENCHMARKS.md)
+# Compute path: trace the mirror's second hits (pass 1c); the environment C3RC_SECOND_HITS=0 turns
+# them off, to compare with the mirror's own points alone.
+SECOND_HITS = os.environ.get("C3RC_SECOND_HITS", "1") != "0"
+SECOND_HIT_T_MIN = 1.0e-4  # of the scene's diagonal: nearer hits are the mirror's own neighbourhood
 
 
 @dataclass
@@ -175,6 +189,7 @@ class ReflectionRenderer:
         self._shadow: tuple[object, _Shadow] | None = None  # the sun's shadow map, by what it shows
         self._view_lut: tuple[np.ndarray, gpu.types.GPUTexture] | None = None  # the scene's view table
         self._brdf: gpu.types.GPUTexture | None = None  # the specular layer's albedo table
+        self._mirror_mesh: tuple | None = None  # (key, MirrorMesh, its two tables) for pass 1c
         self._lights: dict[str, tuple[bytes, gpu.types.GPUTexture]] = {}  # lamp tables, by space
 
     @property
@@ -231,6 +246,7 @@ class ReflectionRenderer:
         self._shadow = None
         self._view_lut = None
         self._brdf = None
+        self._mirror_mesh = None
         self._lights.clear()
         self._cull_lists.clear()
         if self._compute is not None:
@@ -443,6 +459,9 @@ class ReflectionRenderer:
         setup = self._setup(inputs, plan)
         if self._compute is None:
             self._compute = ComputeForward()
+        t0 = time.perf_counter()
+        second_hits = self._second_hits(inputs, plan, setup)
+        setup.upload_ms += 1000 * (time.perf_counter() - t0)
         color, position, info = self._compute.run(
             ComputeFrame(
                 setup.work,
@@ -456,12 +475,56 @@ class ReflectionRenderer:
                 setup.shadow_tex,
                 setup.shadow_tab,
                 setup.brdf_tex,
+                second_hits,
             )
         )
         self._origin, self._pos_scale = setup.origin, setup.pos_scale
         stats = {"upload_ms": setup.upload_ms, "shader_vertices": info["invocations"]}
         stats["forward_path"] = "compute"
-        return color, position, {**stats, "splat_records": info["splat_records"]}
+        return (
+            color,
+            position,
+            {**stats, "splat_records": info["splat_records"], "second_hits": info.get("second_hits", 0)},
+        )
+
+    def _second_hits(self, inputs: FrameInputs, plan: FramePlan, setup: _FrameSetup) -> SecondHits | None:
+        """Pass 1c's inputs: the reflectors that have their own points (those that can show in a
+        reflector) as one hierarchy in the frame's relative coordinates, made again only when they
+        or the frame's origin change; None without any."""
+        sources = self._plan_sources if plan is self._plan else self.frame_sources(inputs)
+        names = {s.reflector for s in sources if s.mirror}
+        mirrors = [r for r in inputs.reflectors if r.name in names]
+
+        if not mirrors or not SECOND_HITS:
+            return None
+        keys = tuple(r.key for r in mirrors)
+        key = (keys, tuple(np.asarray(setup.origin, np.float64).tolist()))
+        if self._mirror_mesh is None or self._mirror_mesh[0] != key or any(k is None for k in keys):
+            shifted = [
+                replace(r, vertices=np.asarray(r.vertices, np.float64) - setup.origin) for r in mirrors
+            ]
+            mesh = MirrorMesh.of(shifted)
+            nodes, slots = mesh.tables()
+            width = 1 << MIRROR_TABLE_SHIFT
+            self._mirror_mesh = (
+                key,
+                mesh,
+                texture_rgba32f(nodes, width)[0],
+                texture_rgba32f(slots, width)[0],
+            )
+        _, mesh, nodes_tex, slots_tex = self._mirror_mesh
+        view_proj = np.asarray(inputs.view_proj, np.float64) @ _translation(setup.origin)
+        rect = screen_rect(mesh.bvh.lo[0], mesh.bvh.hi[0], view_proj, inputs.viewport)
+        t_min = SECOND_HIT_T_MIN / self._depth_scale(inputs)
+        return SecondHits(
+            nodes_tex,
+            slots_tex,
+            mesh.bvh.leaf_size,
+            mesh.bvh.n_leaves,
+            rect,
+            _mat(np.linalg.inv(view_proj)),
+            t_min,
+        )
 
     def _brdf_texture(self) -> gpu.types.GPUTexture:
         """The specular layer's albedo table, ALBEDO_NV texels wide, a row per roughness (made once)."""
@@ -791,6 +854,7 @@ class ReflectionRenderer:
         s.shader_vertices = gpu_stats["shader_vertices"]
         s.forward_path = gpu_stats["forward_path"]
         s.splat_records = gpu_stats.get("splat_records", 0)
+        s.second_hits = gpu_stats.get("second_hits", 0)
         s.leave_out = {
             "reused_candidates": reused,
             "backfacing": s.skipped.get("backfacing", 0) > 0,
@@ -824,6 +888,13 @@ def _world_box(src: Source) -> np.ndarray:
     """(8, 3) the corners of ``src``'s kd-tree root box in world space."""
     box = box_corners(src.tree.node_lo[0], src.tree.node_hi[0])
     return box @ np.asarray(src.matrix_world, np.float64)[:3, :3].T + np.asarray(src.matrix_world)[:3, 3]
+
+
+def _translation(offset: np.ndarray) -> np.ndarray:
+    """The 4 x 4 matrix that adds ``offset`` (frame-relative to world coordinates)."""
+    m = np.eye(4)
+    m[:3, 3] = offset
+    return m
 
 
 def _reflector_occluders(inputs: FrameInputs) -> list[Occluder]:
