@@ -72,6 +72,7 @@ class ShaderSpec:
     images: tuple[tuple[str, str, str, str], ...] = ()  # compute: (format, type, name, READ/WRITE/RW)
     local_size: tuple[int, int, int] | None = None  # set: a compute shader
     defines: tuple[tuple[str, str], ...] = ()  # (macro, value)
+    outputs: tuple[str, ...] = ("fragColor",)  # the fragment shader's VEC4 outputs, slots in order
 
     @property
     def is_compute(self) -> bool:
@@ -119,7 +120,8 @@ class ShaderSpec:
             for kind, varying in self.flat:
                 iface.flat(kind, varying)
             info.vertex_out(iface)
-        info.fragment_out(0, "VEC4", "fragColor")
+        for slot, out in enumerate(self.outputs):
+            info.fragment_out(slot, "VEC4", out)
         info.vertex_source("".join(source(f) for f in (*self.vertex_lib, self.vertex)))
         info.fragment_source("".join(source(f) for f in (*self.fragment_lib, self.fragment)))
         return info
@@ -232,6 +234,15 @@ SPECS: dict[str, ShaderSpec] = {
         vertex_in=(("VEC3", "pos"),),
         push=(("MAT4", "viewproj"), ("VEC4", "lamp")),
         smooth=(("VEC3", "v_world"),),
+    ),
+    # The reflectors' nearest surface for the compute path's second hits (two targets).
+    "mirror_gbuffer": ShaderSpec(
+        "mirror_gbuffer.vert.glsl",
+        "mirror_gbuffer.frag.glsl",
+        vertex_in=(("VEC3", "pos"), ("VEC3", "nrm")),
+        push=(("MAT4", "viewproj"), ("VEC4", "origin")),  # origin: world, w 1 for a two-sided mirror
+        smooth=(("VEC3", "v_pos"), ("VEC3", "v_normal")),
+        outputs=("out_position", "out_normal"),
     ),
     "depth_only": ShaderSpec(
         "depth_only.vert.glsl",
@@ -349,7 +360,7 @@ SPECS: dict[str, ShaderSpec] = {
             ("INT", "n_leaves"),
             ("FLOAT", "t_min"),
         ),  # fmt: skip
-        samplers=("bvh_nodes", "bvh_slots", "lights_tex", "env_tex"),
+        samplers=("bvh_nodes", "bvh_slots", "lights_tex", "env_tex", "gbuf_position", "gbuf_normal"),
         images=(
             ("R32UI", "UINT_2D_ATOMIC", "depth_img", "RW"),
             *_records("WRITE"),

@@ -1,10 +1,10 @@
 // Compute forward phase, the mirror's second hits (addon/core/mirror_bvh.py): one invocation per
-// pixel of the reflectors' screen rectangle. Its eye ray meets the nearest reflector triangle, the
-// ray reflected there (the smooth normal) meets a reflector again: that hit is the mirror seen in
+// pixel of the reflectors' screen rectangle. Where the reflectors' nearest surface is (rasterised,
+// mirror_gbuffer), the ray reflected there (the smooth normal) meets a reflector again (traced through
+// the hierarchy; t_min skips the start's own neighbourhood): that hit is the mirror seen in
 // itself, exact where its own points would be spread thin (a focus of reflected rays). It enters the
 // push-back visibility like a one-pixel splat of the reflector's own points (kind 1), so a diffuse
-// point nearer along the reflected ray still hides it. Coordinates: the tables are in world space,
-// the frame's are relative (world = relative + origin.xyz).
+// point nearer along the reflected ray still hides it. All in the frame's relative coordinates.
 
 #define SELF_RADIUS 0.7  // reaches its own pixel centre only
 #define SELF_TOLERANCE 0.01  // push-back depth (scene diagonals) within which the own points blend
@@ -17,26 +17,18 @@ void main()
     return;
   }
   ivec2 px = ivec2(rect_x, rect_y) + local;
-  vec2 ndc = (vec2(px) + 0.5) / vec2(frame.width, frame.height) * 2.0 - 1.0;
-  vec4 a = inv_viewproj * vec4(ndc, -1.0, 1.0), b = inv_viewproj * vec4(ndc, 1.0, 1.0);
-  vec3 o = a.xyz / a.w;
-  vec3 d = b.xyz / b.w - o;
-  float t1;
-  vec2 uv1;
-  int s1 = bvh_hit(o, d, 0.0, -1, t1, uv1);
-  if (s1 < 0) {
+  vec4 g = texelFetch(gbuf_position, px, 0);  // the reflectors' nearest surface (mirror_gbuffer)
+  if (g.w < 0.5) {
     return;
   }
-  vec3 p0 = bvh_texel(bvh_slots, 6 * s1).xyz;
-  vec4 p1 = bvh_texel(bvh_slots, 6 * s1 + 1);
-  vec3 p2 = bvh_texel(bvh_slots, 6 * s1 + 2).xyz;
-  vec3 B = o + t1 * d;
-  vec3 n = bvh_normal(s1, uv1);
-  vec3 view = normalize(d);
-  // The front is the winding's side, as for the cameras (core/c3rc.py: the eye behind the plane).
-  vec3 face = cross(p1.xyz - p0, p2 - p0);
-  if (dot(face, view) > 0.0) {
-    if (p1.w < 0.5) {
+  vec4 gn = texelFetch(gbuf_normal, px, 0);
+  vec3 B = g.xyz;
+  vec3 n = normalize(gn.xyz);
+  vec2 ndc = (vec2(px) + 0.5) / vec2(frame.width, frame.height) * 2.0 - 1.0;
+  vec4 a = inv_viewproj * vec4(ndc, -1.0, 1.0), b = inv_viewproj * vec4(ndc, 1.0, 1.0);
+  vec3 view = normalize(b.xyz / b.w - a.xyz / a.w);
+  if (g.w > 1.5) {  // seen from behind (its winding)
+    if (gn.w < 0.5) {
       return;  // a one-sided mirror seen from behind has no camera there: it reflects nothing
     }
     n = -n;
@@ -44,7 +36,7 @@ void main()
   vec3 R = reflect(view, n);
   float t2;
   vec2 uv2;
-  int s2 = bvh_hit(B, R, t_min, s1, t2, uv2);
+  int s2 = bvh_hit(B, R, t_min, -1, t2, uv2);
   if (s2 < 0) {
     return;
   }

@@ -79,8 +79,8 @@ class ComputeFrame:
 @dataclass
 class SecondHits:
     """The reflectors that can see themselves, for pass 1c: their hierarchy's tables (relative
-    coordinates), the screen rectangle they cover, clip to relative coordinates and the nearest
-    second hit's distance."""
+    coordinates), the screen rectangle they cover, clip to relative coordinates, the nearest
+    second hit's distance and their rasterised nearest surface."""
 
     nodes_tex: gpu.types.GPUTexture
     slots_tex: gpu.types.GPUTexture
@@ -89,6 +89,8 @@ class SecondHits:
     rect: tuple[int, int, int, int]  # x, y, width, height in pixels
     inv_viewproj: object  # mathutils.Matrix
     t_min: float
+    position_tex: gpu.types.GPUTexture  # the reflectors' nearest surface (mirror_gbuffer)
+    normal_tex: gpu.types.GPUTexture
 
 
 @dataclass
@@ -271,6 +273,8 @@ class ComputeForward:
                     "bvh_slots": hits.slots_tex,
                     "lights_tex": frame.lights_tex,
                     "env_tex": frame.env_tex,
+                    "gbuf_position": hits.position_tex,
+                    "gbuf_normal": hits.normal_tex,
                 },
                 images={
                     "depth_img": depth,

@@ -190,6 +190,7 @@ class ReflectionRenderer:
         self._view_lut: tuple[np.ndarray, gpu.types.GPUTexture] | None = None  # the scene's view table
         self._brdf: gpu.types.GPUTexture | None = None  # the specular layer's albedo table
         self._mirror_mesh: tuple | None = None  # (key, MirrorMesh, its two tables) for pass 1c
+        self._gbuffer: tuple | None = None  # pass 1c's reflector surface: (size, framebuffer, textures)
         self._lights: dict[str, tuple[bytes, gpu.types.GPUTexture]] = {}  # lamp tables, by space
 
     @property
@@ -247,6 +248,7 @@ class ReflectionRenderer:
         self._view_lut = None
         self._brdf = None
         self._mirror_mesh = None
+        self._gbuffer = None
         self._lights.clear()
         self._cull_lists.clear()
         if self._compute is not None:
@@ -516,6 +518,7 @@ class ReflectionRenderer:
         view_proj = np.asarray(inputs.view_proj, np.float64) @ _translation(setup.origin)
         rect = screen_rect(mesh.bvh.lo[0], mesh.bvh.hi[0], view_proj, inputs.viewport)
         t_min = SECOND_HIT_T_MIN / self._depth_scale(inputs)
+        position, normal = self._mirror_surface(inputs, mirrors, setup.origin)
         return SecondHits(
             nodes_tex,
             slots_tex,
@@ -524,7 +527,40 @@ class ReflectionRenderer:
             rect,
             _mat(np.linalg.inv(view_proj)),
             t_min,
+            position,
+            normal,
         )
+
+    def _mirror_surface(
+        self, inputs: FrameInputs, mirrors: list, origin: np.ndarray
+    ) -> tuple[gpu.types.GPUTexture, gpu.types.GPUTexture]:
+        """The reflectors' nearest surface per pixel, rasterised (mirror_gbuffer): relative position
+        (w 1 from the front, 2 from behind, 0 none) and smooth normal (w 1 two-sided)."""
+        w, h = inputs.viewport
+        if self._gbuffer is None or self._gbuffer[0] != (w, h):
+            position = gpu.types.GPUTexture((w, h), format="RGBA32F")
+            normal = gpu.types.GPUTexture((w, h), format="RGBA32F")
+            depth = gpu.types.GPUTexture((w, h), format="DEPTH_COMPONENT32F")
+            fb = gpu.types.GPUFrameBuffer(depth_slot=depth, color_slots=(position, normal))
+            self._gbuffer = ((w, h), fb, position, normal, depth)
+        _, fb, position, normal, _ = self._gbuffer
+        shader = gpu_shaders.get("mirror_gbuffer")
+        viewport = gpu.state.viewport_get()
+        with fb.bind(), saved_state():
+            fb.clear(color=(0.0, 0.0, 0.0, 0.0), depth=1.0)
+            gpu.state.viewport_set(0, 0, w, h)
+            gpu.state.depth_test_set("LESS_EQUAL")
+            gpu.state.depth_mask_set(True)
+            gpu.state.blend_set("NONE")
+            shader.bind()
+            shader.uniform_float("viewproj", _mat(inputs.view_proj))
+            for r in mirrors:
+                shader.uniform_float("origin", (*origin, 1.0 if r.two_sided else 0.0))
+                batch = self._mesh_batch("mirror_gbuffer", r.key, r.vertices, r.faces, r.normals)
+                with GPU_CLOCK:
+                    batch.draw(shader)
+        gpu.state.viewport_set(*viewport)
+        return position, normal
 
     def _brdf_texture(self) -> gpu.types.GPUTexture:
         """The specular layer's albedo table, ALBEDO_NV texels wide, a row per roughness (made once)."""
