@@ -8,56 +8,85 @@ vec4 bvh_texel(sampler2D tex, int i)
   return texelFetch(tex, ivec2(i & ((1 << MIRROR_BVH_SHIFT) - 1), i >> MIRROR_BVH_SHIFT), 0);
 }
 
+// Where the ray (o, 1 / d = inv) enters node ``node``'s box within [t_min, t_max]; +inf if not.
+float bvh_entry(int node, vec3 o, vec3 inv, float t_min, float t_max)
+{
+  vec3 lo = bvh_texel(bvh_nodes, 2 * node).xyz, hi = bvh_texel(bvh_nodes, 2 * node + 1).xyz;
+  if (lo.x > hi.x) {
+    return 3.0e38;  // empty (the padding after the last triangle)
+  }
+  vec3 t0 = (lo - o) * inv, t1 = (hi - o) * inv;
+  vec3 tn = min(t0, t1), tf = max(t0, t1);
+  float enter = max(max(tn.x, tn.y), max(tn.z, t_min));
+  float leave = min(min(tf.x, tf.y), min(tf.z, t_max));
+  return enter <= leave ? enter : 3.0e38;
+}
+
 // The nearest hit of the ray o + t d with t_min < t, on any triangle but leaf slot ``skip``: its
-// slot (-1 for none), t and the barycentrics (u, v) of p1 and p2. A stack of nodes, the nearer
-// child first.
+// slot (-1 for none), t and the barycentrics (u, v) of p1 and p2. A stack of the boxes the ray
+// enters, the nearer child on top, each dropped once a nearer hit lies before its entry.
 int bvh_hit(vec3 o, vec3 d, float t_min, int skip, out float t_hit, out vec2 uv)
 {
   vec3 dd = mix(d, vec3(1.0e-30), equal(d, vec3(0.0)));
   vec3 inv = 1.0 / dd;
   int stack[64];
+  float entry[64];
   int top = 0;
-  stack[top++] = 0;
   int first_leaf = n_leaves - 1;
   int best = -1;
   t_hit = 3.0e38;
   uv = vec2(0.0);
+  float e0 = bvh_entry(0, o, inv, t_min, t_hit);
+  if (e0 < 3.0e38) {
+    stack[0] = 0;
+    entry[0] = e0;
+    top = 1;
+  }
   while (top > 0) {
-    int node = stack[--top];
-    vec3 lo = bvh_texel(bvh_nodes, 2 * node).xyz, hi = bvh_texel(bvh_nodes, 2 * node + 1).xyz;
-    if (lo.x > hi.x) {
-      continue;  // empty (the padding after the last triangle)
-    }
-    vec3 t0 = (lo - o) * inv, t1 = (hi - o) * inv;
-    vec3 tn = min(t0, t1), tf = max(t0, t1);
-    float enter = max(max(tn.x, tn.y), max(tn.z, t_min));
-    float leave = min(min(tf.x, tf.y), min(tf.z, t_hit));
-    if (enter > leave) {
-      continue;
+    top--;
+    int node = stack[top];
+    if (entry[top] > t_hit) {
+      continue;  // a nearer hit was found since it was pushed
     }
     if (node < first_leaf) {
-      if (top < 62) {
-        stack[top++] = 2 * node + 2;
-        stack[top++] = 2 * node + 1;
+      int a = 2 * node + 1, b = 2 * node + 2;
+      float ea = bvh_entry(a, o, inv, t_min, t_hit), eb = bvh_entry(b, o, inv, t_min, t_hit);
+      if (eb < ea) {  // the nearer one goes on top
+        int s = a;
+        a = b;
+        b = s;
+        float e = ea;
+        ea = eb;
+        eb = e;
+      }
+      if (eb < 3.0e38 && top < 64) {
+        stack[top] = b;
+        entry[top] = eb;
+        top++;
+      }
+      if (ea < 3.0e38 && top < 64) {
+        stack[top] = a;
+        entry[top] = ea;
+        top++;
       }
       continue;
     }
     int slot0 = (node - first_leaf) * leaf_size;
     for (int k = 0; k < leaf_size; k++) {
       int slot = slot0 + k;
-      vec4 a = bvh_texel(bvh_slots, 6 * slot);
-      if (a.w < 0.0 || slot == skip) {
+      vec4 p0 = bvh_texel(bvh_slots, 6 * slot);
+      if (p0.w < 0.0 || slot == skip) {
         continue;
       }
-      vec3 e1 = bvh_texel(bvh_slots, 6 * slot + 1).xyz - a.xyz;
-      vec3 e2 = bvh_texel(bvh_slots, 6 * slot + 2).xyz - a.xyz;
+      vec3 e1 = bvh_texel(bvh_slots, 6 * slot + 1).xyz - p0.xyz;
+      vec3 e2 = bvh_texel(bvh_slots, 6 * slot + 2).xyz - p0.xyz;
       vec3 p = cross(d, e2);
       float det = dot(e1, p);
       if (abs(det) <= 1.0e-12 * length(e1) * length(e2) * length(d)) {
         continue;
       }
       float f = 1.0 / det;
-      vec3 s = o - a.xyz;
+      vec3 s = o - p0.xyz;
       float u = dot(s, p) * f;
       vec3 q = cross(s, e1);
       float v = dot(d, q) * f;

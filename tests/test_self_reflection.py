@@ -91,6 +91,7 @@ def renderer(gpu_info):
 
 # Splats dilate by about a pixel on the vertex path (fixed 2-px squares), not on the compute path.
 SPURIOUS_BAR = {"compute": 0.1, "vertex": 0.5}
+RECALL_BAR = {"compute": 0.99, "vertex": 0.92}
 
 
 def test_each_mirror_shows_the_other_where_exact_rays_meet_it(path_renderer):
@@ -104,7 +105,9 @@ def test_each_mirror_shows_the_other_where_exact_rays_meet_it(path_renderer):
     assert out["stats"].mirror_points > 0 and out["stats"].self_reflection_px == int(mirror.sum())
     recall = (mirror & expected).sum() / expected.sum()
     spurious = (mirror & ~expected).sum() / expected.sum()
-    assert recall >= 0.92, recall  # measured 0.94-0.96 at 30k points a mirror (0.96-1.0 at 200k)
+    # Points alone: 0.94-0.96 at 30k points a mirror (0.96-1.0 at 200k); the compute path's traced
+    # second hits: 0.996.
+    assert recall >= RECALL_BAR[path], recall
     assert spurious <= SPURIOUS_BAR[path], spurious
     # What it shows is the other mirror's reflection of the sky, tinted by B (A is white): the second
     # bounce's colour, not a diffuse point's and not the environment of the first bounce.
