@@ -235,14 +235,14 @@ SPECS: dict[str, ShaderSpec] = {
         push=(("MAT4", "viewproj"), ("VEC4", "lamp")),
         smooth=(("VEC3", "v_world"),),
     ),
-    # The reflectors' nearest surface for the compute path's second hits (two targets).
+    # The reflectors' nearest surface for the compute path's second hits (three targets).
     "mirror_gbuffer": ShaderSpec(
         "mirror_gbuffer.vert.glsl",
         "mirror_gbuffer.frag.glsl",
         vertex_in=(("VEC3", "pos"), ("VEC3", "nrm")),
         push=(("MAT4", "viewproj"), ("VEC4", "origin")),  # origin: world, w 1 for a two-sided mirror
         smooth=(("VEC3", "v_pos"), ("VEC3", "v_normal")),
-        outputs=("out_position", "out_normal"),
+        outputs=("out_position", "out_normal", "out_face"),
     ),
     "depth_only": ShaderSpec(
         "depth_only.vert.glsl",
@@ -360,7 +360,15 @@ SPECS: dict[str, ShaderSpec] = {
             ("INT", "n_leaves"),
             ("FLOAT", "t_min"),
         ),  # fmt: skip
-        samplers=("bvh_nodes", "bvh_slots", "lights_tex", "env_tex", "gbuf_position", "gbuf_normal"),
+        samplers=(
+            "bvh_nodes",
+            "bvh_slots",
+            "lights_tex",
+            "env_tex",
+            "gbuf_position",
+            "gbuf_normal",
+            "gbuf_face",
+        ),
         images=(
             ("R32UI", "UINT_2D_ATOMIC", "depth_img", "RW"),
             *_records("WRITE"),

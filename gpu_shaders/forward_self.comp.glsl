@@ -10,6 +10,28 @@
 #define SELF_TOLERANCE 0.01  // push-back depth (scene diagonals) within which the own points blend
 #define SELF_TOLERANCE_OTHER 0.002  // against a diffuse object's front surface
 
+// Cycles' ensure_valid_specular_reflection (see core/valid_reflection.py): unit geometric normal ng
+// facing the viewer, unit direction to the viewer i, unit smooth normal n.
+vec3 valid_reflection_normal(vec3 ng, vec3 i, vec3 n)
+{
+  vec3 r = 2.0 * dot(n, i) * n - i;
+  float iz = dot(i, ng);
+  float threshold = min(0.9 * iz, 0.01);
+  if (dot(ng, r) >= threshold) {
+    return n;
+  }
+  vec3 x = n - dot(n, ng) * ng;
+  float len = length(x);
+  x = len > 1.0e-7 ? x / len : n;
+  float ix = dot(i, x);
+  float a = ix * ix + iz * iz;
+  float b = 2.0 * (a + iz * threshold);
+  float c = (threshold + iz) * (threshold + iz);
+  float root = sqrt(max(b * b - 4.0 * a * c, 0.0));
+  float nz2 = a > 0.0 ? clamp(0.25 * (ix < 0.0 ? b + root : b - root) / a, 0.0, 1.0) : 1.0;
+  return sqrt(1.0 - nz2) * x + sqrt(nz2) * ng;
+}
+
 void main()
 {
   ivec2 local = ivec2(gl_GlobalInvocationID.xy);
@@ -33,7 +55,11 @@ void main()
     }
     n = -n;
   }
-  vec3 R = reflect(view, n);
+  // The triangle's own normal, facing the viewer; the smooth one tilted as Cycles does where its
+  // mirror would point into the surface (core/valid_reflection.py).
+  vec3 ng = normalize(texelFetch(gbuf_face, px, 0).xyz);
+  ng = dot(ng, view) > 0.0 ? -ng : ng;
+  vec3 R = reflect(view, valid_reflection_normal(ng, -view, n));
   float t2;
   vec2 uv2;
   int s2 = bvh_hit(B, R, t_min, -1, t2, uv2);

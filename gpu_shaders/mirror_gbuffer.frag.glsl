@@ -1,7 +1,9 @@
 // w: 1 where a reflector is (2 where it is seen from behind: winding, as core/c3rc.py decides a
-// camera's side), its two-sidedness in the normal's w.
+// camera's side), its two-sidedness in the normal's w; the triangle's own normal (unnormalised,
+// either sign) from the position's screen derivatives, constant over it.
 void main()
 {
   out_position = vec4(v_pos, gl_FrontFacing ? 1.0 : 2.0);
   out_normal = vec4(normalize(v_normal), origin.w);
+  out_face = vec4(cross(dFdx(v_pos), dFdy(v_pos)), 0.0);
 }

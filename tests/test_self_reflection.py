@@ -270,8 +270,10 @@ def test_a_concave_crease_shows_its_other_side_down_to_the_crease(path_renderer)
 
 def _bowl_second_hits(inp: FrameInputs, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray:
     """Per pixel (row 0 at the top), in float64: the eye ray meets the bowl's front side before the
-    box, and the ray reflected there (smooth normal) meets the bowl again before the box."""
+    box, and the ray reflected there (the smooth normal, tilted as Cycles does where its mirror
+    would point into the surface) meets the bowl again before the box."""
     from c3rc_reflections.addon.core.mirror_bvh import build_bvh, intersect
+    from c3rc_reflections.addon.core.valid_reflection import valid_reflection_normal
 
     r = inp.reflectors[0]
     v, f, n = (np.asarray(x, np.float64) for x in (r.vertices, r.faces, r.normals))
@@ -287,10 +289,10 @@ def _bowl_second_hits(inp: FrameInputs, box_lo: np.ndarray, box_hi: np.ndarray) 
     nn = np.einsum("ij,ijk->ik", w, n[f[tri1[i]]])
     nn /= np.linalg.norm(nn, axis=1, keepdims=True)
     tri = v[f[tri1[i]]]
-    face = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    face *= np.where(np.einsum("ij,ij->i", face, nn) < 0, -1.0, 1.0)[:, None]
+    face = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # the winding's side is the front
     front = np.einsum("ij,ij->i", face, d[i]) < 0
-    i, nn = i[front], nn[front]
+    i, nn, ng = i[front], nn[front], face[front] / np.linalg.norm(face[front], axis=1, keepdims=True)
+    nn = valid_reflection_normal(ng, -d[i], nn)  # as Cycles tilts a smooth normal at grazing views
     x = o[i] + t1[i, None] * d[i]
     rr = d[i] - 2 * np.einsum("ij,ij->i", d[i], nn)[:, None] * nn
     t2, _, _ = intersect(bvh, v, f, x, rr, t_min=1e-6, skip=tri1[i])

@@ -91,6 +91,7 @@ class SecondHits:
     t_min: float
     position_tex: gpu.types.GPUTexture  # the reflectors' nearest surface (mirror_gbuffer)
     normal_tex: gpu.types.GPUTexture
+    face_tex: gpu.types.GPUTexture
 
 
 @dataclass
@@ -275,6 +276,7 @@ class ComputeForward:
                     "env_tex": frame.env_tex,
                     "gbuf_position": hits.position_tex,
                     "gbuf_normal": hits.normal_tex,
+                    "gbuf_face": hits.face_tex,
                 },
                 images={
                     "depth_img": depth,

@@ -518,7 +518,7 @@ class ReflectionRenderer:
         view_proj = np.asarray(inputs.view_proj, np.float64) @ _translation(setup.origin)
         rect = screen_rect(mesh.bvh.lo[0], mesh.bvh.hi[0], view_proj, inputs.viewport)
         t_min = SECOND_HIT_T_MIN / self._depth_scale(inputs)
-        position, normal = self._mirror_surface(inputs, mirrors, setup.origin)
+        position, normal, face = self._mirror_surface(inputs, mirrors, setup.origin)
         return SecondHits(
             nodes_tex,
             slots_tex,
@@ -529,21 +529,22 @@ class ReflectionRenderer:
             t_min,
             position,
             normal,
+            face,
         )
 
     def _mirror_surface(
         self, inputs: FrameInputs, mirrors: list, origin: np.ndarray
-    ) -> tuple[gpu.types.GPUTexture, gpu.types.GPUTexture]:
+    ) -> tuple[gpu.types.GPUTexture, gpu.types.GPUTexture, gpu.types.GPUTexture]:
         """The reflectors' nearest surface per pixel, rasterised (mirror_gbuffer): relative position
-        (w 1 from the front, 2 from behind, 0 none) and smooth normal (w 1 two-sided)."""
+        (w 1 from the front, 2 from behind, 0 none), smooth normal (w 1 two-sided) and the
+        triangle's own normal."""
         w, h = inputs.viewport
         if self._gbuffer is None or self._gbuffer[0] != (w, h):
-            position = gpu.types.GPUTexture((w, h), format="RGBA32F")
-            normal = gpu.types.GPUTexture((w, h), format="RGBA32F")
+            position, normal, face = (gpu.types.GPUTexture((w, h), format="RGBA32F") for _ in range(3))
             depth = gpu.types.GPUTexture((w, h), format="DEPTH_COMPONENT32F")
-            fb = gpu.types.GPUFrameBuffer(depth_slot=depth, color_slots=(position, normal))
-            self._gbuffer = ((w, h), fb, position, normal, depth)
-        _, fb, position, normal, _ = self._gbuffer
+            fb = gpu.types.GPUFrameBuffer(depth_slot=depth, color_slots=(position, normal, face))
+            self._gbuffer = ((w, h), fb, position, normal, face, depth)
+        _, fb, position, normal, face, _ = self._gbuffer
         shader = gpu_shaders.get("mirror_gbuffer")
         viewport = gpu.state.viewport_get()
         with fb.bind(), saved_state():
@@ -560,7 +561,7 @@ class ReflectionRenderer:
                 with GPU_CLOCK:
                     batch.draw(shader)
         gpu.state.viewport_set(*viewport)
-        return position, normal
+        return position, normal, face
 
     def _brdf_texture(self) -> gpu.types.GPUTexture:
         """The specular layer's albedo table, ALBEDO_NV texels wide, a row per roughness (made once)."""
