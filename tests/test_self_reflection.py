@@ -102,7 +102,10 @@ def test_each_mirror_shows_the_other_where_exact_rays_meet_it(path_renderer):
     expected = seen & (kind == 2)
     mirror = out["self_reflection"]
     assert expected.sum() > 600
-    assert out["stats"].mirror_points > 0 and out["stats"].self_reflection_px == int(mirror.sum())
+    # The vertex path draws the mirrors' own points; the compute path traces their second hits.
+    drawn = (out["stats"].mirror_points > 0, out["stats"].second_hits > 0)
+    assert drawn == ((False, True) if path == "compute" else (True, False)), drawn
+    assert out["stats"].self_reflection_px == int(mirror.sum())
     recall = (mirror & expected).sum() / expected.sum()
     spurious = (mirror & ~expected).sum() / expected.sum()
     # Points alone: 0.94-0.96 at 30k points a mirror (0.96-1.0 at 200k); the compute path's traced
@@ -132,11 +135,12 @@ def test_self_reflection_off_draws_one_bounce(renderer):
     assert out["stats"].leave_out["no_mirror_points"]
 
 
-def test_a_lone_convex_mirror_gets_no_points(renderer):
+def test_a_lone_convex_mirror_gets_no_points(path_renderer):
     inp = two_spheres()
     inp = replace(inp, reflectors=inp.reflectors[:1], occluders=inp.occluders[::2])
-    out = renderer.render(inp, aov=True)
-    assert out["stats"].mirror_points == 0 and out["stats"].self_reflection_px == 0
+    out = path_renderer.render(inp, aov=True)
+    assert out["stats"].mirror_points == 0 and out["stats"].second_hits == 0
+    assert out["stats"].self_reflection_px == 0
 
 
 def test_a_concave_bowl_shows_itself(renderer):
@@ -324,7 +328,11 @@ def test_the_compute_path_traces_the_bowl_in_itself_where_exact_rays_meet_it(gpu
     r = R.ReflectionRenderer(forward_path="compute")
     try:
         out = r.render(inp, aov=True)
-        monkeypatch.setattr(R, "SECOND_HITS", False)
+    finally:
+        r.free()
+    monkeypatch.setattr(R, "SECOND_HITS", False)  # the mirror's own points instead
+    r = R.ReflectionRenderer(forward_path="compute")
+    try:
         points_only = r.render(inp, aov=True)
     finally:
         r.free()
@@ -333,6 +341,7 @@ def test_the_compute_path_traces_the_bowl_in_itself_where_exact_rays_meet_it(gpu
     assert (mirror & inner).sum() >= 0.995 * inner.sum(), (mirror & inner).sum() / inner.sum()
     assert (mirror & outside).sum() <= 0.005 * expected.sum()
     assert abs(out["stats"].second_hits - expected.sum()) <= 0.02 * expected.sum()
-    # Its own points alone miss some of it (they are what the traced hits complement).
-    assert points_only["stats"].second_hits == 0
+    assert out["stats"].mirror_points == 0  # traced instead of drawn
+    # Its own points miss some of it, and grow past its edges.
+    assert points_only["stats"].second_hits == 0 and points_only["stats"].mirror_points > 0
     assert (points_only["self_reflection"] & inner).sum() < (mirror & inner).sum()

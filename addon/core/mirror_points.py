@@ -165,6 +165,17 @@ def mirror_sources(
     return out
 
 
+def seeing_themselves(reflectors: list[Reflector], build: bool = True) -> list[Reflector] | None:
+    """The reflectors that can show in a reflector (another one exists, or it is not convex); the
+    convexity test is cached by geometry, as the points are. With ``build`` False, None while it
+    is not cached yet."""
+    geo = tuple(_geometry_key(r) for r in reflectors)
+    needs = _cached(("needs", geo), (lambda: needs_mirror_points(reflectors)) if build else None)
+    if needs is None:
+        return None
+    return [r for r, need in zip(reflectors, needs, strict=True) if need]
+
+
 MIRROR_JOB_NAME = "(reflectors' own points)"
 
 

@@ -248,7 +248,8 @@ def bench_render(data_dir: str | None, sizes: tuple[int, ...], repeats: int, cyc
                     "representatives": st["representatives"],
                     "represented_points": st["represented_points"],
                     "multi_cameras": st["multi_cameras"],
-                    "mirror_points": st["mirror_points"],  # the teapot in its own reflection
+                    "mirror_points": st["mirror_points"],  # the teapot in its own reflection (vertex path)
+                    "second_hits": st["second_hits"],  # ... traced instead (compute path)
                     "valid_ratio": round(_valid_ratio(r, inputs), 3),
                     "cycles_1spp_ms": cycles_ms,
                     "paper_total_ms": paper[1],

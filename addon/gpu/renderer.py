@@ -29,7 +29,7 @@ from ..core.irradiance import irradiance_coefficients, radiance_sh, uniform_sh
 from ..core.lights import pack_lights
 from ..core.mirror_bvh import TABLE_SHIFT as MIRROR_TABLE_SHIFT
 from ..core.mirror_bvh import MirrorMesh, screen_rect
-from ..core.mirror_points import mirror_sources
+from ..core.mirror_points import mirror_sources, seeing_themselves
 from ..core.shadows import PERSPECTIVE, TILE_PX, shadow_table, shadow_tiles
 from ..core.specular import albedo_table
 from ..core.stats import FrameStats
@@ -120,8 +120,8 @@ FORWARD_PATHS = ("auto", "compute", "vertex")
 CULL_PATHS = ("auto", "gpu", "numpy")
 SPLAT_RADIUS_PX = (0.5, 12.0)  # compute path: splat radius clamp (a centre within 0.5 px of a pixel's)
 FOOTPRINT_SPACINGS = 2.5  # compute path: splat radius in sample spacings (see docs/BENCHMARKS.md)
-# Compute path: trace the mirror's second hits (pass 1c); the environment C3RC_SECOND_HITS=0 turns
-# them off, to compare with the mirror's own points alone.
+# Compute path: trace the mirror's second hits (pass 1c) instead of drawing its own points; the
+# environment C3RC_SECOND_HITS=0 draws the points instead, to compare.
 SECOND_HITS = os.environ.get("C3RC_SECOND_HITS", "1") != "0"
 SECOND_HIT_T_MIN = 1.0e-4  # of the scene's diagonal: nearer hits are the mirror's own neighbourhood
 
@@ -259,8 +259,11 @@ class ReflectionRenderer:
     # -- CPU phase ----------------------------------------------------------------------------------
     def frame_sources(self, inputs: FrameInputs) -> list[Source]:
         """The diffuse sources, then the reflectors' own points where a reflector can see one
-        (self-reflection; core/mirror_points.py)."""
-        if not inputs.self_reflection:
+        (self-reflection; core/mirror_points.py). The compute path traces the mirror's second hits
+        instead (pass 1c): exact, where the points spread thin near a focus of the reflected rays
+        and grow the mirror's silhouette (measured on the teapot example: of its mirror pixels,
+        12.6 % where Cycles sees the world, 0.2 % traced; the bench's frame 0.6x the time)."""
+        if not inputs.self_reflection or (self.forward_path == "compute" and SECOND_HITS):
             return list(inputs.sources)
         mirror = inputs.mirror_sources
         if mirror is None:
@@ -490,14 +493,14 @@ class ReflectionRenderer:
         )
 
     def _second_hits(self, inputs: FrameInputs, plan: FramePlan, setup: _FrameSetup) -> SecondHits | None:
-        """Pass 1c's inputs: the reflectors that have their own points (those that can show in a
-        reflector) as one hierarchy in the frame's relative coordinates, made again only when they
-        or the frame's origin change; None without any."""
-        sources = self._plan_sources if plan is self._plan else self.frame_sources(inputs)
-        names = {s.reflector for s in sources if s.mirror}
-        mirrors = [r for r in inputs.reflectors if r.name in names]
-
-        if not mirrors or not SECOND_HITS:
+        """Pass 1c's inputs: the reflectors that can show in a reflector as one hierarchy in the
+        frame's relative coordinates, made again only when they or the frame's origin change; None
+        without any (or with self-reflection off)."""
+        if not inputs.self_reflection or not SECOND_HITS:
+            return None
+        # The viewport never tests convexity in its draw callback: its points' job caches it.
+        mirrors = seeing_themselves(inputs.reflectors, build=inputs.mirror_sources is None)
+        if not mirrors:
             return None
         keys = tuple(r.key for r in mirrors)
         key = (keys, tuple(np.asarray(setup.origin, np.float64).tolist()))
@@ -901,7 +904,8 @@ class ReflectionRenderer:
             "planar_pinhole": s.planar_cameras > 0,
             "single_root": s.single_root_cameras > 0,
             "untouched_sources": s.sources_untouched > 0,
-            "no_mirror_points": s.mirror_points == 0,  # no reflector can see one (or turned off)
+            "no_mirror_points": s.mirror_points == 0,  # none drawn (compute path: traced instead)
+            "no_second_hits": s.second_hits == 0,  # none traced (vertex path, or none seen)
         }
         s.uploads_total = self.uploads
         return s

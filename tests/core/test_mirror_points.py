@@ -82,3 +82,13 @@ def _diffuse(spacing):
     pts = np.random.default_rng(0).random((1000, 3))
     tree = build_kdtree(pts, leaf_size=64)
     return Source("d", tree, np.eye(4), pts[tree.order], area=1000 * spacing**2)
+
+
+def test_seeing_themselves_lists_the_reflectors_that_can_and_caches_the_test():
+    bowl, ball = shapes.bowl(2.3, 17, 9, 55.0), shapes.uv_sphere(1.1, 19, 11)  # shapes no other test caches
+    a, b = _reflector(*bowl, name="bowl"), _reflector(*ball, name="ball")
+    assert M.seeing_themselves([b], build=False) is None  # not tested yet: the viewport waits
+    assert M.seeing_themselves([b]) == []  # a lone convex mirror never sees itself
+    assert [r.name for r in M.seeing_themselves([a])] == ["bowl"]
+    assert [r.name for r in M.seeing_themselves([a, b])] == ["bowl", "ball"]  # each sees the other
+    assert M.seeing_themselves([a, b], build=False) is not None  # cached now
