@@ -235,7 +235,8 @@ def reflector_triangles(reflectors: list[bpy.types.Object]) -> int:
 
 # -- environment map only --------------------------------------------------------------------------------
 def env_only(ctx: Context) -> None:
-    """The reflectors show only the world: the C3RC compositor with no diffuse sources."""
+    """The reflectors show only the world: the C3RC compositor with no diffuse sources and no
+    self-reflection (the compute path's traced second hits need no diffuse source)."""
     from ...blender.scene_cache import SceneCache
     from ...blender.view_inputs import frame_inputs_for_camera
     from ...gpu.renderer import ReflectionRenderer
@@ -250,6 +251,7 @@ def env_only(ctx: Context) -> None:
             scene, ctx.view.camera, ctx.view.size, args["reflectors"], args["diffuse"], cache
         )
         inputs.sources = []
+        inputs.self_reflection = False
         return renderer.render(inputs, aov=aov)
 
     frame(False)
