@@ -22,7 +22,9 @@ def plans(gpu_info):
     inputs.lod_px = bench.DEFAULT_LOD_PX
     out = {}
     for path in ("numpy", "gpu"):
-        r = ReflectionRenderer(cull_path=path)
+        # The vertex path draws the teapot's own points (the compute path traces its second hits
+        # instead), so its plan culls them too.
+        r = ReflectionRenderer(cull_path=path, forward_path="vertex")
         plan, _ = r.plan(inputs)
         out[path] = (plan, r.frame_sources(inputs))
         assert plan.stats.cull_path == path
