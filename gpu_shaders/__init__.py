@@ -394,7 +394,8 @@ SPECS: dict[str, ShaderSpec] = {
     ),
     "forward_resolve": ShaderSpec(
         "forward_resolve.comp.glsl",
-        push=(("INT", "width"), ("INT", "height")),
+        # rect: the reflectors' screen rectangle (x, y), the only pixels the composite reads
+        push=(("INT", "width"), ("INT", "height"), ("INT", "rect_x"), ("INT", "rect_y")),
         images=(
             ("R32UI", "UINT_2D", "accum_img", "READ"),
             ("RGBA32F", "FLOAT_2D", "color_out", "WRITE"),

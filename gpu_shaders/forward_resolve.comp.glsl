@@ -1,7 +1,8 @@
 // Compute forward phase, pass 3: normalise the weighted sums of each pixel into its reflected colour
 // (alpha 1 where the splats cover its centre, 0 elsewhere) and its world position (relative, as pass 1 wrote
 // it; w says whether the mirror's own points won there). A pixel the splats leave empty shows the
-// mirror's traced second hit where it has one.
+// mirror's traced second hit where it has one. One invocation per pixel of the reflectors' screen
+// rectangle (from rect_x, rect_y): the composite reads no other, and the rest stays cleared.
 #define FIXED 65536.0
 #define COLOR_FIXED 4096.0
 #define FILL_NEIGHBOURS 7  // a one-pixel hole has 8, the end of a one-pixel crack 7, a pixel in it 6
@@ -18,7 +19,7 @@ float acc(ivec2 px, int c)
 
 void main()
 {
-  ivec2 px = ivec2(gl_GlobalInvocationID.xy);
+  ivec2 px = ivec2(rect_x, rect_y) + ivec2(gl_GlobalInvocationID.xy);
   if (px.x >= width || px.y >= height) {
     return;
   }

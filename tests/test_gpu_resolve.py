@@ -8,11 +8,15 @@ import pytest
 pytestmark = pytest.mark.gpu
 
 
-def _resolve(weights: np.ndarray, traced: np.ndarray | None = None) -> np.ndarray:
+def _resolve(
+    weights: np.ndarray, traced: np.ndarray | None = None, rect: tuple[int, int, int, int] | None = None
+) -> np.ndarray:
     """(H, W) bool: the pixels the resolve shows for these weight sums (row 0 at the bottom). The sums
     are made by the accumulation pass itself, from one splat record a pixel: a point-sized ellipse on
     its centre (the kernel is 1 there) with the pixel's weight and colour 0.5. ``traced`` (H, W) bool:
-    where the mirror's traced second hit (colour 0.25, position 0.75) was found."""
+    where the mirror's traced second hit (colour 0.25, position 0.75) was found. ``rect`` (x, y, width,
+    height): resolve only those pixels (the reflectors' screen rectangle); the others keep the images'
+    prior content (colour 0.125, position 0.375 here)."""
     import gpu
 
     from c3rc_reflections import gpu_shaders
@@ -53,12 +57,15 @@ def _resolve(weights: np.ndarray, traced: np.ndarray | None = None) -> np.ndarra
     gpu.compute.dispatch(shader, -(-n // 64), 1, 1)
     color = gpu.types.GPUTexture((w, h), format="RGBA32F")
     position = gpu.types.GPUTexture((w, h), format="RGBA32F")
+    color.clear(format="FLOAT", value=(0.125,) * 4)
+    position.clear(format="FLOAT", value=(0.375,) * 4)
+    rx, ry, rw, rh = rect if rect is not None else (0, 0, w, h)
     hit = np.zeros((h, w), bool) if traced is None else traced
     self_color = texture_rgba32f(np.where(hit[..., None], [0.25, 0.25, 0.25, 1.0], 0.0).reshape(-1, 4), w)[0]
     self_pos = texture_rgba32f(np.where(hit[..., None], [0.75, 0.75, 0.75, 1.0], 0.0).reshape(-1, 4), w)[0]
     shader = bind(
         gpu_shaders.get("forward_resolve"),
-        ints=size,
+        ints={**size, "rect_x": rx, "rect_y": ry},
         images={
             "accum_img": accum,
             "color_out": color,
@@ -67,9 +74,17 @@ def _resolve(weights: np.ndarray, traced: np.ndarray | None = None) -> np.ndarra
             "self_pos": self_pos,
         },
     )
-    gpu.compute.dispatch(shader, -(-w // 8), -(-h // 8), 1)
+    gpu.compute.dispatch(shader, -(-rw // 8), -(-rh // 8), 1)
     out = read_texture(color)
     pos = read_texture(position)
+    inside = np.zeros((h, w), bool)
+    inside[ry : ry + rh, rx : rx + rw] = True
+    # Whole work groups run: up to 7 pixels past the rectangle's far edges are resolved too.
+    reached = np.zeros((h, w), bool)
+    reached[ry : ry + -(-rh // 8) * 8, rx : rx + -(-rw // 8) * 8] = True
+    assert np.array_equal(out[~reached], np.full((np.count_nonzero(~reached), 4), 0.125, np.float32))
+    assert np.array_equal(pos[~reached], np.full((np.count_nonzero(~reached), 4), 0.375, np.float32))
+    out, pos = out * reached[..., None], pos * reached[..., None]
     shown = out[..., 3] > 0.5
     points = shown & (weights > 0) & ~(hit & (weights < 0.5))
     assert np.allclose(out[points][:, :3], 0.5, atol=1e-3)  # filled pixels keep their own colour
@@ -77,7 +92,7 @@ def _resolve(weights: np.ndarray, traced: np.ndarray | None = None) -> np.ndarra
     traced_shown = shown & ~points
     assert np.allclose(out[traced_shown][:, :3], 0.25)  # the traced hit, shown as the mirror
     assert np.allclose(pos[traced_shown], [0.75, 0.75, 0.75, 2.0])
-    return shown
+    return shown & inside
 
 
 def test_cracks_fill_and_silhouettes_do_not_grow(gpu_info):
@@ -109,3 +124,18 @@ def test_a_pixel_the_splats_leave_empty_shows_the_traced_second_hit(gpu_info):
     shown = _resolve(w, traced)
     assert shown[2:14, 2:12].all()  # the object where it has weight, then the traced hit
     assert not shown[:2].any() and not shown[14:].any() and not shown[:, 12:].any()
+
+
+def test_only_the_reflectors_rectangle_is_resolved(gpu_info):
+    """Pass 3 runs over the reflectors' screen rectangle (the composite reads no other pixel): inside
+    it, the same pixels show as when the whole viewport is resolved; outside, the images keep what
+    they held (the frame clears them)."""
+    rng = np.random.default_rng(3)
+    w = np.where(rng.random((40, 48)) < 0.6, rng.choice([0.3, 1.0], (40, 48)), 0.0)
+    traced = rng.random((40, 48)) < 0.3
+    whole = _resolve(w, traced)
+    rect = (9, 5, 19, 22)  # not a multiple of the 8 x 8 work groups
+    part = _resolve(w, traced, rect)
+    x, y, rw, rh = rect
+    assert part[y : y + rh, x : x + rw].any()
+    assert np.array_equal(part[y : y + rh, x : x + rw], whole[y : y + rh, x : x + rw])

@@ -74,6 +74,9 @@ class ComputeFrame:
     shadow_tab: gpu.types.GPUTexture  # its table
     brdf_tex: gpu.types.GPUTexture  # the specular layer's albedo table (core/specular.py)
     second_hits: SecondHits | None = None  # the mirror seen in itself, traced (forward_self)
+    # The reflectors' screen rectangle (x, y, width, height; row 0 at the bottom): the composite reads
+    # no pixel outside it, so pass 3 resolves only these (None: the whole viewport).
+    rect: tuple[int, int, int, int] | None = None
 
 
 @dataclass
@@ -307,13 +310,18 @@ class ComputeForward:
             sync(color)
             t_acc = time.perf_counter()
 
+        rx, ry, rw, rh = frame.rect if frame.rect is not None else (0, 0, w, h)
+        if (rw, rh) != (w, h):  # outside the rectangle the images stay empty
+            for tex in (color, position):
+                tex.clear(format="FLOAT", value=(0.0, 0.0, 0.0, 0.0))
         resolve = bind(
             gpu_shaders.get("forward_resolve"),
-            ints=size,
+            ints={**size, "rect_x": rx, "rect_y": ry},
             images={"accum_img": accum, "color_out": color, "position_out": position, **traced},
         )
-        with GPU_CLOCK:
-            gpu.compute.dispatch(resolve, -(-w // 8), -(-h // 8), 1)
+        if rw > 0 and rh > 0:
+            with GPU_CLOCK:
+                gpu.compute.dispatch(resolve, -(-rw // 8), -(-rh // 8), 1)
         info = {"splat_records": records, "invocations": int(sum(totals))}
         if hits is not None:
             info["second_hits"] = int(np.asarray(read_texture_data(counter), np.uint32).ravel()[1])

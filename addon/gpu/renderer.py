@@ -152,6 +152,7 @@ class _FrameSetup:
     shadow_tab: object = None  # its table: each lamp's tiles, each tile's view
     brdf_tex: object = None  # the specular layer's directional albedo (core/specular.albedo_table)
     spacing: list[float] = field(default_factory=list)  # per work item: sample spacing, world units
+    rect: tuple[int, int, int, int] | None = None  # the reflectors' screen rectangle (core/mirror_bvh.py)
 
 
 class ReflectionRenderer:
@@ -327,7 +328,8 @@ class ReflectionRenderer:
         """
         t0 = time.perf_counter()
         verts = np.concatenate([r.vertices for r in inputs.reflectors])
-        origin = 0.5 * (verts.min(axis=0) + verts.max(axis=0))
+        lo, hi = verts.min(axis=0), verts.max(axis=0)
+        origin = 0.5 * (lo + hi)
         shift = np.eye(4)
         shift[:3, 3] = -origin
         back = np.eye(4)
@@ -401,6 +403,7 @@ class ReflectionRenderer:
         setup.shadow_tab = shadow.table if shadow.table is not None else lights_tex
         setup.brdf_tex = self._brdf_texture()
         setup.spacing = [w.source.world_spacing for w in work]
+        setup.rect = screen_rect(lo, hi, inputs.view_proj, inputs.viewport)
         setup.upload_ms = 1000 * (time.perf_counter() - t0)
         return setup
 
@@ -481,6 +484,7 @@ class ReflectionRenderer:
                 setup.shadow_tab,
                 setup.brdf_tex,
                 second_hits,
+                setup.rect,
             )
         )
         self._origin, self._pos_scale = setup.origin, setup.pos_scale
