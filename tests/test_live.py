@@ -265,3 +265,49 @@ def test_large_edits_resample_in_chunks_keeping_the_old_points_meanwhile(scene, 
     assert steps >= 3
     assert cache.rebuilds == 3 and "Cube" not in cache.held
     assert cache.entry("Cube")[1].positions is not old.positions
+
+
+@pytest.mark.parametrize("points", [False, True])
+def test_the_viewport_samples_the_mirrors_own_points_only_where_they_are_drawn(addon, points):
+    """The vertex path draws a concave mirror's own points, so the viewport defers their sampling;
+    the compute path traces its second hits instead, so only the test of which reflectors can see
+    themselves is deferred, and no point of the mirror is sampled."""
+    from c3rc_reflections.addon.core import mirror_points
+
+    v, f = shapes.bowl(2.1 + 0.1 * points, 21, 7, 60.0)  # a shape no other test caches
+    make_mesh("Dish", v, f).c3rc.role = "REFLECTOR"
+    bpy.data.objects["Cube"].c3rc.role = "DIFFUSE"
+    bpy.data.objects["Cube"].location = (0.0, 0.0, 3.0)
+    bpy.context.scene.c3rc.density = 300.0
+    jobs = []
+
+    def viewport_frame():
+        return build_inputs(bpy.context.scene, bpy.context.view_layer, VIEW, PROJ, (64, 64), viewport.cache(),
+                            defer=jobs.append, mirror_points=points)  # fmt: skip
+
+    mirror_jobs = []
+    for _frame in range(3):  # the diffuse points are sampled on the first frames' timers
+        jobs.clear()
+        inputs = viewport_frame()
+        mirror_jobs = [j for j in jobs if isinstance(j, mirror_points.MirrorPointsJob)]
+        if mirror_jobs:
+            break
+        for job in jobs:
+            while not job.step():
+                pass
+    dish = [r for r in inputs.reflectors if r.name == "Dish"]
+    assert len(mirror_jobs) == 1 and mirror_jobs[0].points is points
+    assert inputs.mirror_sources == []  # nothing of the mirror in this frame: it waits for the job
+    assert mirror_points.seeing_themselves(dish, build=False) is None
+    for job in jobs:
+        while not job.step():
+            pass
+    assert [r.name for r in mirror_points.seeing_themselves(dish, build=False)] == ["Dish"]
+    again = viewport_frame()
+    assert again.sources, "the cube's points are sampled"
+    sampled = mirror_points.mirror_sources(again.reflectors, again.sources, build=False)
+    assert (sampled is not None) is points
+    jobs.clear()
+    again = viewport_frame()
+    assert not [j for j in jobs if isinstance(j, mirror_points.MirrorPointsJob)]
+    assert len(again.mirror_sources) == (1 if points else 0)

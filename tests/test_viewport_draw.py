@@ -92,6 +92,7 @@ def measure() -> dict:
         "error": viewport.last_error(),
         "first_frame_points": first_frame_points,
         "queued": queued,
+        "draws_mirror_points": runtime.get().renderer.draws_mirror_points,
         "cameras": viewport.last_stats().get("cameras", 0),
         "blue": int(blue.sum()),
         "rows": [int(rows.min()), int(rows.max())] if len(rows) else None,
@@ -109,7 +110,11 @@ def test_draw_handler_draws_the_reflection_into_the_viewport(gpu_info):
     assert r["error"] is None and r["cameras"] > 0
     # The box is sampled on a timer, and so is the view transform's table (the file's AgX): a draw
     # callback may not create the image Blender's colour management bakes it through.
-    assert r["first_frame_points"] == 0 and r["queued"] == ["SamplingJob", "ViewTableJob"]
+    # The compute path traces the mirror's second hits: it queues only the test of which reflectors
+    # can see themselves (the vertex path samples the mirror's points once diffuse points exist).
+    mirror_job = [] if r["draws_mirror_points"] else ["MirrorPointsJob"]
+    assert r["first_frame_points"] == 0
+    assert r["queued"] == sorted(["SamplingJob", "ViewTableJob", *mirror_job])
     assert r["blue"] > 200  # the box's reflection appeared on the mirror ...
     (r0, r1), (c0, c1) = r["rows"], r["cols"]
     (i0, i1), (j0, j1) = r["image_rows"], r["image_cols"]

@@ -11,7 +11,7 @@ import numpy as np
 from ..core.budget import GPU_BYTES_PER_POINT, check_budget
 from ..core.frame import FrameInputs, Occluder, Source
 from ..core.lod import DEFAULT_LOD_PX
-from ..core.mirror_points import MirrorPointsJob, mirror_sources
+from ..core.mirror_points import MirrorPointsJob, mirror_sources, seeing_themselves
 from ..core.orient import winding_number
 from ..core.specular import f0_of
 from . import prefs
@@ -81,6 +81,7 @@ def build_inputs(
     defer: Callable[[SamplingJob], None] | None = None,
     world_version: int = 0,
     camera_name: str | None = None,
+    mirror_points: bool = True,
 ) -> FrameInputs:
     """FrameInputs for one view; raises SceneDataError for scenes C3RC cannot use.
 
@@ -90,6 +91,9 @@ def build_inputs(
     samples here and now (headless commands).
     ``camera_name``: a camera's view (render, compare), refused when the camera is inside a closed
     reflector; the viewport flies through mirrors and just sees none from inside.
+    ``mirror_points``: whether the renderer draws the reflectors' own points (its
+    ``draws_mirror_points``); without, the viewport defers only the test of which reflectors can see
+    themselves, never their sampling.
     """
     depsgraph = bpy.context.evaluated_depsgraph_get()
     refl_objs, diff_objs = scene_roles(scene, view_layer, reflectors, diffuse)
@@ -160,9 +164,12 @@ def build_inputs(
     self_reflection = bool(getattr(settings, "self_reflection", True)) if settings else True
     mirror = None  # headless: the renderer samples the reflectors' own points when it needs them
     if self_reflection and defer is not None:  # the viewport: never inside the draw callback
-        mirror = mirror_sources(reflectors, sources, build=False)
+        if mirror_points:
+            mirror = mirror_sources(reflectors, sources, build=False)
+        else:  # the second hits are traced: only which reflectors can see themselves is needed
+            mirror = [] if seeing_themselves(reflectors, build=False) is not None else None
         if mirror is None:
-            defer(MirrorPointsJob(reflectors, sources))
+            defer(MirrorPointsJob(reflectors, sources, points=mirror_points))
             mirror = []
     return FrameInputs(
         view_matrix=view,

@@ -180,14 +180,20 @@ MIRROR_JOB_NAME = "(reflectors' own points)"
 
 
 class MirrorPointsJob:
-    """The viewport's deferred sampling of the reflectors' own points, one step (see blender/live)."""
+    """The viewport's deferred sampling of the reflectors' own points, one step (see blender/live).
+    With ``points`` False only the convexity test runs (the compute path traces the mirror's second
+    hits from it and draws no points of the mirror)."""
 
-    def __init__(self, reflectors: list[Reflector], sources: list[Source]) -> None:
-        self.reflectors, self.sources = reflectors, sources
+    def __init__(self, reflectors: list[Reflector], sources: list[Source], points: bool = True) -> None:
+        self.reflectors, self.sources, self.points = reflectors, sources, points
         self.mesh = SimpleNamespace(name=MIRROR_JOB_NAME)
-        self.key = (tuple(_geometry_key(r) for r in reflectors), mirror_spacing(sources))
+        spacing = mirror_spacing(sources) if points else None
+        self.key = (tuple(_geometry_key(r) for r in reflectors), spacing, points)
         self.steps = 1
 
     def step(self) -> bool:
-        mirror_sources(self.reflectors, self.sources)
+        if self.points:
+            mirror_sources(self.reflectors, self.sources)
+        else:
+            seeing_themselves(self.reflectors)
         return True

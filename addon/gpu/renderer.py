@@ -258,13 +258,19 @@ class ReflectionRenderer:
         self._plan_sources = []
 
     # -- CPU phase ----------------------------------------------------------------------------------
+    @property
+    def draws_mirror_points(self) -> bool:
+        """Whether self-reflection draws the reflectors' own points (the vertex path); the compute
+        path traces the mirror's second hits instead (frame_sources)."""
+        return not (self.forward_path == "compute" and SECOND_HITS)
+
     def frame_sources(self, inputs: FrameInputs) -> list[Source]:
         """The diffuse sources, then the reflectors' own points where a reflector can see one
         (self-reflection; core/mirror_points.py). The compute path traces the mirror's second hits
         instead (pass 1c): exact, where the points spread thin near a focus of the reflected rays
         and grow the mirror's silhouette (measured on the teapot example: of its mirror pixels,
         12.6 % where Cycles sees the world, 0.2 % traced; the bench's frame 0.6x the time)."""
-        if not inputs.self_reflection or (self.forward_path == "compute" and SECOND_HITS):
+        if not inputs.self_reflection or not self.draws_mirror_points:
             return list(inputs.sources)
         mirror = inputs.mirror_sources
         if mirror is None:

@@ -137,6 +137,7 @@ def draw_callback() -> None:
             read=rt.meshes.read,
             defer=live.queue_sampling,  # never sample inside the draw callback
             world_version=rt.meshes.shared_version,
+            mirror_points=rt.renderer.draws_mirror_points,
         )
         rt.renderer.draw(inputs)
         if settings.debug_rays or settings.debug_leaves or settings.debug_heatmap:
