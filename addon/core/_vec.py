@@ -14,6 +14,11 @@ def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
 
 
+def norm(a: np.ndarray) -> np.ndarray:
+    """|a| over the last axis (length 3): np.linalg.norm's value, a few times faster on (N, 3)."""
+    return np.sqrt(dot(a, a))
+
+
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b over the last axis (length 3)."""
     return np.stack(

@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, DTypeLike
 
 from ._arrays import as_float_array, as_index_array, float_dtype
+from ._vec import cross, dot, norm
 
 __all__ = ["C3RCSet", "reflect_directions", "weld_vertex_normals", "make_c3rcs", "build_c3rcs"]
 
@@ -76,7 +77,7 @@ class C3RCSet:
 
 def _normalize(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit vectors along the last axis and the norms; zero vectors stay zero (no NaN)."""
-    n = np.sqrt(np.sum(x * x, axis=-1))
+    n = norm(x)
     safe = np.where(n > 0, n, 1)
     return x / safe[..., None], n
 
@@ -95,7 +96,7 @@ def reflect_directions(eye: ArrayLike, positions: ArrayLike, normals: ArrayLike)
     n, _ = _normalize(n)
     i, il = _normalize(p - e)
     i = np.where((il > 0)[:, None], i, -n)
-    r = i - 2 * np.sum(i * n, axis=-1, keepdims=True) * n
+    r = i - 2 * dot(i, n)[:, None] * n
     r, rl = _normalize(r)
     return r
 
@@ -104,10 +105,15 @@ def degenerate_triangles(p: np.ndarray, dtype: DTypeLike = np.float64) -> np.nda
     """(F,) bool: triangles (F, 3, 3) that make no camera: twice the area <= 4 eps L^2 (eps of
     ``dtype``, L the longest edge), zero or non-finite L. The one rule for every caller."""
     eps = np.finfo(dtype).eps
-    area2 = np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=-1)
-    L = np.max(np.linalg.norm(p - np.roll(p, 1, axis=1), axis=-1), axis=-1)
+    area2 = norm(cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+    L = _longest_edge(p)
     with np.errstate(invalid="ignore"):
         return ~(area2 > 4 * eps * L * L) | ~(L > 0) | ~np.isfinite(L)
+
+
+def _longest_edge(p: np.ndarray) -> np.ndarray:
+    """(F,) longest edge of triangles (F, 3, 3)."""
+    return np.maximum(np.maximum(norm(p[:, 0] - p[:, 2]), norm(p[:, 1] - p[:, 0])), norm(p[:, 2] - p[:, 1]))
 
 
 def weld_vertex_normals(
@@ -146,20 +152,19 @@ def _coefficients(v: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, ...]:
     """Per-camera normalised cubic data (see module docstring), in the dtype of v and d."""
     E1 = v[:, 1] - v[:, 0]
     E2 = v[:, 2] - v[:, 0]
-    L = np.maximum(np.maximum(np.linalg.norm(E1, axis=-1), np.linalg.norm(E2, axis=-1)),
-                   np.linalg.norm(v[:, 2] - v[:, 1], axis=-1))  # fmt: skip
+    L = np.maximum(np.maximum(norm(E1), norm(E2)), norm(v[:, 2] - v[:, 1]))
     Ls = np.where(L > 0, L, 1)[:, None]
     e1, e2 = E1 / Ls, E2 / Ls
     D1 = d[:, 1] - d[:, 0]
     D2 = d[:, 2] - d[:, 0]
-    n0 = np.cross(e1, e2)
-    n1 = np.cross(e1, D2) + np.cross(D1, e2)
-    n2 = np.cross(D1, D2)
+    n0 = cross(e1, e2)
+    n1 = cross(e1, D2) + cross(D1, e2)
+    n2 = cross(D1, D2)
     d1 = d[:, 0]
     zero = np.zeros_like(n0)
     coef_a = np.stack([n0, n1, n2, zero], axis=1)
     z = np.zeros(v.shape[0], v.dtype)
-    coef_b = np.stack([z, -np.sum(n0 * d1, -1), -np.sum(n1 * d1, -1), -np.sum(n2 * d1, -1)], axis=1)
+    coef_b = np.stack([z, -dot(n0, d1), -dot(n1, d1), -dot(n2, d1)], axis=1)
     return L, coef_a, coef_b, n0, n1, n2
 
 
@@ -230,10 +235,10 @@ def build_c3rcs(
         nrm = as_float_array(normals, "normals", (vtx.shape[0], 3), dt)
     eps = np.finfo(dt).eps
     p = vtx[f]  # (F, 3, 3)
-    fn, _ = _normalize(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
-    L = np.max(np.linalg.norm(p - np.roll(p, 1, axis=1), axis=-1), axis=-1)
+    fn, _ = _normalize(cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+    L = _longest_edge(p)
     degenerate = degenerate_triangles(p, dt)
-    side = np.sum(fn * (e - p[:, 0]), axis=-1)
+    side = dot(fn, e - p[:, 0])
     on_plane = ~degenerate & (np.abs(side) <= 4 * eps * L)
     back = ~degenerate & ~on_plane & (side < 0)
     keep = ~degenerate & ~on_plane & ~(back & cull_backfacing)
@@ -247,7 +252,7 @@ def build_c3rcs(
     vn, vl = _normalize(vn)
     zero_n = ~(vl > 0)
     vn = np.where(zero_n[..., None], fnk[:, None, :], vn)
-    flipped = np.sum(vn * fnk[:, None, :], axis=-1) < 0
+    flipped = dot(vn, fnk[:, None, :]) < 0
     vn = np.where(flipped[..., None], -vn, vn)
     d = reflect_directions(e, pk.reshape(-1, 3), vn.reshape(-1, 3)).reshape(-1, 3, 3)
     Lk, ca, cb, n0, n1, n2 = _coefficients(pk, d)

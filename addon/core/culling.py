@@ -23,6 +23,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._arrays import as_float_array
+from ._vec import cross as _cross
+from ._vec import norm as _norm
 from .kdtree import KDTree
 
 __all__ = [
@@ -136,7 +138,7 @@ def t_max_for_box(v: ArrayLike, d: ArrayLike, lo: ArrayLike, hi: ArrayLike) -> n
     with np.errstate(divide="ignore", invalid="ignore"):
         t_dir = np.where((delta > 0) & (norm[:, 0] > 0), np.maximum(top, 0.0) / delta, np.inf)
         corners = box_corners(lo_a, hi_a)
-        reach_r = np.linalg.norm(corners[None, :, None, :] - va[:, None, :, :], axis=3).max(axis=(1, 2))
+        reach_r = _norm(corners[None, :, None, :] - va[:, None, :, :]).max(axis=(1, 2))
         m = _min_norm_in_triangle(da)
         t_len = np.where(m > 0, reach_r / m, np.inf)
     return np.minimum(t_dir, t_len)
@@ -150,16 +152,16 @@ def _min_norm_in_triangle(tri: np.ndarray) -> np.ndarray:
         e = q - p
         ee = np.einsum("nj,nj->n", e, e)
         s = np.clip(-np.einsum("nj,nj->n", p, e) / np.where(ee > 0, ee, 1.0), 0.0, 1.0)
-        best = np.minimum(best, np.linalg.norm(p + s[:, None] * e, axis=1))
-    nrm = np.cross(b - a, c - a)
+        best = np.minimum(best, _norm(p + s[:, None] * e))
+    nrm = _cross(b - a, c - a)
     nn = np.einsum("nj,nj->n", nrm, nrm)
     ok = nn > 0
     x = nrm * (np.einsum("nj,nj->n", nrm, a) / np.where(ok, nn, 1.0))[:, None]  # origin's foot on the plane
     # Inside when the three sub-triangle normals point along the face normal.
     inside = ok.copy()
     for p, q in ((a, b), (b, c), (c, a)):
-        inside &= np.einsum("nj,nj->n", np.cross(q - p, x - p), nrm) >= 0
-    return np.where(inside, np.minimum(best, np.linalg.norm(x, axis=1)), best)
+        inside &= np.einsum("nj,nj->n", _cross(q - p, x - p), nrm) >= 0
+    return np.where(inside, np.minimum(best, _norm(x)), best)
 
 
 def _margin(pts6: np.ndarray, v: np.ndarray, margin: ArrayLike | None) -> np.ndarray:

@@ -70,6 +70,16 @@ def sigma_max(m: np.ndarray) -> np.ndarray:
         return np.sqrt(np.maximum(0.5 * (tr + np.sqrt(np.maximum(tr * tr - 4 * det, 0.0))), 0.0))
 
 
+def sigma_max_2x2(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Largest singular value of the 2 x 2 matrices [[a, b], [c, d]] (arrays of one shape), as
+    :func:`sigma_max` computes it."""
+    g00, g11, g01 = a * a + b * b, c * c + d * d, a * c + b * d
+    tr = g00 + g11
+    det = g00 * g11 - g01 * g01
+    with np.errstate(invalid="ignore"):
+        return np.sqrt(np.maximum(0.5 * (tr + np.sqrt(np.maximum(tr * tr - 4 * det, 0.0))), 0.0))
+
+
 def tangents(normals: np.ndarray) -> np.ndarray:
     """(K, 3, 2) two unit vectors perpendicular to each unit normal (K, 3)."""
     n = np.asarray(normals, np.float64)

@@ -249,13 +249,16 @@ def pixels_per_bary(v_world: np.ndarray, view_proj: np.ndarray, viewport: tuple[
     the ratio of the vertices' largest to smallest clip w (perspective varies the Jacobian inside the
     triangle by at most that). Triangles reaching behind the eye get inf.
     """
-    from .footprint import screen_jacobian, sigma_max
+    from .footprint import screen_jacobian, sigma_max_2x2
 
     v = np.asarray(v_world, np.float64)
     n = len(v)
-    edges = np.stack([v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]], axis=-1)  # (N, 3, 2)
+    e1, e2 = (v[:, 1] - v[:, 0])[:, None], (v[:, 2] - v[:, 0])[:, None]  # (N, 1, 3)
     jac = screen_jacobian(v.reshape(-1, 3), view_proj, viewport).reshape(n, 3, 2, 3)
-    px = sigma_max((jac @ edges[:, None]).reshape(-1, 2, 2)).reshape(n, 3).max(axis=1)
+    # The 2 x 2 screen offsets per barycentric offset at each vertex, written out (a batched matmul
+    # of 2 x 3 by 3 x 2 matrices costs several times more).
+    jx, jy = jac[:, :, 0], jac[:, :, 1]
+    px = sigma_max_2x2(dot(jx, e1), dot(jx, e2), dot(jy, e1), dot(jy, e2)).max(axis=1)
     w = (np.c_[v.reshape(-1, 3), np.ones(3 * n)] @ np.asarray(view_proj, np.float64)[3]).reshape(n, 3)
     ok = np.all(w > 0, axis=1)
     ratio = w.max(axis=1) / np.where(ok, w.min(axis=1), 1.0)
