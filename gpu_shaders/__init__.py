@@ -383,7 +383,14 @@ SPECS: dict[str, ShaderSpec] = {
     ),
     "forward_accumulate": ShaderSpec(
         "forward_accumulate.comp.glsl",
-        push=(("INT", "total"), ("INT", "record_shift"), ("INT", "width"), ("INT", "height")),
+        # acc_cols: the sums' layout, 8 channels a pixel in an acc_cols x (8 / acc_cols) block
+        push=(
+            ("INT", "total"),
+            ("INT", "record_shift"),
+            ("INT", "width"),
+            ("INT", "height"),
+            ("INT", "acc_cols"),
+        ),
         images=(
             *_records("READ"),
             ("R32UI", "UINT_2D", "depth_img", "READ"),
@@ -395,7 +402,7 @@ SPECS: dict[str, ShaderSpec] = {
     "forward_resolve": ShaderSpec(
         "forward_resolve.comp.glsl",
         # rect: the reflectors' screen rectangle (x, y), the only pixels the composite reads
-        push=(("INT", "width"), ("INT", "height"), ("INT", "rect_x"), ("INT", "rect_y")),
+        push=(("INT", "width"), ("INT", "height"), ("INT", "rect_x"), ("INT", "rect_y"), ("INT", "acc_cols")),
         images=(
             ("R32UI", "UINT_2D", "accum_img", "READ"),
             ("RGBA32F", "FLOAT_2D", "color_out", "WRITE"),

@@ -4,10 +4,11 @@
 #define FIXED 65536.0  // weights and positions (in [0, 1])
 #define COLOR_FIXED 4096.0  // colours up to 64: 16k splats a pixel before a channel overflows
 
-// The sums of pixel (x, y): 8 channels in a 4 x 2 block (so 4096 x 8192 viewports fit the limits).
+// The sums of pixel (x, y): 8 channels in an acc_cols x (8 / acc_cols) block, the layout that fits
+// the viewport in the GPU's largest image (compute_forward.accum_layout).
 ivec2 acc_at(int x, int y, int c)
 {
-  return ivec2(x * 4 + (c & 3), y * 2 + (c >> 2));
+  return ivec2(x * acc_cols + c % acc_cols, y * (8 / acc_cols) + c / acc_cols);
 }
 
 void main()

@@ -9,7 +9,7 @@
 
 ivec2 acc_at(int x, int y, int c)  // as forward_accumulate.comp.glsl lays the sums out
 {
-  return ivec2(x * 4 + (c & 3), y * 2 + (c >> 2));
+  return ivec2(x * acc_cols + c % acc_cols, y * (8 / acc_cols) + c / acc_cols);
 }
 
 float acc(ivec2 px, int c)

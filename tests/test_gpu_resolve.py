@@ -9,14 +9,17 @@ pytestmark = pytest.mark.gpu
 
 
 def _resolve(
-    weights: np.ndarray, traced: np.ndarray | None = None, rect: tuple[int, int, int, int] | None = None
+    weights: np.ndarray,
+    traced: np.ndarray | None = None,
+    rect: tuple[int, int, int, int] | None = None,
+    cols: int = 4,
 ) -> np.ndarray:
     """(H, W) bool: the pixels the resolve shows for these weight sums (row 0 at the bottom). The sums
     are made by the accumulation pass itself, from one splat record a pixel: a point-sized ellipse on
     its centre (the kernel is 1 there) with the pixel's weight and colour 0.5. ``traced`` (H, W) bool:
     where the mirror's traced second hit (colour 0.25, position 0.75) was found. ``rect`` (x, y, width,
     height): resolve only those pixels (the reflectors' screen rectangle); the others keep the images'
-    prior content (colour 0.125, position 0.375 here)."""
+    prior content (colour 0.125, position 0.375 here). ``cols``: the sums' layout (accum_layout)."""
     import gpu
 
     from c3rc_reflections import gpu_shaders
@@ -46,12 +49,12 @@ def _resolve(
     depth_img.clear(format="UINT", value=(int(np.float32(depth).view(np.uint32)),))
     counter = gpu.types.GPUTexture((1, 1), format="R32UI")
     counter.clear(format="UINT", value=(n,))
-    accum = gpu.types.GPUTexture((4 * w, 2 * h), format="R32UI")
+    accum = gpu.types.GPUTexture((cols * w, 8 // cols * h), format="R32UI")
     accum.clear(format="UINT", value=(0,))
     size = {"width": w, "height": h}
     shader = bind(
         gpu_shaders.get("forward_accumulate"),
-        ints={"total": width, "record_shift": RECORD_SHIFT, **size},
+        ints={"total": width, "record_shift": RECORD_SHIFT, "acc_cols": cols, **size},
         images={**rec, "depth_img": depth_img, "accum_img": accum, "counter_img": counter},
     )
     gpu.compute.dispatch(shader, -(-n // 64), 1, 1)
@@ -65,7 +68,7 @@ def _resolve(
     self_pos = texture_rgba32f(np.where(hit[..., None], [0.75, 0.75, 0.75, 1.0], 0.0).reshape(-1, 4), w)[0]
     shader = bind(
         gpu_shaders.get("forward_resolve"),
-        ints={**size, "rect_x": rx, "rect_y": ry},
+        ints={**size, "rect_x": rx, "rect_y": ry, "acc_cols": cols},
         images={
             "accum_img": accum,
             "color_out": color,
@@ -139,3 +142,24 @@ def test_only_the_reflectors_rectangle_is_resolved(gpu_info):
     x, y, rw, rh = rect
     assert part[y : y + rh, x : x + rw].any()
     assert np.array_equal(part[y : y + rh, x : x + rw], whole[y : y + rh, x : x + rw])
+
+
+@pytest.mark.parametrize("cols", [2, 8, 1])
+def test_every_layout_of_the_sums_resolves_the_same(gpu_info, cols):
+    """A viewport too wide (or too tall) for the 4 x 2 block of sums a pixel gets another layout
+    (accum_layout); the pixels shown, their colours and positions are the same."""
+    rng = np.random.default_rng(5)
+    w = np.where(rng.random((20, 28)) < 0.7, rng.choice([0.3, 1.0], (20, 28)), 0.0)
+    traced = rng.random((20, 28)) < 0.3
+    assert np.array_equal(_resolve(w, traced, cols=cols), _resolve(w, traced))
+
+
+def test_the_layout_of_the_sums_fits_the_gpus_images():
+    from c3rc_reflections.addon.gpu.compute_forward import accum_layout
+
+    assert accum_layout(4096, 2160, 16384) == 4  # a 4 x 2 block a pixel
+    assert accum_layout(5120, 2880, 16384) == 2  # a 5K viewport: 2 x 4
+    assert accum_layout(10000, 2000, 16384) == 1  # 1 x 8
+    assert accum_layout(2000, 10000, 16384) == 8  # 8 x 1
+    with pytest.raises(RuntimeError, match="too large for the compute path"):
+        accum_layout(7680, 4320, 16384)  # 8K: no layout fits

@@ -400,3 +400,39 @@ def test_both_forward_paths_show_the_same_reflection(gpu_info, monkeypatch):
         r.free()
     both, either = masks["vertex"] & masks["compute"], masks["vertex"] | masks["compute"]
     assert both.sum() >= 0.9 * either.sum()
+
+
+def test_a_view_too_wide_for_the_usual_layout_of_the_sums_renders_the_same(gpu_info, monkeypatch):
+    """Where the GPU's images are too small for 4 x 2 sums a pixel (a 5K viewport, 16384-texel images),
+    the compute path lays them out otherwise and draws the same frame (here the limit is lowered so
+    a small view needs it)."""
+    from c3rc_reflections.addon.gpu import compute_forward
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    inp = sphere_scene(size=(256, 160))
+    limit = 4 * 256 - 1  # too narrow for 4 x 2 (1024 x 320), wide enough for 2 x 4 (512 x 640)
+    real = compute_forward.accum_layout
+    assert real(256, 160, limit) == 2 and real(256, 160, 16384) == 4
+    images = {}
+    for lowered in (False, True):
+        if lowered:
+            monkeypatch.setattr(compute_forward, "accum_layout", lambda w, h, _limit: real(w, h, limit))
+        r = ReflectionRenderer(forward_path="compute")
+        out = r.render(inp, aov=True)
+        images[lowered] = out["image"]
+        r.free()
+    assert np.isfinite(out["position"][..., 0]).sum() > 200  # the box shows in the sphere
+    assert np.array_equal(images[False], images[True])
+
+
+def test_a_view_too_large_for_the_compute_path_is_refused_clearly(gpu_info, monkeypatch):
+    from c3rc_reflections.addon.gpu import compute_forward
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    inp = sphere_scene()
+    real = compute_forward.accum_layout
+    monkeypatch.setattr(compute_forward, "accum_layout", lambda w, h, _limit: real(w, h, w))
+    r = ReflectionRenderer(forward_path="compute")
+    with pytest.raises(RuntimeError, match="make the viewport or --resolution smaller"):
+        r.render(inp)
+    r.free()

@@ -108,6 +108,23 @@ class SourceWork:
     mirror_of: int = -1  # a reflector's own points: that reflector's index (its cameras skip them nearby)
 
 
+ACC_CHANNELS = 8  # the weighted sums of a pixel: weight, colour, position, the mirror's own weight
+
+
+def accum_layout(width: int, height: int, limit: int) -> int:
+    """How many columns (1, 2, 4 or 8) of the ACC_CHANNELS-channel block of sums a pixel gets, for a
+    ``width`` x ``height`` viewport in images at most ``limit`` texels a side: 4 x 2 where it fits
+    (up to 4096-wide viewports where the limit is 16384), else 2 x 4 (up to 8192), 8 x 1, 1 x 8.
+    RuntimeError (as for any image the GPU cannot make) when none does."""
+    fits = [c for c in (4, 2, 8, 1) if width * c <= limit and height * (ACC_CHANNELS // c) <= limit]
+    if not fits:
+        raise RuntimeError(
+            f"a {width} x {height} view is too large for the compute path's sums on this GPU (its images "
+            f"hold at most {limit} texels a side): make the viewport or --resolution smaller"
+        )
+    return fits[0]
+
+
 def _groups(n: int, shader: str) -> tuple[int, int]:
     """Work groups (x, y) covering ``n`` invocations of a 1-D compute shader."""
     g = max(1, -(-n // gpu_shaders.SPECS[shader].local_size[0]))
@@ -181,7 +198,8 @@ class ComputeForward:
         proj = {k: self._image(k, rec_size, "RGBA32F", grow=True) for k in gpu_shaders.PROJECTION_IMAGES}
         capacity = min(capacity, *(t.width * t.height for t in (*rec.values(), *proj.values())))
         depth = self._image("depth", (w, h), "R32UI")
-        accum = self._image("accum", (4 * w, 2 * h), "R32UI")
+        cols = accum_layout(w, h, int(gpu.capabilities.max_texture_size_get()))
+        accum = self._image("accum", (cols * w, ACC_CHANNELS // cols * h), "R32UI")
         counter = self._image("counter", (2, 1), "R32UI")  # records; (1, 0): the second hits among them
         color = self._image("color", (w, h), "RGBA32F")
         position = self._image("position", (w, h), "RGBA32F")
@@ -300,7 +318,7 @@ class ComputeForward:
         size = {"width": w, "height": h}
         accumulate = bind(
             gpu_shaders.get("forward_accumulate"),
-            ints={"total": capacity, "record_shift": RECORD_SHIFT, **size},
+            ints={"total": capacity, "record_shift": RECORD_SHIFT, "acc_cols": cols, **size},
             images={**rec, "depth_img": depth, "accum_img": accum, "counter_img": counter},
         )
         if records:
@@ -316,7 +334,7 @@ class ComputeForward:
                 tex.clear(format="FLOAT", value=(0.0, 0.0, 0.0, 0.0))
         resolve = bind(
             gpu_shaders.get("forward_resolve"),
-            ints={**size, "rect_x": rx, "rect_y": ry},
+            ints={**size, "rect_x": rx, "rect_y": ry, "acc_cols": cols},
             images={"accum_img": accum, "color_out": color, "position_out": position, **traced},
         )
         if rw > 0 and rh > 0:
