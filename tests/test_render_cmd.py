@@ -177,3 +177,22 @@ def test_panel_background_colour_replaces_the_world(example_files, tmp_path, add
     mirror = img[48:60, 8:56]  # the lower part of the frame shows the mirror
     redish = (mirror[..., 0] > 200) & (mirror[..., 1] < 60) & (mirror[..., 2] < 60)
     assert redish.mean() > 0.5
+
+
+def test_the_memory_check_counts_the_compute_paths_images(gpu_info):
+    """``c3rc render`` refuses, before any work, a resolution whose images would not fit: on the compute
+    path that counts its per-pixel images too (its sums alone are 32 bytes a pixel)."""
+    from c3rc_reflections.addon.cli.main import CLIError
+    from c3rc_reflections.addon.cli.render import MAX_TARGET_BYTES, TARGET_BYTES_PER_PIXEL, check_target_size
+    from c3rc_reflections.addon.gpu.compute_forward import supported
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    if not supported():
+        pytest.skip("the compute path needs Blender 5.0 or newer")
+    extra = ReflectionRenderer(forward_path="compute").pixel_bytes()
+    assert extra >= 4 * 8 + 4 * 16  # the sums and four RGBA32F images at least
+    assert ReflectionRenderer(forward_path="vertex").pixel_bytes() == 0
+    side = int(np.sqrt(MAX_TARGET_BYTES / (TARGET_BYTES_PER_PIXEL + extra / 2)))  # fits without them only
+    check_target_size((side, side))
+    with pytest.raises(CLIError, match="of GPU memory for its render targets"):
+        check_target_size((side, side), extra)

@@ -186,7 +186,8 @@ def render_scene(
     scene = bpy.context.scene
     cam = scene_camera(camera)
     size = parse_resolution(resolution, scene)
-    check_target_size(size)
+    r = renderer or ReflectionRenderer(budget_mb=prefs.current().gpu_budget_mb)
+    check_target_size(size, r.pixel_bytes())
     t0 = time.perf_counter()
     try:
         inputs = frame_inputs_for_camera(scene, cam, size, reflectors, diffuse, cache or SceneCache())
@@ -217,7 +218,6 @@ def render_scene(
         finally:
             off.free()
     t_backdrop = time.perf_counter()  # Blender's own drawing of the scene (the viewport draws it anyway)
-    r = renderer or ReflectionRenderer(budget_mb=prefs.current().gpu_budget_mb)
     try:
         result = r.render(inputs, scene_image=backdrop, aov=aov)
     except BudgetError as exc:
@@ -241,17 +241,18 @@ def render_scene(
 
 
 TARGET_BYTES_PER_PIXEL = 64  # backdrop, reflection, output and AOV targets with their depth buffers
-MAX_TARGET_BYTES = 2 * 2**30
+MAX_TARGET_BYTES = 4 * 2**30
 
 
-def check_target_size(size: tuple[int, int]) -> None:
-    """CLIError before any work when the frame's render targets cannot exist on this GPU."""
+def check_target_size(size: tuple[int, int], forward_bytes: int = 0) -> None:
+    """CLIError before any work when the frame's render targets cannot exist on this GPU;
+    ``forward_bytes``: what the forward phase holds per pixel besides (ReflectionRenderer.pixel_bytes)."""
     import gpu
 
     limit = int(gpu.capabilities.max_texture_size_get())
     if max(size) > limit:
         raise CLIError(f"--resolution {size[0]}x{size[1]}: this GPU's largest image side is {limit} pixels")
-    need = size[0] * size[1] * TARGET_BYTES_PER_PIXEL
+    need = size[0] * size[1] * (TARGET_BYTES_PER_PIXEL + forward_bytes)
     if need > MAX_TARGET_BYTES:
         raise CLIError(
             f"--resolution {size[0]}x{size[1]} needs about {need / 2**30:.1f} GiB of GPU memory for its "

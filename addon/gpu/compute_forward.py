@@ -109,6 +109,9 @@ class SourceWork:
 
 
 ACC_CHANNELS = 8  # the weighted sums of a pixel: weight, colour, position, the mirror's own weight
+# GPU memory of the images a frame holds per viewport pixel: the visibility image and the sums (R32UI),
+# the reflection, position and traced second-hit images (RGBA32F).
+PIXEL_BYTES = 4 + 4 * ACC_CHANNELS + 4 * 16
 
 
 def accum_layout(width: int, height: int, limit: int) -> int:

@@ -34,6 +34,7 @@ from ..core.shadows import PERSPECTIVE, TILE_PX, shadow_table, shadow_tiles
 from ..core.specular import albedo_table
 from ..core.stats import FrameStats
 from .compute_forward import (
+    PIXEL_BYTES,
     ComputeForward,
     ComputeFrame,
     SecondHits,
@@ -123,6 +124,7 @@ FOOTPRINT_SPACINGS = 2.5  # compute path: splat radius in sample spacings (see d
 # Compute path: trace the mirror's second hits (pass 1c) instead of drawing its own points; the
 # environment C3RC_SECOND_HITS=0 draws the points instead, to compare.
 SECOND_HITS = os.environ.get("C3RC_SECOND_HITS", "1") != "0"
+GBUFFER_PIXEL_BYTES = 3 * 16 + 4  # _mirror_surface: position, normal, face (RGBA32F) and depth
 SECOND_HIT_T_MIN = 1.0e-4  # of the scene's diagonal: nearer hits are the mirror's own neighbourhood
 
 
@@ -256,6 +258,11 @@ class ReflectionRenderer:
             self._compute.free()
         self._plan = self._plan_key = None
         self._plan_sources = []
+
+    def pixel_bytes(self) -> int:
+        """GPU memory the forward phase holds per viewport pixel besides the render targets: the
+        compute path's images and the reflectors' G-buffer (its three RGBA32F targets and depth)."""
+        return 0 if self.forward_path != "compute" else PIXEL_BYTES + GBUFFER_PIXEL_BYTES
 
     # -- CPU phase ----------------------------------------------------------------------------------
     @property
