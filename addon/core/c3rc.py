@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike, DTypeLike
 
 from ._arrays import as_float_array, as_index_array, float_dtype
 from ._vec import cross, dot, norm
+from .valid_reflection import valid_reflection_normal
 
 __all__ = ["C3RCSet", "reflect_directions", "weld_vertex_normals", "make_c3rcs", "build_c3rcs"]
 
@@ -204,6 +205,7 @@ def build_c3rcs(
     dtype: DTypeLike | None = None,
     cull_backfacing: bool = True,
     weld_tol: float | None = None,
+    valid_reflection: bool = True,
 ) -> C3RCSet:
     """One C3RC per usable reflector triangle, seen from ``eye``.
 
@@ -221,6 +223,9 @@ def build_c3rcs(
       * a zero vertex normal is replaced by the face normal, and a vertex normal pointing against
         the face normal is negated; both are counted per triangle corner (``skipped['zero_normal']``,
         ``skipped['flipped_normal']``) and the camera is still made.
+      * with ``valid_reflection`` (the default), a vertex normal whose mirrored eye ray would point
+        into the triangle is tilted towards the face normal as Cycles does
+        (``core.valid_reflection``); the count of such corners is ``skipped['tilted_normal']``.
     """
     dt = float_dtype(dtype, np.asarray(vertices))
     vtx = as_float_array(vertices, "vertices", (None, 3), dt)
@@ -254,6 +259,18 @@ def build_c3rcs(
     vn = np.where(zero_n[..., None], fnk[:, None, :], vn)
     flipped = dot(vn, fnk[:, None, :]) < 0
     vn = np.where(flipped[..., None], -vn, vn)
+    if valid_reflection:
+        # Where the ray mirrored about a smooth normal would point into its triangle (a grazing view),
+        # Cycles tilts the normal towards the triangle's own (core/valid_reflection.py): so do the
+        # construction rays, or the camera would show what lies behind the mirror's surface.
+        to_eye, _ = _normalize(e - pk)
+        ng = np.repeat(fnk, 3, axis=0)
+        tilted_n = valid_reflection_normal(ng, to_eye.reshape(-1, 3), vn.reshape(-1, 3))
+        tilted_n = tilted_n.reshape(vn.shape).astype(dt, copy=False)
+        tilted = np.any(tilted_n != vn, axis=-1)
+        vn = tilted_n
+    else:
+        tilted = np.zeros(vn.shape[:2], bool)
     d = reflect_directions(e, pk.reshape(-1, 3), vn.reshape(-1, 3)).reshape(-1, 3, 3)
     Lk, ca, cb, n0, n1, n2 = _coefficients(pk, d)
     skipped = {
@@ -262,6 +279,7 @@ def build_c3rcs(
         "backfacing": int(np.count_nonzero(back)) if cull_backfacing else 0,
         "zero_normal": int(np.count_nonzero(zero_n)),
         "flipped_normal": int(np.count_nonzero(flipped)),
+        "tilted_normal": int(np.count_nonzero(tilted)),
     }
     tri = np.flatnonzero(keep).astype(np.int64)
     return C3RCSet(pk, d, tri, Lk, ca, cb, n0, n1, n2, skipped)

@@ -268,6 +268,9 @@ class FramePlan:
     culling_ms: float = 0.0
 
 
+NORMAL_FIXES = ("zero_normal", "flipped_normal", "tilted_normal")  # build_c3rcs's counts of corners
+
+
 def _screen_filter(cams: C3RCSet, view_proj: np.ndarray, viewport: tuple[int, int], min_px: float) -> tuple:
     """Masks (off_screen, too_small) from the base triangles' clip coordinates."""
     v = cams.v.reshape(-1, 3)
@@ -409,7 +412,7 @@ def plan_frame(
             "off_screen": int(np.count_nonzero(off)),
             "small_footprint": int(np.count_nonzero(small)),
         },
-        normal_fixes={k: v for k, v in all_cams.skipped.items() if k in ("zero_normal", "flipped_normal")},
+        normal_fixes={k: v for k, v in all_cams.skipped.items() if k in NORMAL_FIXES},
         planar_cameras=int(np.count_nonzero(planar)),
         multi_cameras=int(np.count_nonzero(multi)),
         multi_beyond_reach=stats_multi_far,

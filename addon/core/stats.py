@@ -19,7 +19,7 @@ class FrameStats:
     # Triangles that made no camera, by reason: degenerate, eye_on_plane, backfacing, off_screen,
     # small_footprint (the environment shows there).
     skipped: dict[str, int] = field(default_factory=dict)
-    normal_fixes: dict[str, int] = field(default_factory=dict)  # zero_normal, flipped_normal
+    normal_fixes: dict[str, int] = field(default_factory=dict)  # zero_normal, flipped_normal, tilted_normal
     planar_cameras: int = 0
     multi_cameras: int = 0
     multi_beyond_reach: int = 0  # cameras that could fold, but only beyond every diffuse object

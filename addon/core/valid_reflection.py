@@ -13,20 +13,22 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._vec import dot
+
 
 def valid_reflection_normal(ng: np.ndarray, incoming: np.ndarray, n: np.ndarray) -> np.ndarray:
     """Rows of unit normals: ``n`` where the mirror of the unit direction to the viewer
     ``incoming`` about it clears the unit geometric normal ``ng`` (facing the viewer) by the
     threshold, else the normal in the plane of ``n`` and ``ng`` whose mirror just does."""
     ng, i, n = (np.atleast_2d(np.asarray(x, np.float64)) for x in (ng, incoming, n))
-    r = 2.0 * np.sum(n * i, -1, keepdims=True) * n - i
-    iz = np.sum(i * ng, -1)
+    r = 2.0 * dot(n, i)[:, None] * n - i
+    iz = dot(i, ng)
     threshold = np.minimum(0.9 * iz, 0.01)
-    bad = np.sum(ng * r, -1) < threshold
-    x = n - np.sum(n * ng, -1, keepdims=True) * ng
-    length = np.linalg.norm(x, axis=-1, keepdims=True)
+    bad = dot(ng, r) < threshold
+    x = n - dot(n, ng)[:, None] * ng
+    length = np.sqrt(dot(x, x))[:, None]
     x = np.where(length > 1e-12, x / np.maximum(length, 1e-300), n)
-    ix = np.sum(i * x, -1)
+    ix = dot(i, x)
     a = ix * ix + iz * iz
     b = 2.0 * (a + iz * threshold)
     c = (threshold + iz) ** 2

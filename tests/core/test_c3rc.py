@@ -168,3 +168,26 @@ def test_malformed_inputs():
         weld_vertex_normals(v, f, tol=0.0)
     with pytest.raises(ValueError):
         reflect_directions(np.zeros(3), np.ones((2, 3)), np.ones((3, 3)))
+
+
+def test_construction_rays_never_point_into_their_triangle():
+    """A grazing view of a smooth normal tilted away from the eye would mirror the eye ray into the
+    triangle (the camera would show what lies behind the mirror); the construction ray is made as
+    Cycles makes its mirror ray (core/valid_reflection.py): just above the triangle. Corners whose
+    mirror already clears it keep the plain reflection."""
+    from c3rc_reflections.addon.core.c3rc import build_c3rcs
+
+    v = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    f = np.array([[0, 1, 2]])
+    eye = np.array([0.3, -6.0, 0.4])  # low over the triangle (z up): a grazing view
+    tilt = np.radians(25.0)
+    n = np.array([[0.0, 0.0, 1.0], [0.0, np.sin(tilt), np.cos(tilt)], [0.0, 0.0, 1.0]])  # corner 1 leans away
+    plain = build_c3rcs(v, f, eye, n, valid_reflection=False)
+    valid = build_c3rcs(v, f, eye, n)
+    assert plain.d[0, 1, 2] < 0.0  # mirrored about the leaning normal: into the triangle
+    to_eye = (eye - v[1]) / np.linalg.norm(eye - v[1])
+    assert valid.d[0, 1, 2] >= min(0.9 * to_eye[2], 0.01) - 1e-12  # just above it, as Cycles
+    assert valid.skipped["tilted_normal"] == 1 and plain.skipped["tilted_normal"] == 0
+    np.testing.assert_array_equal(valid.d[0, [0, 2]], plain.d[0, [0, 2]])  # the others untouched
+    # The tilt stays within the plane of the two normals: the ray keeps its sideways component sign.
+    assert np.sign(valid.d[0, 1, 1]) == np.sign(plain.d[0, 1, 1])
