@@ -409,6 +409,9 @@ def test_a_view_too_wide_for_the_usual_layout_of_the_sums_renders_the_same(gpu_i
     from c3rc_reflections.addon.gpu import compute_forward
     from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
 
+    if not compute_forward.supported():
+        pytest.skip("the compute path needs Blender 5.0 or newer")
+
     inp = sphere_scene(size=(256, 160))
     limit = 4 * 256 - 1  # too narrow for 4 x 2 (1024 x 320), wide enough for 2 x 4 (512 x 640)
     real = compute_forward.accum_layout
@@ -428,6 +431,9 @@ def test_a_view_too_wide_for_the_usual_layout_of_the_sums_renders_the_same(gpu_i
 def test_a_view_too_large_for_the_compute_path_is_refused_clearly(gpu_info, monkeypatch):
     from c3rc_reflections.addon.gpu import compute_forward
     from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    if not compute_forward.supported():
+        pytest.skip("the compute path needs Blender 5.0 or newer")
 
     inp = sphere_scene()
     real = compute_forward.accum_layout
