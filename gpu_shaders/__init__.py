@@ -17,6 +17,8 @@ from .blocks import C3RC_FRAME
 
 HERE = Path(__file__).resolve().parent
 SOLVER = ("c3rc_lib.glsl", "c3rc_tables.glsl")  # the C3RC projection and its tables, before a main()
+# The forward phase's (both paths): the solver, shading, and the base's visibility.
+FORWARD_LIB = (*SOLVER, "c3rc_lamps.glsl", "c3rc_shading.glsl", "c3rc_environment.glsl", "c3rc_visible.glsl")
 
 _cache: dict[str, object] = {}
 
@@ -144,6 +146,7 @@ def _reflect_points(fragment: str) -> ShaderSpec:
             ("INT", "mirror_of"),
             ("FLOAT", "spacing"),
             ("VEC4", "gloss"),
+            ("INT", "hidden_test"),  # 1: drop points whose base a nearer reflector hides (c3rc_visible)
         ),
         samplers=(
             "points_tex",
@@ -156,9 +159,11 @@ def _reflect_points(fragment: str) -> ShaderSpec:
             "shadow_tex",
             "shadow_tab",
             "brdf_tex",
+            "gbuf_position",
+            "gbuf_face",
         ),
         smooth=(("VEC4", "v_color"), ("VEC3", "v_world")),
-        vertex_lib=(*SOLVER, "c3rc_lamps.glsl", "c3rc_shading.glsl", "c3rc_environment.glsl"),
+        vertex_lib=FORWARD_LIB,
         frame_block=True,
         contract=True,
     )
@@ -323,6 +328,7 @@ SPECS: dict[str, ShaderSpec] = {
             ("FLOAT", "spacing"),
             ("INT", "mirror"),
             ("VEC4", "gloss"),
+            ("INT", "hidden_test"),  # 1: drop splats whose base a nearer reflector hides (gbuf_position)
         ),  # fmt: skip
         samplers=(
             "points_tex",
@@ -334,6 +340,8 @@ SPECS: dict[str, ShaderSpec] = {
             "shadow_tex",
             "shadow_tab",
             "brdf_tex",
+            "gbuf_position",
+            "gbuf_face",
         ),
         images=(
             ("R32UI", "UINT_2D_ATOMIC", "depth_img", "RW"),
@@ -341,7 +349,7 @@ SPECS: dict[str, ShaderSpec] = {
             ("R32UI", "UINT_2D_ATOMIC", "counter_img", "RW"),
             *_projections("READ"),
         ),  # fmt: skip
-        vertex_lib=(*SOLVER, "c3rc_lamps.glsl", "c3rc_shading.glsl", "c3rc_environment.glsl"),
+        vertex_lib=FORWARD_LIB,
         frame_block=True,
         contract=True,
         local_size=(64, 1, 1),

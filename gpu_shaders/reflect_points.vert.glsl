@@ -59,6 +59,11 @@ void main()
     return;
   }
   gl_Position = frame.viewproj * vec4(B, 1.0);
+  vec2 xy = (gl_Position.xy / gl_Position.w * 0.5 + 0.5) * vec2(frame.width, frame.height);
+  if (hidden_test == 1 && !base_visible(B, xy)) {  // a nearer reflector hides B there
+    clip_away();
+    return;
+  }
   // Push-back (paper sec. 6): depth is the distance from the point to the reflector, so the reflected
   // point nearest the reflector wins wherever two land on one pixel.
   float depth = clamp(distance(P, B) * frame.depth_scale, 0.0, 1.0);

@@ -345,3 +345,49 @@ def test_the_compute_path_traces_the_bowl_in_itself_where_exact_rays_meet_it(gpu
     # Its own points miss some of it, and grow past its edges.
     assert points_only["stats"].second_hits == 0 and points_only["stats"].mirror_points > 0
     assert (points_only["self_reflection"] & inner).sum() < (mirror & inner).sum()
+
+
+# A small sphere in front of a large one: the large one's middle is hidden behind the small one.
+FRONT_AT, FRONT_R = np.array([0.0, -1.0, 0.0]), 0.6
+BACK_AT, BACK_R = np.array([0.3, 1.5, 0.2]), 1.3
+
+
+@pytest.mark.parametrize("box_at", [(0.0, 0.3, 0.0), (0.9, 0.0, 0.3)])
+def test_a_mirror_hidden_behind_another_shows_nothing_through_it(path_renderer, box_at):
+    """The back sphere's middle, hidden behind the front sphere, reflects a box between the two; its
+    cameras face the eye, so without a visibility test their splats land on the front sphere's pixels
+    (12 % of them showed the box where exact rays see the sky). One bounce here (self-reflection off):
+    what each pixel's nearest mirror reflects, against exact rays."""
+    path = path_renderer.forward_path
+    box_at = np.asarray(box_at)
+    front, back = _sphere(FRONT_AT, FRONT_R), _sphere(BACK_AT, BACK_R)
+    src = S.source("box", *BOX, (0.1, 0.8, 0.1), 40000, S.translation(*box_at))
+    inp = FrameInputs(
+        view_matrix=look_at((0.0, -5.0, 0.4), (0.0, 0.0, 0.0)),
+        projection_matrix=perspective(np.radians(45.0), 1.0, 0.05, 100.0),
+        viewport=(192, 192),
+        reflectors=[Reflector("Front", *front), Reflector("Back", *back)],
+        sources=[src],
+        occluders=[Occluder(*front[:2]), Occluder(*back[:2]), Occluder(BOX[0] + box_at, BOX[1])],
+        background=SKY,
+        hole_radius=0,
+        self_reflection=False,
+    )
+    o, d = raytrace.pixel_rays(inp.view_proj, inp.viewport)
+    tf, tb = raytrace.hit_sphere(o, d, FRONT_AT, FRONT_R), raytrace.hit_sphere(o, d, BACK_AT, BACK_R)
+    lo, hi = box_at - 0.3, box_at + 0.3  # BOX is 0.6 wide
+    t = np.minimum(tf, tb)
+    seen = np.isfinite(t) & (t < raytrace.hit_box(o, d, lo, hi))
+    centre = np.where((tf <= tb)[..., None], FRONT_AT, BACK_AT)
+    x = o + np.where(np.isfinite(t), t, 0.0)[..., None] * d
+    n = (x - centre) / np.linalg.norm(x - centre, axis=-1, keepdims=True)
+    r = d - 2 * np.sum(d * n, -1, keepdims=True) * n
+    box = seen & np.isfinite(raytrace.hit_box(x + 1e-6 * r, r, lo, hi))
+    on_front = seen & (tf <= tb)
+    shows = np.isfinite(path_renderer.render(inp, aov=True)["position"][..., 0])
+    wrong = (shows & on_front & ~box).sum()
+    # Left: a silhouette pixel's splat dilation (about a pixel on the vertex path's fixed squares).
+    assert wrong <= {"compute": 5, "vertex": 40}[path], wrong
+    on_back = seen & (tb < tf)
+    if (box & on_back).sum():  # the back sphere's visible part still shows the box where it should
+        assert (shows & box & on_back).sum() >= 0.9 * (box & on_back).sum()

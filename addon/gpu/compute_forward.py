@@ -77,6 +77,9 @@ class ComputeFrame:
     # The reflectors' screen rectangle (x, y, width, height; row 0 at the bottom): the composite reads
     # no pixel outside it, so pass 3 resolves only these (None: the whole viewport).
     rect: tuple[int, int, int, int] | None = None
+    # The reflectors' nearest surface per pixel (mirror_gbuffer: position, normal, face normal): pass
+    # 1b drops the splats whose base it hides. None where no reflector can hide another's camera.
+    surface: tuple | None = None
 
 
 @dataclass
@@ -263,7 +266,12 @@ class ComputeForward:
             bind(
                 splats,
                 blocks={"frame": frame.ubo},
-                ints={"total": found, "mirror": item.source.mirror, **records_ints},
+                ints={
+                    "total": found,
+                    "mirror": item.source.mirror,
+                    "hidden_test": int(frame.surface is not None),
+                    **records_ints,
+                },
                 floats={"model": model, "spacing": float(spacing), "gloss": item.source.gloss_uniform()},
                 samplers={
                     **common,
@@ -273,6 +281,9 @@ class ComputeForward:
                     "shadow_tex": frame.shadow_tex,
                     "shadow_tab": frame.shadow_tab,
                     "brdf_tex": frame.brdf_tex,
+                    # bound, never read, without a surface to test against
+                    "gbuf_position": frame.surface[0] if frame.surface is not None else frame.env_tex,
+                    "gbuf_face": frame.surface[2] if frame.surface is not None else frame.env_tex,
                 },
                 images={"depth_img": depth, "counter_img": counter, **rec, **proj},
             )

@@ -437,6 +437,7 @@ class ReflectionRenderer:
             order, groups = draw_groups(pairs, item.cloud.max_leaf)
             rows = np.stack([pairs.cam, pairs.start, pairs.count, np.zeros_like(pairs.cam)], 1)[order]
             draws.append((groups, texture_rgba32f(rows.astype(np.float32), 1 << PAIRS_SHIFT)[0]))
+        surface = self._reflector_surface(inputs, setup.origin)
         upload_ms = setup.upload_ms + 1000 * (time.perf_counter() - t1)
         vertices = 0
         with saved_state():
@@ -462,6 +463,10 @@ class ReflectionRenderer:
                 shader.uniform_sampler("brdf_tex", setup.brdf_tex)
                 shader.uniform_int("mirror", item.source.mirror)
                 shader.uniform_int("mirror_of", item.mirror_of)
+                shader.uniform_int("hidden_test", int(surface is not None))
+                # bound, never read, without a surface to test against
+                shader.uniform_sampler("gbuf_position", surface[0] if surface is not None else setup.env_tex)
+                shader.uniform_sampler("gbuf_face", surface[2] if surface is not None else setup.env_tex)
                 shader.uniform_float("spacing", spacing)
                 if what == "color":  # the position pass does not shade (its compiler drops the uniform)
                     shader.uniform_float("gloss", item.source.gloss_uniform())
@@ -481,7 +486,8 @@ class ReflectionRenderer:
         if self._compute is None:
             self._compute = ComputeForward()
         t0 = time.perf_counter()
-        second_hits = self._second_hits(inputs, plan, setup)
+        surface = self._reflector_surface(inputs, setup.origin)
+        second_hits = self._second_hits(inputs, plan, setup, surface)
         setup.upload_ms += 1000 * (time.perf_counter() - t0)
         color, position, info = self._compute.run(
             ComputeFrame(
@@ -498,6 +504,7 @@ class ReflectionRenderer:
                 setup.brdf_tex,
                 second_hits,
                 setup.rect,
+                surface,
             )
         )
         self._origin, self._pos_scale = setup.origin, setup.pos_scale
@@ -509,15 +516,29 @@ class ReflectionRenderer:
             {**stats, "splat_records": info["splat_records"], "second_hits": info.get("second_hits", 0)},
         )
 
-    def _second_hits(self, inputs: FrameInputs, plan: FramePlan, setup: _FrameSetup) -> SecondHits | None:
+    def _reflector_surface(self, inputs: FrameInputs, origin: np.ndarray) -> tuple | None:
+        """The reflectors' nearest surface per pixel (_mirror_surface) where one reflector can hide
+        another's cameras, or a part of itself: several reflectors, a two-sided one (its far wall
+        faces the eye from inside), or one that is not convex (the viewport: until its cached
+        convexity test is known). None for one closed convex mirror: back faces make no cameras."""
+        refl = inputs.reflectors
+        # The viewport never tests convexity in its draw callback: its points' job caches it.
+        mirrors = seeing_themselves(refl, build=inputs.mirror_sources is None)
+        if len(refl) == 1 and not refl[0].two_sided and mirrors == []:
+            return None
+        return self._mirror_surface(inputs, refl, origin)
+
+    def _second_hits(
+        self, inputs: FrameInputs, plan: FramePlan, setup: _FrameSetup, surface: tuple | None
+    ) -> SecondHits | None:
         """Pass 1c's inputs: the reflectors that can show in a reflector as one hierarchy in the
-        frame's relative coordinates, made again only when they or the frame's origin change; None
-        without any (or with self-reflection off)."""
+        frame's relative coordinates, made again only when they or the frame's origin change, and
+        their nearest surface per pixel (``surface``, from _reflector_surface); None without any
+        (or with self-reflection off)."""
         if not inputs.self_reflection or not SECOND_HITS:
             return None
-        # The viewport never tests convexity in its draw callback: its points' job caches it.
         mirrors = seeing_themselves(inputs.reflectors, build=inputs.mirror_sources is None)
-        if not mirrors:
+        if not mirrors or surface is None:
             return None
         keys = tuple(r.key for r in mirrors)
         key = (keys, tuple(np.asarray(setup.origin, np.float64).tolist()))
@@ -538,7 +559,8 @@ class ReflectionRenderer:
         view_proj = np.asarray(inputs.view_proj, np.float64) @ _translation(setup.origin)
         rect = screen_rect(mesh.bvh.lo[0], mesh.bvh.hi[0], view_proj, inputs.viewport)
         t_min = SECOND_HIT_T_MIN / self._depth_scale(inputs)
-        position, normal, face = self._mirror_surface(inputs, mirrors, setup.origin)
+        # Every reflector is one of them (another exists, or the one is not convex): the surface is theirs.
+        position, normal, face = surface
         return SecondHits(
             nodes_tex,
             slots_tex,
