@@ -228,7 +228,7 @@ SPECS: dict[str, ShaderSpec] = {
         ),
         samplers=("reflection_tex", "env_tex", "lights_tex", "view_lut_tex"),
         smooth=(("VEC3", "v_world"), ("VEC3", "v_normal")),
-        fragment_lib=("c3rc_lamps.glsl", "c3rc_environment.glsl"),
+        fragment_lib=("c3rc_lamps.glsl", "c3rc_environment.glsl", "c3rc_valid.glsl"),
         view_lut=True,
     ),
     # A tile of the shadow atlas: each occluder's distance to a lamp, or depth along a sun's light
@@ -384,7 +384,7 @@ SPECS: dict[str, ShaderSpec] = {
             ("RGBA32F", "FLOAT_2D", "self_color", "WRITE"),
             ("RGBA32F", "FLOAT_2D", "self_pos", "WRITE"),
         ),  # fmt: skip
-        vertex_lib=("c3rc_lamps.glsl", "c3rc_environment.glsl", "mirror_bvh.glsl"),
+        vertex_lib=("c3rc_lamps.glsl", "c3rc_environment.glsl", "mirror_bvh.glsl", "c3rc_valid.glsl"),
         frame_block=True,
         defines=(("MIRROR_BVH_SHIFT", str(MIRROR_BVH_SHIFT)),),
         local_size=(8, 8, 1),

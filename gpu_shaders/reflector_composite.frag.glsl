@@ -64,20 +64,25 @@ void main()
       r = vec4(acc.rgb / acc.a, 1.0);
     }
   }
+  // The smooth normal on the viewer's side of the triangle (as the construction rays turn it), tilted
+  // as Cycles tilts it where its mirror would point into the triangle (c3rc_valid.glsl).
+  vec3 view = normalize(v_world - eye.xyz);
+  vec3 ng = normalize(cross(dFdx(v_world), dFdy(v_world)));
+  ng = dot(ng, view) > 0.0 ? -ng : ng;
+  vec3 n = normalize(v_normal);
+  n = valid_reflection_normal(ng, -view, dot(n, ng) < 0.0 ? -n : n);
   vec3 color;
   if (r.a > 0.0) {
     color = r.rgb;
   }
   else {
-    vec3 view = normalize(v_world - eye.xyz);
-    vec3 R = reflect(view, normalize(v_normal));
+    vec3 R = reflect(view, n);
     color = c3rc_environment(R, env_color);
     float sigma = 0.5 * max(length(dFdx(R)), length(dFdy(R)));  // the pixel's cone of reflected rays
     for (int i = 0; i < int(params.z); i++) {
       color += c3rc_lamp_highlight(i, v_world, R, sigma);
     }
   }
-  vec3 n = normalize(v_normal), view = normalize(v_world - eye.xyz);
   float c = clamp(abs(dot(view, n)), 0.0, 1.0);  // either side of a two-sided mirror
   float m = clamp(tint.w, 0.0, 1.0);
   vec3 metal = tint.rgb + (1.0 - tint.rgb) * pow(1.0 - c, 5.0);

@@ -442,3 +442,32 @@ def test_a_view_too_large_for_the_compute_path_is_refused_clearly(gpu_info, monk
     with pytest.raises(RuntimeError, match="make the viewport or --resolution smaller"):
         r.render(inp)
     r.free()
+
+
+def test_a_grazing_view_of_a_leaning_smooth_normal_reflects_above_the_mirror(renderer):
+    """A flat mirror (z up) whose smooth normals lean away from a low eye: mirrored about them, the
+    eye rays would point into the mirror and fetch the environment below its horizon. Cycles tilts
+    such a normal until the mirror ray just clears the surface (core/valid_reflection.py); so do the
+    composite's environment lookups (c3rc_valid.glsl): they show the sky above the horizon."""
+    h, w = 64, 128
+    env = np.zeros((h, w, 4), np.float32)
+    env[h // 2 :, :, 2] = 1.0  # blue above the horizon (rows from the bottom)
+    env[: h // 2, :, 0] = 1.0  # red below it
+    env[..., 3] = 1.0
+    v, f = shapes.plane(4.0, 8)
+    lean = np.radians(20.0)
+    n = np.tile([0.0, np.sin(lean), np.cos(lean)], (len(v), 1))  # leaning away from the eye (+y)
+    eye = np.array([0.0, -6.0, 0.35])  # about 3.5 degrees over the mirror's middle
+    inp = S.inputs((v, f, n), [], eye=eye, target=(0.0, 0.0, 0.0), environment=env, srgb=False, size=(96, 64))
+    image = renderer.render(inp)["image"]
+    o, d = raytrace.pixel_rays(inp.view_proj, inp.viewport)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = -o[..., 2] / d[..., 2]
+    x = o + np.where(t > 0, t, 0.0)[..., None] * d
+    on = (t > 0) & (np.abs(x[..., 0]) < 1.8) & (np.abs(x[..., 1]) < 1.8)
+    plain = d - 2 * np.sum(d * n[0], -1, keepdims=True) * n[0]
+    into = on & (plain[..., 2] < 0)  # where the plain mirror ray would point into the mirror
+    assert into.sum() > 100
+    px = image[into]
+    # Just above the horizon (the filtered lookup blends in some of the row below it); unfixed: red.
+    assert np.median(px[:, 2]) > 0.6 and np.median(px[:, 0]) < 0.4, np.median(px, axis=0)
