@@ -146,7 +146,6 @@ def _reflect_points(fragment: str) -> ShaderSpec:
             ("INT", "mirror_of"),
             ("FLOAT", "spacing"),
             ("VEC4", "gloss"),
-            ("INT", "hidden_test"),  # 1: drop points whose base a nearer reflector hides (c3rc_visible)
         ),
         samplers=(
             "points_tex",
@@ -328,7 +327,6 @@ SPECS: dict[str, ShaderSpec] = {
             ("FLOAT", "spacing"),
             ("INT", "mirror"),
             ("VEC4", "gloss"),
-            ("INT", "hidden_test"),  # 1: drop splats whose base a nearer reflector hides (gbuf_position)
         ),  # fmt: skip
         samplers=(
             "points_tex",

@@ -104,5 +104,6 @@ C3RC_FRAME = UniformBlock(
         ("float", "lod_px", "level of detail: a representative lands within this many pixels of its points"),
         ("int", "n_lights", "rows of lights_tex (core.lights.pack_lights)"),
         ("int", "shadow_tiles", "tiles in the shadow atlas shadow_tex (core.shadows); 0: no shadows"),
+        ("int", "hidden_test", "1: a point shows only where its base is the reflectors' nearest surface"),
     ),
 )

@@ -85,7 +85,7 @@ void main()
   vec3 B = abc.x * cam.v1 + abc.y * cam.v2 + abc.z * cam.v3;
   vec4 c = frame.viewproj * vec4(B, 1.0);
   vec2 xy = (c.xy / c.w * 0.5 + 0.5) * vec2(frame.width, frame.height);
-  if (hidden_test == 1 && !base_visible(B, xy)) {
+  if (frame.hidden_test == 1 && !base_visible(B, xy)) {
     return;
   }
   // An elliptical splat (EWA): the sample's footprint scaled to footprint_k spacings (a

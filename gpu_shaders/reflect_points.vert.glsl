@@ -60,7 +60,7 @@ void main()
   }
   gl_Position = frame.viewproj * vec4(B, 1.0);
   vec2 xy = (gl_Position.xy / gl_Position.w * 0.5 + 0.5) * vec2(frame.width, frame.height);
-  if (hidden_test == 1 && !base_visible(B, xy)) {  // a nearer reflector hides B there
+  if (frame.hidden_test == 1 && !base_visible(B, xy)) {  // a nearer reflector hides B there
     clip_away();
     return;
   }

@@ -269,7 +269,6 @@ class ComputeForward:
                 ints={
                     "total": found,
                     "mirror": item.source.mirror,
-                    "hidden_test": int(frame.surface is not None),
                     **records_ints,
                 },
                 floats={"model": model, "spacing": float(spacing), "gloss": item.source.gloss_uniform()},

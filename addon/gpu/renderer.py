@@ -406,6 +406,7 @@ class ReflectionRenderer:
             pos_scale=0.5 * depth_scale,
             lod_px=inputs.lod_px or 0.0,
             n_lights=len(inputs.lights),
+            hidden_test=int(self._may_hide(inputs)),
         )
         models = [_mat(shift @ np.asarray(w.source.matrix_world, np.float64)) for w in work]
         setup = _FrameSetup(
@@ -463,7 +464,6 @@ class ReflectionRenderer:
                 shader.uniform_sampler("brdf_tex", setup.brdf_tex)
                 shader.uniform_int("mirror", item.source.mirror)
                 shader.uniform_int("mirror_of", item.mirror_of)
-                shader.uniform_int("hidden_test", int(surface is not None))
                 # bound, never read, without a surface to test against
                 shader.uniform_sampler("gbuf_position", surface[0] if surface is not None else setup.env_tex)
                 shader.uniform_sampler("gbuf_face", surface[2] if surface is not None else setup.env_tex)
@@ -516,17 +516,21 @@ class ReflectionRenderer:
             {**stats, "splat_records": info["splat_records"], "second_hits": info.get("second_hits", 0)},
         )
 
-    def _reflector_surface(self, inputs: FrameInputs, origin: np.ndarray) -> tuple | None:
-        """The reflectors' nearest surface per pixel (_mirror_surface) where one reflector can hide
-        another's cameras, or a part of itself: several reflectors, a two-sided one (its far wall
-        faces the eye from inside), or one that is not convex (the viewport: until its cached
-        convexity test is known). None for one closed convex mirror: back faces make no cameras."""
+    @staticmethod
+    def _may_hide(inputs: FrameInputs) -> bool:
+        """Whether one reflector can hide another's cameras, or a part of itself: several
+        reflectors, a two-sided one (its far wall faces the eye from inside), or one that is not
+        convex (the viewport: until its cached convexity test is known). Not one convex one-sided
+        mirror: its back faces make no cameras."""
         refl = inputs.reflectors
         # The viewport never tests convexity in its draw callback: its points' job caches it.
         mirrors = seeing_themselves(refl, build=inputs.mirror_sources is None)
-        if len(refl) == 1 and not refl[0].two_sided and mirrors == []:
-            return None
-        return self._mirror_surface(inputs, refl, origin)
+        return not (len(refl) == 1 and not refl[0].two_sided and mirrors == [])
+
+    def _reflector_surface(self, inputs: FrameInputs, origin: np.ndarray) -> tuple | None:
+        """The reflectors' nearest surface per pixel (_mirror_surface) where one can hide another's
+        cameras (_may_hide; the frame block's hidden_test says so to the shaders), else None."""
+        return self._mirror_surface(inputs, inputs.reflectors, origin) if self._may_hide(inputs) else None
 
     def _second_hits(
         self, inputs: FrameInputs, plan: FramePlan, setup: _FrameSetup, surface: tuple | None
