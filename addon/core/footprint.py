@@ -64,18 +64,19 @@ def projection_jacobian(
 def sigma_max(m: np.ndarray) -> np.ndarray:
     """(K,) largest singular value of (K, 2, n) matrices (closed form through the 2 x 2 m m^T)."""
     g = m @ np.swapaxes(m, 1, 2)
-    tr = g[:, 0, 0] + g[:, 1, 1]
-    det = g[:, 0, 0] * g[:, 1, 1] - g[:, 0, 1] * g[:, 1, 0]
-    with np.errstate(invalid="ignore"):
-        return np.sqrt(np.maximum(0.5 * (tr + np.sqrt(np.maximum(tr * tr - 4 * det, 0.0))), 0.0))
+    return _sigma_from_gram(g[:, 0, 0], g[:, 1, 1], g[:, 0, 1] * g[:, 1, 0])
 
 
 def sigma_max_2x2(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Largest singular value of the 2 x 2 matrices [[a, b], [c, d]] (arrays of one shape), as
-    :func:`sigma_max` computes it."""
-    g00, g11, g01 = a * a + b * b, c * c + d * d, a * c + b * d
+    """Largest singular value of the 2 x 2 matrices [[a, b], [c, d]] (arrays of one shape), written out."""
+    g01 = a * c + b * d
+    return _sigma_from_gram(a * a + b * b, c * c + d * d, g01 * g01)
+
+
+def _sigma_from_gram(g00: np.ndarray, g11: np.ndarray, g01_g10: np.ndarray) -> np.ndarray:
+    """sqrt of the larger eigenvalue of the symmetric 2 x 2 Gram matrix [[g00, g01], [g10, g11]]."""
     tr = g00 + g11
-    det = g00 * g11 - g01 * g01
+    det = g00 * g11 - g01_g10
     with np.errstate(invalid="ignore"):
         return np.sqrt(np.maximum(0.5 * (tr + np.sqrt(np.maximum(tr * tr - 4 * det, 0.0))), 0.0))
 

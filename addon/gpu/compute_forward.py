@@ -266,11 +266,7 @@ class ComputeForward:
             bind(
                 splats,
                 blocks={"frame": frame.ubo},
-                ints={
-                    "total": found,
-                    "mirror": item.source.mirror,
-                    **records_ints,
-                },
+                ints={"total": found, "mirror": item.source.mirror, **records_ints},
                 floats={"model": model, "spacing": float(spacing), "gloss": item.source.gloss_uniform()},
                 samplers={
                     **common,

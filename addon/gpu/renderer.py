@@ -155,6 +155,7 @@ class _FrameSetup:
     brdf_tex: object = None  # the specular layer's directional albedo (core/specular.albedo_table)
     spacing: list[float] = field(default_factory=list)  # per work item: sample spacing, world units
     rect: tuple[int, int, int, int] | None = None  # the reflectors' screen rectangle (core/mirror_bvh.py)
+    hidden_test: bool = False  # one reflector can hide another's cameras (_may_hide): test each base
 
 
 class ReflectionRenderer:
@@ -372,6 +373,7 @@ class ReflectionRenderer:
             work.append(SourceWork(src, cloud, pairs, multi, mirror_of))
         plan.stats.mirror_points_over_budget = over_budget
         depth_scale = self._depth_scale(inputs)
+        hidden = self._may_hide(inputs)
         shade = (
             inputs.light_dir is not None
             or bool(inputs.lights)
@@ -406,7 +408,7 @@ class ReflectionRenderer:
             pos_scale=0.5 * depth_scale,
             lod_px=inputs.lod_px or 0.0,
             n_lights=len(inputs.lights),
-            hidden_test=int(self._may_hide(inputs)),
+            hidden_test=int(hidden),
         )
         models = [_mat(shift @ np.asarray(w.source.matrix_world, np.float64)) for w in work]
         setup = _FrameSetup(
@@ -418,6 +420,7 @@ class ReflectionRenderer:
         setup.brdf_tex = self._brdf_texture()
         setup.spacing = [w.source.world_spacing for w in work]
         setup.rect = screen_rect(lo, hi, inputs.view_proj, inputs.viewport)
+        setup.hidden_test = hidden
         setup.upload_ms = 1000 * (time.perf_counter() - t0)
         return setup
 
@@ -438,7 +441,7 @@ class ReflectionRenderer:
             order, groups = draw_groups(pairs, item.cloud.max_leaf)
             rows = np.stack([pairs.cam, pairs.start, pairs.count, np.zeros_like(pairs.cam)], 1)[order]
             draws.append((groups, texture_rgba32f(rows.astype(np.float32), 1 << PAIRS_SHIFT)[0]))
-        surface = self._reflector_surface(inputs, setup.origin)
+        surface = self._reflector_surface(inputs, setup)
         upload_ms = setup.upload_ms + 1000 * (time.perf_counter() - t1)
         vertices = 0
         with saved_state():
@@ -486,7 +489,7 @@ class ReflectionRenderer:
         if self._compute is None:
             self._compute = ComputeForward()
         t0 = time.perf_counter()
-        surface = self._reflector_surface(inputs, setup.origin)
+        surface = self._reflector_surface(inputs, setup)
         second_hits = self._second_hits(inputs, plan, setup, surface)
         setup.upload_ms += 1000 * (time.perf_counter() - t0)
         color, position, info = self._compute.run(
@@ -527,10 +530,10 @@ class ReflectionRenderer:
         mirrors = seeing_themselves(refl, build=inputs.mirror_sources is None)
         return not (len(refl) == 1 and not refl[0].two_sided and mirrors == [])
 
-    def _reflector_surface(self, inputs: FrameInputs, origin: np.ndarray) -> tuple | None:
+    def _reflector_surface(self, inputs: FrameInputs, setup: _FrameSetup) -> tuple | None:
         """The reflectors' nearest surface per pixel (_mirror_surface) where one can hide another's
-        cameras (_may_hide; the frame block's hidden_test says so to the shaders), else None."""
-        return self._mirror_surface(inputs, inputs.reflectors, origin) if self._may_hide(inputs) else None
+        cameras (the frame's hidden_test, from _may_hide), else None."""
+        return self._mirror_surface(inputs, setup.origin) if setup.hidden_test else None
 
     def _second_hits(
         self, inputs: FrameInputs, plan: FramePlan, setup: _FrameSetup, surface: tuple | None
@@ -579,7 +582,7 @@ class ReflectionRenderer:
         )
 
     def _mirror_surface(
-        self, inputs: FrameInputs, mirrors: list, origin: np.ndarray
+        self, inputs: FrameInputs, origin: np.ndarray
     ) -> tuple[gpu.types.GPUTexture, gpu.types.GPUTexture, gpu.types.GPUTexture]:
         """The reflectors' nearest surface per pixel, rasterised (mirror_gbuffer): relative position
         (w 1 from the front, 2 from behind, 0 none), smooth normal (w 1 two-sided) and the
@@ -601,7 +604,7 @@ class ReflectionRenderer:
             gpu.state.blend_set("NONE")
             shader.bind()
             shader.uniform_float("viewproj", _mat(inputs.view_proj))
-            for r in mirrors:
+            for r in inputs.reflectors:
                 shader.uniform_float("origin", (*origin, 1.0 if r.two_sided else 0.0))
                 batch = self._mesh_batch("mirror_gbuffer", r.key, r.vertices, r.faces, r.normals)
                 with GPU_CLOCK:
