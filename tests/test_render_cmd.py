@@ -134,6 +134,33 @@ def test_render_never_changes_the_file_on_disk(example_files, tmp_path, blank_fi
     assert hashlib.sha256(f.read_bytes()).hexdigest() == before
 
 
+def test_the_backdrop_draws_one_aa_sample_and_restores_the_preference(monkeypatch, blank_file):
+    import bpy
+
+    from c3rc_reflections.addon.cli import render
+
+    system = bpy.context.preferences.system
+    monkeypatch.setattr(system, "viewport_aa", "16")  # put back after the test, whatever happens
+    space, _ = render._view3d()
+    with render._clean_viewport(space):
+        assert system.viewport_aa == render.BACKDROP_AA
+        assert space.shading.type == "SOLID" and not space.overlay.show_overlays
+    assert system.viewport_aa == "16"
+    with pytest.raises(RuntimeError), render._clean_viewport(space):
+        raise RuntimeError("a failed draw")
+    assert system.viewport_aa == "16"
+
+
+def test_rendering_leaves_the_preferences_as_they_were(example_files, tmp_path, blank_file):
+    import bpy
+
+    system = bpy.context.preferences.system
+    before = system.viewport_aa
+    assert cli.run(["render", str(example_files / "planar_mirror.blend"), "--resolution", "48x48",
+                    "--out", str(tmp_path / "x.png")]) == 0  # fmt: skip
+    assert system.viewport_aa == before
+
+
 def test_stability_command_writes_rows(tmp_path):
     out, table = tmp_path / "st.json", tmp_path / "alhazen.json"
     done = subprocess.run(

@@ -128,18 +128,32 @@ def _save_npy(path: Path, array: np.ndarray) -> None:
         np.save(f, array)
 
 
+# The backdrop's anti-aliasing: one sample with FXAA. The viewport accumulates its anti-aliasing
+# samples over frames while the view stands still, so a redraw during a camera move costs one; an
+# offscreen draw_view3d renders all of them at once (the preference's default 8: measured 6x the
+# time of one on llvmpipe, 1.1 s against 0.18 s for a 70k-triangle figure at 256x256).
+BACKDROP_AA = "FXAA"
+
+
 @contextmanager
 def _clean_viewport(space: object):
-    """Solid shading without overlays for the backdrop, restored afterwards (the UI is never saved)."""
+    """Solid shading without overlays, one anti-aliasing sample (BACKDROP_AA) for the backdrop, all
+    restored afterwards (the UI and the preferences are never saved)."""
+    import bpy
+
+    system = bpy.context.preferences.system
     overlays = space.overlay.show_overlays
     shading = space.shading.type
+    aa = system.viewport_aa
     try:
         space.overlay.show_overlays = False
         space.shading.type = "SOLID"
+        system.viewport_aa = BACKDROP_AA
         yield
     finally:
         space.overlay.show_overlays = overlays
         space.shading.type = shading
+        system.viewport_aa = aa
 
 
 def _view3d() -> tuple[object, object] | None:
