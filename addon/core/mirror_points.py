@@ -33,13 +33,17 @@ CONVEX_FACES = 20_000  # faces and vertices the convexity test checks at most (a
 CONVEX_VERTICES = 4_000
 
 
-def is_convex(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None) -> bool:
+def is_convex(
+    vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None, two_sided: bool = False
+) -> bool:
     """Whether every vertex lies on the inner side of every face's plane (a convex closed mesh or a
     plane), so no reflected ray from the mesh can meet it again.
 
-    The face normals are oriented by ``normals`` (the shading normals) when given. Large meshes are
-    checked on strided subsets of faces and vertices: a dent smaller than the strides may be missed,
-    which only leaves that dent's self-reflection out.
+    The face normals are oriented by ``normals`` (the shading normals) when given. A ``two_sided``
+    mirror (an open mesh: both sides reflect, core/orient.py) has no inner side: only a plane is
+    safe, as a tube's or a cap's far side sees its near side from within. Large meshes are checked
+    on strided subsets of faces and vertices: a dent smaller than the strides may be missed, which
+    only leaves that dent's self-reflection out.
     """
     v = np.asarray(vertices, np.float64)
     f = np.asarray(faces, np.int64)
@@ -59,7 +63,7 @@ def is_convex(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | Non
     tol = CONVEX_TOL * max(diag, 1e-300)
     for lo in range(0, len(n), 512):  # chunks of faces bound the (faces x vertices) memory
         h = np.einsum("fk,fvk->fv", n[lo : lo + 512], vs[None, :, :] - a[lo : lo + 512, None, :])
-        if np.any(h > tol):
+        if np.any((np.abs(h) if two_sided else h) > tol):
             return False
     return True
 
@@ -68,7 +72,7 @@ def needs_mirror_points(reflectors: list[Reflector]) -> list[bool]:
     """Per reflector: whether its points can show (another reflector, or a non-convex one, exists)."""
     if len(reflectors) > 1:
         return [True] * len(reflectors)
-    return [not is_convex(r.vertices, r.faces, r.normals) for r in reflectors]
+    return [not is_convex(r.vertices, r.faces, r.normals, two_sided=r.two_sided) for r in reflectors]
 
 
 def mirror_spacing(sources: list[Source]) -> float | None:
