@@ -364,6 +364,7 @@ SPECS: dict[str, ShaderSpec] = {
             ("INT", "record_shift"),
             ("INT", "leaf_size"),
             ("INT", "n_leaves"),
+            ("INT", "glossy_bounces"),
             ("FLOAT", "t_min"),
         ),  # fmt: skip
         samplers=(

@@ -10,6 +10,39 @@
 #define SELF_TOLERANCE 0.01  // push-back depth (scene diagonals) within which the own points blend
 #define SELF_TOLERANCE_OTHER 0.002  // against a diffuse object's front surface
 
+vec3 slot_tint(int slot)
+{
+  return vec3(bvh_texel(bvh_slots, 6 * slot + 3).w, bvh_texel(bvh_slots, 6 * slot + 4).w,
+              bvh_texel(bvh_slots, 6 * slot + 5).w);
+}
+
+// What the second hit (P on leaf slot s at uv, reached along D) shows, as Cycles' path goes on: where
+// the ray it reflects meets a reflector again (the inside of a tube, a cavity), the hit there
+// reflects in turn, each weighted by its Fresnel, up to the scene's glossy bounce limit; a path that
+// meets a reflector past that limit ends there, black. The last hit reflects the world and the lamps
+// (c3rc_mirror_point).
+vec3 further_bounces(vec3 P, vec3 D, int s, vec2 uv)
+{
+  vec3 weight = vec3(1.0);
+  for (int hit = 2; hit <= glossy_bounces; hit++) {  // hit: the mirror hits so far, this one included
+    vec3 n = bvh_normal(s, uv);
+    vec3 R = reflect(D, n);  // as c3rc_mirror_point reflects
+    float t;
+    vec2 uv_next;
+    int next = bvh_hit(P, R, t_min, s, t, uv_next);
+    if (next < 0) {
+      return weight * c3rc_mirror_point(slot_tint(s), n, D, P, frame.env_color, frame.n_lights);
+    }
+    vec3 tint = slot_tint(s);
+    weight *= tint + (1.0 - tint) * pow(1.0 - min(abs(dot(D, n)), 1.0), 5.0);
+    P += t * R;
+    D = R;
+    s = next;
+    uv = uv_next;
+  }
+  return vec3(0.0);  // this hit is past the limit: Cycles ends the path here
+}
+
 void main()
 {
   ivec2 local = ivec2(gl_GlobalInvocationID.xy);
@@ -45,9 +78,7 @@ void main()
     return;
   }
   vec3 P = B + t2 * R;
-  vec3 tint = vec3(bvh_texel(bvh_slots, 6 * s2 + 3).w, bvh_texel(bvh_slots, 6 * s2 + 4).w,
-                   bvh_texel(bvh_slots, 6 * s2 + 5).w);
-  vec3 shown = c3rc_mirror_point(tint, bvh_normal(s2, uv2), R, P, frame.env_color, frame.n_lights);
+  vec3 shown = further_bounces(P, R, s2, uv2);
   float depth = t2 * frame.depth_scale;  // R is a unit vector: t2 is the push-back distance |P - B|
   int slot = int(imageAtomicAdd(counter_img, ivec2(0), 1u));
   imageAtomicAdd(counter_img, ivec2(1, 0), 1u);  // the second hits' own count

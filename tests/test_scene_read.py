@@ -46,3 +46,28 @@ def test_the_same_box_wound_inside_out_still_faces_out(blank_file):
         return np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])).sum() / 6.0
 
     assert volume(out) > 0.9 and volume(inv) > 0.9  # outward winding: positive signed volume
+
+
+def test_the_frame_takes_cycles_glossy_bounce_limit(blank_file):
+    import math
+
+    from c3rc_reflections.addon.blender.scene_cache import SceneCache
+    from c3rc_reflections.addon.blender.view_inputs import frame_inputs_for_camera
+
+    for obj in list(bpy.data.objects):
+        bpy.data.objects.remove(obj)
+    make_mesh("Mirror", *shapes.uv_sphere(1.0, 24, 12), color=(0.9, 0.9, 0.9), metallic=1.0, roughness=0.0)
+    make_mesh("Cube", *shapes.box((0.4, 0.4, 0.4)), location=(1.8, 1.5, -0.6), color=(0.8, 0.2, 0.1))
+    sc = bpy.context.scene
+    cam = bpy.data.objects.new("Cam", bpy.data.cameras.new("Cam"))
+    cam.location, cam.rotation_euler = (0.0, -5.0, 0.0), (math.radians(90), 0.0, 0.0)
+    sc.collection.objects.link(cam)
+    bpy.context.view_layer.update()
+
+    def limit() -> int:
+        return frame_inputs_for_camera(sc, cam, (32, 32), ["Mirror"], ["Cube"], SceneCache()).glossy_bounces
+
+    sc.cycles.glossy_bounces, sc.cycles.max_bounces = 7, 12
+    assert limit() == 7
+    sc.cycles.max_bounces = 3  # the total limit caps the glossy one, as in Cycles
+    assert limit() == 3

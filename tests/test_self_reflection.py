@@ -391,3 +391,93 @@ def test_a_mirror_hidden_behind_another_shows_nothing_through_it(path_renderer, 
     on_back = seen & (tb < tf)
     if (box & on_back).sum():  # the back sphere's visible part still shows the box where it should
         assert (shows & box & on_back).sum() >= 0.9 * (box & on_back).sum()
+
+
+def _wall(x: float, inward: float, length=12.0, half_height=3.0, n=4):
+    """A mirror wall in the plane x (a grid of n x n quads along y in [0, length]), facing +x or -x."""
+    y, z = np.meshgrid(np.linspace(0.0, length, n + 1), np.linspace(-half_height, half_height, n + 1))
+    v = np.c_[np.full(y.size, x), y.ravel(), z.ravel()]
+    k = np.arange((n + 1) * n).reshape(n, n + 1)[:, :n].ravel()
+    quads = np.c_[k, k + 1, k + n + 2, k + n + 1]
+    f = np.r_[quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]]
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    if fn[0, 0] * inward < 0:
+        f = f[:, [0, 2, 1]]
+    return v, f, np.tile([inward, 0.0, 0.0], (len(v), 1))
+
+
+def corridor(glossy_bounces: int, size=(160, 120)) -> FrameInputs:
+    """Two facing mirrors 1 apart and 12 long under a sky, seen from between them: a ray reflects from
+    wall to wall, the more times the more it slants, until it leaves at the far end or over the top."""
+    walls = [_wall(-0.5, 1.0), _wall(0.5, -1.0)]
+    box = S.source("box", *BOX, (0.8, 0.2, 0.1), 2000, S.translation(0.0, -5.0, 0.0))  # behind the eye
+    return FrameInputs(
+        view_matrix=look_at((0.0, -0.2, 0.0), (0.0, 1.0, 0.0)),
+        projection_matrix=perspective(np.radians(70.0), size[0] / size[1], 0.05, 100.0),
+        viewport=size,
+        reflectors=[Reflector(f"wall{i}", *w) for i, w in enumerate(walls)],
+        sources=[box],
+        occluders=[Occluder(w[0], w[1]) for w in walls],
+        background=SKY,
+        hole_radius=0,
+        glossy_bounces=glossy_bounces,
+    )
+
+
+def _mirror_hits(inp: FrameInputs, most: int = 16) -> np.ndarray:
+    """Per pixel (row 0 at the top), in float64: how many times its exact path meets a mirror."""
+    from c3rc_reflections.addon.core.mirror_bvh import build_bvh, intersect
+
+    v = np.concatenate([r.vertices for r in inp.reflectors])
+    offsets = np.cumsum([0] + [len(r.vertices) for r in inp.reflectors])[:-1]
+    f = np.concatenate([r.faces + o for r, o in zip(inp.reflectors, offsets, strict=True)]).astype(np.int64)
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    fn /= np.linalg.norm(fn, axis=1, keepdims=True)
+    bvh = build_bvh(v, f)
+    o, d = raytrace.pixel_rays(inp.view_proj, inp.viewport)
+    shape = o.shape[:2]
+    o, d = o.reshape(-1, 3).astype(np.float64), d.reshape(-1, 3).astype(np.float64)
+    count = np.zeros(len(o), np.int64)
+    skip = np.full(len(o), -1, np.int64)
+    live = np.ones(len(o), bool)
+    for _ in range(most):  # bounces, vectorised over the pixels
+        t, tri, _uv = intersect(bvh, v, f, o, d, t_min=1e-9, skip=skip)
+        live &= np.isfinite(t)
+        count += live
+        n = fn[np.where(live, tri, 0)]
+        o = np.where(live[:, None], o + np.where(live, t, 0.0)[:, None] * d, o)
+        d = np.where(live[:, None], d - 2.0 * np.einsum("ij,ij->i", d, n)[:, None] * n, d)
+        skip = np.where(live, tri, -1)
+    return count.reshape(shape)
+
+
+def test_the_traced_hits_follow_the_path_to_cycles_glossy_bounce_limit(gpu_info):
+    """Where the mirror sees itself more than once (facing mirrors, a tube's inside), the traced hit
+    reflects on from mirror to mirror as Cycles' path does: the sky where the path leaves within the
+    scene's glossy bounces, black where it meets a mirror past them (one bounce further, as before,
+    showed the sky there)."""
+    from scipy import ndimage
+
+    from c3rc_reflections.addon.gpu.compute_forward import supported
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    if not supported():
+        pytest.skip("Blender 4.5 draws with the vertex path only (its compute images store one channel)")
+    hits = _mirror_hits(corridor(2))
+    # Away from the edges between pixels of different counts (where a pixel's centre decides).
+    same = np.ones(hits.shape, bool)
+    for k in np.unique(hits):
+        region = hits == k
+        same &= ~(ndimage.binary_dilation(region) & ~region) | region
+        same &= ~(region & ~ndimage.binary_erosion(region, border_value=1))
+    for limit in (2, 4):
+        r = ReflectionRenderer(forward_path="compute")
+        try:
+            out = r.render(corridor(limit), aov=True)
+        finally:
+            r.free()
+        lit = out["image"][..., :3].max(axis=-1) > 0.05
+        beyond, within = same & (hits > limit), same & (hits >= 2) & (hits <= limit)
+        assert beyond.sum() > 500 and within.sum() > 500, (limit, beyond.sum(), within.sum())
+        assert (~lit & beyond).sum() >= 0.97 * beyond.sum(), (limit, (~lit & beyond).sum() / beyond.sum())
+        assert (lit & within).sum() >= 0.97 * within.sum(), (limit, (lit & within).sum() / within.sum())

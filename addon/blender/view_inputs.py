@@ -174,6 +174,7 @@ def build_inputs(
     return FrameInputs(
         view_matrix=view,
         self_reflection=self_reflection,
+        glossy_bounces=glossy_bounces(scene),
         view_lut=_view_table(scene, defer),
         shadows=bool(getattr(settings, "shadows", True)) if settings else True,
         mirror_sources=mirror,
@@ -205,6 +206,15 @@ def _view_table(scene: bpy.types.Scene, defer: Callable[[object], None] | None) 
     if not ready:
         defer(ViewTableJob(scene))
     return lut
+
+
+def glossy_bounces(scene: bpy.types.Scene) -> int:
+    """The mirror hits a Cycles path may reflect at: its glossy bounce limit, within the total one
+    (Blender's defaults, 4 of 12, without the Cycles add-on's settings)."""
+    cycles = getattr(scene, "cycles", None)
+    if cycles is None:
+        return 4
+    return max(0, min(int(getattr(cycles, "glossy_bounces", 4)), int(getattr(cycles, "max_bounces", 12))))
 
 
 def _lod_px(settings: object) -> float | None:

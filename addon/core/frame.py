@@ -208,6 +208,9 @@ class FrameInputs:
     # The mirror in its own reflection: reflectors also sampled into points (core/mirror_points.py),
     # left out where no reflector can see one (a single convex one).
     self_reflection: bool = True
+    # Cycles' glossy bounce limit (the scene's Light Paths): where the mirror sees itself, the traced
+    # hits follow the reflected ray from mirror to mirror up to it, and past it show black as Cycles does.
+    glossy_bounces: int = 4
     # Every shadow-casting lamp shadows the points by every occluder (core/shadows.py).
     shadows: bool = True
     # Those points (core.mirror_points.mirror_sources); None: the renderer samples them when needed.

@@ -95,6 +95,7 @@ class SecondHits:
     rect: tuple[int, int, int, int]  # x, y, width, height in pixels
     inv_viewproj: object  # mathutils.Matrix
     t_min: float
+    glossy_bounces: int  # Cycles' limit: mirror hits a path may reflect at (FrameInputs)
     position_tex: gpu.types.GPUTexture  # the reflectors' nearest surface (mirror_gbuffer)
     normal_tex: gpu.types.GPUTexture
     face_tex: gpu.types.GPUTexture
@@ -296,6 +297,7 @@ class ComputeForward:
                     "rect_h": hits.rect[3],
                     "leaf_size": hits.leaf_size,
                     "n_leaves": hits.n_leaves,
+                    "glossy_bounces": hits.glossy_bounces,
                     **records_ints,
                 },
                 floats={"inv_viewproj": hits.inv_viewproj, "t_min": float(hits.t_min)},

@@ -576,6 +576,7 @@ class ReflectionRenderer:
             rect,
             _mat(np.linalg.inv(view_proj)),
             t_min,
+            int(inputs.glossy_bounces),
             position,
             normal,
             face,
