@@ -35,6 +35,7 @@ from .lod import (
 from .orient import face_eye
 from .planar import planar_cameras, project_planar
 from .projection import project
+from .refine import MAX_ERROR_PX, corner_normals, refine_cameras
 from .reflector_lod import coarse_cameras_mesh
 from .stats import FrameStats
 from .sweeping import multi_projection_intervals
@@ -208,6 +209,9 @@ class FrameInputs:
     # The mirror in its own reflection: reflectors also sampled into points (core/mirror_points.py),
     # left out where no reflector can see one (a single convex one).
     self_reflection: bool = True
+    # Cameras split where their rays may stray from the exact reflection by more than this many pixels
+    # (core/refine.py); None: one camera per triangle.
+    max_ray_error_px: float | None = MAX_ERROR_PX
     # Cycles' glossy bounce limit (the scene's Light Paths): where the mirror sees itself, the traced
     # hits follow the reflected ray from mirror to mirror up to it, and past it show black as Cycles does.
     glossy_bounces: int = 4
@@ -303,6 +307,7 @@ def plan_frame(
     multiple_projections: bool = True,
     lod_px: float | None = None,
     culler: Culler | None = None,
+    max_ray_error_px: float | None = MAX_ERROR_PX,
 ) -> FramePlan:
     """Build the cameras and candidate pairs for one frame.
 
@@ -313,6 +318,8 @@ def plan_frame(
     camera is at most this many pixels is drawn as that representative; None draws every point.
     culler: the backward phase, :func:`cull_source` (numpy, the default) or one with its signature
     (``gpu/cull.py``).
+    max_ray_error_px: cameras whose rays may stray from the exact reflection by more than this many
+    pixels split (``core/refine.py``); None keeps one camera per triangle (the paper's).
     """
     culler = culler or cull_source
     if lod_px is not None and not (np.isfinite(lod_px) and lod_px >= 0):
@@ -341,6 +348,23 @@ def plan_frame(
     all_cams = build_c3rcs(vertices, faces, np.asarray(eye, np.float64), normals, dtype=np.float64)
     off, small = _screen_filter(all_cams, vp, viewport, min_footprint_px)
     cams = all_cams.subset(~off & ~small)
+    n_refined = 0
+    if max_ray_error_px is not None and cams.count and sources:
+        # Smaller cameras where the interpolated construction rays stray from the mirror's exact ones
+        # (core/refine.py): a coarse smooth reflector's tall triangles.
+        cams, n_refined = refine_cameras(
+            cams,
+            corner_normals(cams, normals[faces[cams.tri]]),
+            np.asarray(eye, np.float64),
+            vp,
+            viewport,
+            _reach(cams, sources),
+            min_footprint_px=min_footprint_px,
+            fixed=planar_cameras(
+                normals[faces[cams.tri]], np.cross(cams.v[:, 1] - cams.v[:, 0], cams.v[:, 2] - cams.v[:, 0])
+            ),
+            max_error_px=max_ray_error_px,
+        )
     cam_reflector = owner[cams.tri]
     f = faces[cams.tri]
     fn = np.cross(cams.v[:, 1] - cams.v[:, 0], cams.v[:, 2] - cams.v[:, 0])
@@ -428,6 +452,7 @@ def plan_frame(
         representatives=int(sum(p.n_representatives for p in pairs)),
         represented_points=int(sum(p.represented_points for p in pairs)),
         coarse_reflectors=int(coarse),
+        refined_cameras=int(n_refined),
     )
     return FramePlan(
         cams=cams,
@@ -439,6 +464,21 @@ def plan_frame(
         construction_ms=1000 * (t1 - t0),
         culling_ms=1000 * (t2 - t1),
     )
+
+
+def _reach(cams: C3RCSet, sources: list[Source]) -> np.ndarray:
+    """(N,) how far from each camera a source's world box reaches: the farthest a reflected point lies."""
+    corners = []
+    for src in sources:  # a handful of objects
+        lo, hi = src.tree.node_lo[0], src.tree.node_hi[0]
+        box = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        m = np.asarray(src.matrix_world, np.float64)
+        corners.append(box @ m[:3, :3].T + m[:3, 3])
+    c = np.concatenate(corners)  # (8 sources, 3)
+    centre = cams.v.mean(axis=1)
+    radius = np.max(np.linalg.norm(cams.v - centre[:, None], axis=-1), axis=1)
+    far = np.sqrt(np.max(((centre[:, None, :] - c[None]) ** 2).sum(-1), axis=1))
+    return far + radius
 
 
 #: ``f(source, v, d, v_base, ppb, lod_px) -> CullResult``: the backward phase for one source.

@@ -50,6 +50,8 @@ class FrameStats:
     points: int = 0  # sampled points of the sources drawn
     # reflectors whose cameras were built on a coarser copy (their triangles too small on screen)
     coarse_reflectors: int = 0
+    # cameras split because their interpolated rays strayed from the exact reflection (core/refine.py)
+    refined_cameras: int = 0
     mirror_points: int = 0  # the reflectors' own points (self-reflection; 0 where left out)
     mirror_points_over_budget: int = 0  # reflectors whose own points did not fit the GPU budget
     unshadowed_lamps: int = 0  # shadow-casting lamps the shadow atlas had no tiles left for

@@ -294,6 +294,7 @@ class ReflectionRenderer:
             inputs.multiple_projections,
             inputs.min_footprint_px,
             inputs.lod_px,
+            inputs.max_ray_error_px,
             tuple((r.name, r.vertices.tobytes(), r.normals.tobytes()) for r in inputs.reflectors),
             tuple((s.key, np.asarray(s.matrix_world).tobytes()) for s in inputs.sources),
             inputs.self_reflection,
@@ -311,6 +312,7 @@ class ReflectionRenderer:
             min_footprint_px=inputs.min_footprint_px,
             multiple_projections=inputs.multiple_projections,
             lod_px=inputs.lod_px,
+            max_ray_error_px=inputs.max_ray_error_px,
             culler=partial(gpu_cull_source, lists=self._cull_lists) if self.cull_path == "gpu" else None,
         )
         plan.stats.cull_path = self.cull_path
