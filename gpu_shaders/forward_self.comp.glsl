@@ -18,13 +18,13 @@ vec3 slot_tint(int slot)
 
 // What the second hit (P on leaf slot s at uv, reached along D) shows, as Cycles' path goes on: where
 // the ray it reflects meets a reflector again (the inside of a tube, a cavity), the hit there
-// reflects in turn, each weighted by its Fresnel, up to the scene's glossy bounce limit; a path that
-// meets a reflector past that limit ends there, black. The last hit reflects the world and the lamps
-// (c3rc_mirror_point).
+// reflects in turn, each weighted by its Fresnel. Cycles scatters at most glossy_bounces times; the
+// hit after the last scatter still takes the lamps and the world as direct light, which a mirror
+// receives along its reflected ray (c3rc_mirror_point) unless a reflector blocks it: then black.
 vec3 further_bounces(vec3 P, vec3 D, int s, vec2 uv)
 {
   vec3 weight = vec3(1.0);
-  for (int hit = 2; hit <= glossy_bounces; hit++) {  // hit: the mirror hits so far, this one included
+  for (int hit = 2; hit <= glossy_bounces + 1; hit++) {  // hit: the mirror hits so far, this one included
     vec3 n = bvh_normal(s, uv);
     vec3 R = reflect(D, n);  // as c3rc_mirror_point reflects
     float t;
@@ -40,7 +40,7 @@ vec3 further_bounces(vec3 P, vec3 D, int s, vec2 uv)
     s = next;
     uv = uv_next;
   }
-  return vec3(0.0);  // this hit is past the limit: Cycles ends the path here
+  return vec3(0.0);  // the last hit's direct light is blocked by a reflector: Cycles shows black
 }
 
 void main()

@@ -453,9 +453,10 @@ def _mirror_hits(inp: FrameInputs, most: int = 16) -> np.ndarray:
 
 def test_the_traced_hits_follow_the_path_to_cycles_glossy_bounce_limit(gpu_info):
     """Where the mirror sees itself more than once (facing mirrors, a tube's inside), the traced hit
-    reflects on from mirror to mirror as Cycles' path does: the sky where the path leaves within the
-    scene's glossy bounces, black where it meets a mirror past them (one bounce further, as before,
-    showed the sky there)."""
+    reflects on from mirror to mirror as Cycles' path does: it scatters at most glossy_bounces times,
+    and the hit after that takes the world as direct light along its reflected ray. So a path of up
+    to glossy_bounces + 1 mirror hits shows the sky, a longer one black (one bounce further, as
+    before, showed the sky there)."""
     from scipy import ndimage
 
     from c3rc_reflections.addon.gpu.compute_forward import supported
@@ -477,7 +478,7 @@ def test_the_traced_hits_follow_the_path_to_cycles_glossy_bounce_limit(gpu_info)
         finally:
             r.free()
         lit = out["image"][..., :3].max(axis=-1) > 0.05
-        beyond, within = same & (hits > limit), same & (hits >= 2) & (hits <= limit)
+        beyond, within = same & (hits > limit + 1), same & (hits >= 2) & (hits <= limit + 1)
         assert beyond.sum() > 500 and within.sum() > 500, (limit, beyond.sum(), within.sum())
         assert (~lit & beyond).sum() >= 0.97 * beyond.sum(), (limit, (~lit & beyond).sum() / beyond.sum())
         assert (lit & within).sum() >= 0.97 * within.sum(), (limit, (lit & within).sum() / within.sum())
