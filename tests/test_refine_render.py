@@ -20,19 +20,8 @@ BOX = shapes.box((0.4, 0.4, 0.4))
 BOX_AT = np.array([0.6, -1.0, 0.2])
 
 
-def _tube(segments=24, radius=0.5, height=1.6):
-    """A smooth cylinder, one quad (two tall triangles) a segment: coarse for its curvature."""
-    a = np.linspace(0.0, 2.0 * np.pi, segments, endpoint=False)
-    ring = np.c_[radius * np.cos(a), radius * np.sin(a)]
-    v = np.r_[np.c_[ring, np.zeros(segments)], np.c_[ring, np.full(segments, height)]]
-    i = np.arange(segments)
-    j = (i + 1) % segments
-    f = np.r_[np.c_[i, j, segments + j], np.c_[i, segments + j, segments + i]]
-    return v, f, np.c_[v[:, :2] / radius, np.zeros(len(v))]
-
-
 def _inputs(size=(256, 256)) -> FrameInputs:
-    v, f, n = _tube()
+    v, f, n = shapes.tube()
     src = S.source("box", *BOX, (0.85, 0.3, 0.1), 30000, S.translation(*BOX_AT))
     return FrameInputs(
         view_matrix=look_at((0.2, -4.5, 2.8), (0.0, 0.0, 0.5)),

@@ -68,6 +68,21 @@ def box(size: tuple = (1.0, 1.0, 1.0), center: tuple = (0.0, 0.0, 0.0)) -> tuple
     return verts, faces.astype(np.int64)
 
 
+def tube(
+    segments: int = 24, radius: float = 0.5, height: float = 1.6
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A cylinder along +z without caps (open: both sides reflect), one quad of two tall triangles a
+    segment, wound outwards; with its exact smooth (radial) normals."""
+    a = np.linspace(0.0, 2.0 * np.pi, segments, endpoint=False)
+    ring = np.c_[radius * np.cos(a), radius * np.sin(a)]
+    verts = np.r_[np.c_[ring, np.zeros(segments)], np.c_[ring, np.full(segments, height)]]
+    i = np.arange(segments)
+    j = (i + 1) % segments
+    faces = np.r_[np.c_[i, j, segments + j], np.c_[i, segments + j, segments + i]]
+    normals = np.c_[verts[:, :2] / radius, np.zeros(len(verts))]
+    return verts, faces.astype(np.int64), normals
+
+
 def plane(size: float = 2.0, subdivisions: int = 1, center: tuple = (0.0, 0.0, 0.0)) -> tuple:
     """A square in the xy plane facing +z, split into subdivisions^2 cells."""
     s = np.linspace(-0.5, 0.5, subdivisions + 1) * size

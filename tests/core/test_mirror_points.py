@@ -30,21 +30,10 @@ def test_convexity_decides_who_can_see_itself(shape, convex):
     assert M.needs_mirror_points([_reflector(v, f)]) == [not convex]
 
 
-def _open_tube(segments=24, radius=0.5, height=1.6):
-    """A cylinder without caps: open, so both of its sides reflect (core/orient.py)."""
-    a = np.linspace(0.0, 2.0 * np.pi, segments, endpoint=False)
-    ring = np.c_[radius * np.cos(a), radius * np.sin(a)]
-    v = np.r_[np.c_[ring, np.zeros(segments)], np.c_[ring, np.full(segments, height)]]
-    i = np.arange(segments)
-    j = (i + 1) % segments
-    f = np.r_[np.c_[i, j, segments + j], np.c_[i, segments + j, segments + i]]
-    return v, f
-
-
 def test_a_two_sided_mirror_sees_itself_unless_it_is_flat():
     # Its far side (the tube's inside, seen through the opening) faces its near side: every vertex lies
     # behind every face's plane, yet its inside sees itself, as in Cycles. A flat one cannot.
-    v, f = _open_tube()
+    v, f, _ = shapes.tube()
     assert M.is_convex(v, f)  # from the outside only
     assert not M.is_convex(v, f, two_sided=True)
     assert M.needs_mirror_points([_reflector(v, f, two_sided=True)]) == [True]

@@ -13,18 +13,6 @@ EYE = np.array([0.2, -4.5, 2.8])
 VIEWPORT = (256, 256)
 
 
-def _tube(segments=24, radius=0.5, height=1.6):
-    """A smooth cylinder without caps, one quad (two tall triangles) per segment, outward normals."""
-    a = np.linspace(0.0, 2.0 * np.pi, segments, endpoint=False)
-    ring = np.c_[radius * np.cos(a), radius * np.sin(a)]
-    v = np.r_[np.c_[ring, np.zeros(segments)], np.c_[ring, np.full(segments, height)]]
-    i = np.arange(segments)
-    j = (i + 1) % segments
-    f = np.r_[np.c_[i, j, segments + j], np.c_[i, segments + j, segments + i]]
-    n = np.c_[v[:, :2] / radius, np.zeros(len(v))]
-    return v, f, n
-
-
 def _view_proj():
     return perspective(np.radians(40.0), 1.0, 0.05, 100.0) @ look_at(EYE, (0.0, 0.0, 0.5))
 
@@ -70,7 +58,7 @@ def _worst_angle(cams, tri_normals, ng, parent_v):
 
 
 def test_a_coarse_tubes_cameras_split_into_pieces_that_tile_them_and_follow_the_exact_rays():
-    v, f, n = _tube()
+    v, f, n = shapes.tube()
     cams, out, split = _refined(v, f, n)
     assert split > 0.8 * cams.count and out.count > 4 * cams.count
     assert out.v.dtype == cams.v.dtype and np.all(np.diff(out.tri) >= 0)  # pieces follow their camera
@@ -97,7 +85,7 @@ def test_a_fine_sphere_splits_no_camera():
 
 
 def test_nothing_far_to_reflect_splits_nothing():
-    v, f, n = _tube()
+    v, f, n = shapes.tube()
     _, out, split = _refined(v, f, n, reach=0.0)
     assert split == 0
 
@@ -105,13 +93,13 @@ def test_nothing_far_to_reflect_splits_nothing():
 def test_the_new_cameras_stay_within_the_budget(monkeypatch):
     monkeypatch.setattr(RF, "EXTRA_FLOOR", 30)
     monkeypatch.setattr(RF, "EXTRA_PER_CAMERA", 0)
-    v, f, n = _tube()
+    v, f, n = shapes.tube()
     cams, out, split = _refined(v, f, n)
     assert 0 < split <= 10 and out.count - cams.count <= 30
 
 
 def test_fixed_cameras_never_split():
-    v, f, n = _tube()
+    v, f, n = shapes.tube()
     cams = build_c3rcs(v, f, EYE, n)
     fixed = np.zeros(cams.count, bool)
     fixed[::2] = True
@@ -124,7 +112,7 @@ def test_fixed_cameras_never_split():
 
 
 def test_the_bound_grows_with_the_rays_straying_and_with_reach():
-    v, f, n = _tube()
+    v, f, n = shapes.tube()
     cams = build_c3rcs(v, f, EYE, n)
     mid = np.stack([0.5 * (cams.d[:, a] + cams.d[:, b]) for a, b in RF._EDGES], axis=1)
     mid /= np.linalg.norm(mid, axis=-1, keepdims=True)
