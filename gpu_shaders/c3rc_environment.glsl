@@ -80,6 +80,13 @@ vec3 c3rc_lamp_highlight(int i, vec3 X, vec3 R, float sigma)
 // metal's Fresnel (Schlick from its tint, as the composite's). The lamps spread over a fixed cone
 // (half angle C3RC_MIRROR_POINT_SIGMA): a point has no pixel footprint.
 #define C3RC_MIRROR_POINT_SIGMA 0.01
+
+// A metal's Fresnel (Schlick from its tint) for the unit direction D meeting unit normal n.
+vec3 c3rc_metal_fresnel(vec3 tint, vec3 D, vec3 n)
+{
+  return tint + (1.0 - tint) * pow(1.0 - min(abs(dot(D, n)), 1.0), 5.0);
+}
+
 vec3 c3rc_mirror_point(vec3 tint, vec3 n, vec3 D, vec3 P, vec4 env_color, int n_lamps)
 {
   vec3 nn = normalize(n);
@@ -88,5 +95,5 @@ vec3 c3rc_mirror_point(vec3 tint, vec3 n, vec3 D, vec3 P, vec4 env_color, int n_
   for (int i = 0; i < n_lamps; i++) {
     c += c3rc_lamp_highlight(i, P, R, C3RC_MIRROR_POINT_SIGMA);
   }
-  return (tint + (1.0 - tint) * pow(1.0 - min(abs(dot(D, nn)), 1.0), 5.0)) * c;
+  return c3rc_metal_fresnel(tint, D, nn) * c;
 }

@@ -26,15 +26,15 @@ vec3 further_bounces(vec3 P, vec3 D, int s, vec2 uv)
   vec3 weight = vec3(1.0);
   for (int hit = 2; hit <= glossy_bounces + 1; hit++) {  // hit: the mirror hits so far, this one included
     vec3 n = bvh_normal(s, uv);
+    vec3 tint = slot_tint(s);
     vec3 R = reflect(D, n);  // as c3rc_mirror_point reflects
     float t;
     vec2 uv_next;
     int next = bvh_hit(P, R, t_min, s, t, uv_next);
     if (next < 0) {
-      return weight * c3rc_mirror_point(slot_tint(s), n, D, P, frame.env_color, frame.n_lights);
+      return weight * c3rc_mirror_point(tint, n, D, P, frame.env_color, frame.n_lights);
     }
-    vec3 tint = slot_tint(s);
-    weight *= tint + (1.0 - tint) * pow(1.0 - min(abs(dot(D, n)), 1.0), 5.0);
+    weight *= c3rc_metal_fresnel(tint, D, n);
     P += t * R;
     D = R;
     s = next;

@@ -209,7 +209,7 @@ def _view_table(scene: bpy.types.Scene, defer: Callable[[object], None] | None) 
 
 
 def glossy_bounces(scene: bpy.types.Scene) -> int:
-    """The mirror hits a Cycles path may reflect at: its glossy bounce limit, within the total one
+    """The glossy scatters a Cycles path may make: its glossy bounce limit, within the total one
     (Blender's defaults, 4 of 12, without the Cycles add-on's settings)."""
     cycles = getattr(scene, "cycles", None)
     if cycles is None:

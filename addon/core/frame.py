@@ -20,7 +20,7 @@ import numpy as np
 
 from .c3rc import C3RCSet, build_c3rcs, make_c3rcs
 from .contract import self_gap
-from .culling import CullResult, cull, t_max_for_box, to_object_space
+from .culling import CullResult, box_corners, cull, t_max_for_box, to_object_space
 from .facing import NodeCones, facing_away_test, node_cones
 from .kdtree import KDTree
 from .lights import Light
@@ -213,7 +213,8 @@ class FrameInputs:
     # (core/refine.py); None: one camera per triangle.
     max_ray_error_px: float | None = MAX_ERROR_PX
     # Cycles' glossy bounce limit (the scene's Light Paths): where the mirror sees itself, the traced
-    # hits follow the reflected ray from mirror to mirror up to it, and past it show black as Cycles does.
+    # hits follow the path from mirror to mirror scattering at most this often; the hit after the last
+    # scatter shows the world and the lamps along its reflected ray, black where a reflector blocks it.
     glossy_bounces: int = 4
     # Every shadow-casting lamp shadows the points by every occluder (core/shadows.py).
     shadows: bool = True
@@ -351,18 +352,18 @@ def plan_frame(
     n_refined = 0
     if max_ray_error_px is not None and cams.count and sources:
         # Smaller cameras where the interpolated construction rays stray from the mirror's exact ones
-        # (core/refine.py): a coarse smooth reflector's tall triangles.
+        # (core/refine.py): a coarse smooth reflector's tall triangles. Planar cameras project exactly.
+        corner = normals[faces[cams.tri]]
+        face = np.cross(cams.v[:, 1] - cams.v[:, 0], cams.v[:, 2] - cams.v[:, 0])
         cams, n_refined = refine_cameras(
             cams,
-            corner_normals(cams, normals[faces[cams.tri]]),
+            corner_normals(cams, corner),
             np.asarray(eye, np.float64),
             vp,
             viewport,
             _reach(cams, sources),
             min_footprint_px=min_footprint_px,
-            fixed=planar_cameras(
-                normals[faces[cams.tri]], np.cross(cams.v[:, 1] - cams.v[:, 0], cams.v[:, 2] - cams.v[:, 0])
-            ),
+            fixed=planar_cameras(corner, face),
             max_error_px=max_ray_error_px,
         )
     cam_reflector = owner[cams.tri]
@@ -470,8 +471,7 @@ def _reach(cams: C3RCSet, sources: list[Source]) -> np.ndarray:
     """(N,) how far from each camera a source's world box reaches: the farthest a reflected point lies."""
     corners = []
     for src in sources:  # a handful of objects
-        lo, hi = src.tree.node_lo[0], src.tree.node_hi[0]
-        box = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        box = box_corners(src.tree.node_lo[0], src.tree.node_hi[0])
         m = np.asarray(src.matrix_world, np.float64)
         corners.append(box @ m[:3, :3].T + m[:3, 3])
     c = np.concatenate(corners)  # (8 sources, 3)

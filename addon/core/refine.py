@@ -97,15 +97,27 @@ def _error_px(
     """ray_error_px with the corners' pixel positions ``px`` (N, 3, 2) and ``front`` (N, 3) given."""
     err = np.zeros(len(v))
     for k, (a, b) in enumerate(_EDGES):  # three edges
-        lin, _ = _normalize(d[:, a] + d[:, b])
-        delta = norm(d_mid[:, k] - lin)
-        alpha = norm(d[:, a] - d[:, b])
-        length = norm(v[:, a] - v[:, b])
         edge_px = np.hypot(px[:, a, 0] - px[:, b, 0], px[:, a, 1] - px[:, b, 1])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            e = delta * edge_px * reach / (length + alpha * reach)
-        err = np.maximum(err, np.nan_to_num(e, nan=0.0, posinf=0.0))
+        err = np.maximum(err, _edge_bound(v[:, a], v[:, b], d[:, a], d[:, b], d_mid[:, k], edge_px, reach))
     return np.where(np.all(front, axis=1), err, 0.0)
+
+
+def _edge_bound(
+    va: np.ndarray,
+    vb: np.ndarray,
+    da: np.ndarray,
+    db: np.ndarray,
+    d_mid: np.ndarray,
+    edge_px: np.ndarray,
+    reach: np.ndarray,
+) -> np.ndarray:
+    """(N,) the bound of one edge (ends va, vb with rays da, db; the exact ray d_mid at its midpoint;
+    its length on screen edge_px): delta edge_px reach / (l + alpha reach), 0 where undefined."""
+    lin, _ = _normalize(da + db)
+    delta, alpha = norm(d_mid - lin), norm(da - db)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        e = delta * edge_px * reach / (norm(va - vb) + alpha * reach)
+    return np.nan_to_num(e, nan=0.0, posinf=0.0)
 
 
 def _area_px(px: np.ndarray) -> np.ndarray:
@@ -133,18 +145,13 @@ def _longest_edge_error(
     edge_px = np.where(first, lengths[0], np.where(second, lengths[1], lengths[2]))
     ng, _ = _normalize(cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]))
     dm = _directions(eye, 0.5 * (va + vb), pick(normals, 0) + pick(normals, 1), ng)
-    lin, _ = _normalize(da + db)
-    delta, alpha = norm(dm - lin), norm(da - db)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        e = delta * edge_px * reach / (norm(va - vb) + alpha * reach)
-    return np.where(np.all(front, axis=1), np.nan_to_num(e, nan=0.0, posinf=0.0), 0.0)
+    return np.where(np.all(front, axis=1), _edge_bound(va, vb, da, db, dm, edge_px, reach), 0.0)
 
 
 def _concat(a: C3RCSet, b: C3RCSet) -> C3RCSet:
     """The cameras of ``a`` then those of ``b`` (``a``'s skipped counts)."""
-    cat = {k: np.concatenate([getattr(a, k), getattr(b, k)]) for k in ("v", "d", "tri", "L", "coef_a")}
-    cat.update({k: np.concatenate([getattr(a, k), getattr(b, k)]) for k in ("coef_b", "n0", "n1", "n2")})
-    return replace(a, **cat)
+    fields = ("v", "d", "tri", "L", "coef_a", "coef_b", "n0", "n1", "n2")
+    return replace(a, **{k: np.concatenate([getattr(a, k), getattr(b, k)]) for k in fields})
 
 
 def refine_cameras(

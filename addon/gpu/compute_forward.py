@@ -95,7 +95,7 @@ class SecondHits:
     rect: tuple[int, int, int, int]  # x, y, width, height in pixels
     inv_viewproj: object  # mathutils.Matrix
     t_min: float
-    glossy_bounces: int  # Cycles' limit: mirror hits a path may reflect at (FrameInputs)
+    glossy_bounces: int  # Cycles' limit: the scatters a path may make (FrameInputs)
     position_tex: gpu.types.GPUTexture  # the reflectors' nearest surface (mirror_gbuffer)
     normal_tex: gpu.types.GPUTexture
     face_tex: gpu.types.GPUTexture
