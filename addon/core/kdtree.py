@@ -8,6 +8,10 @@ tests. A node becomes a leaf when it holds at most ``leaf_size`` points, when it
 most ``min_extent``, or when the split would leave every point in one octant (coincident points),
 which also guarantees termination.
 
+Inside a leaf the points come in a progressive order (:func:`progressive_order`): every prefix of a
+leaf is spread over the whole leaf, so the forward phase can draw the first ``m`` of a leaf's points,
+each standing for ``count / m`` samples, where the mirror minifies the leaf (``forward_project``).
+
 The tree lives in the object space of the points: a rigid (or any affine) motion of the object needs no
 rebuild (paper section 4) — transform the cameras into object space instead (see
 :func:`c3rc_reflections.addon.core.culling.to_object_space`), or the boxes out with
@@ -182,6 +186,9 @@ def build_kdtree(points: ArrayLike, leaf_size: int = DEFAULT_LEAF_SIZE, min_exte
     child_start = 1 + np.concatenate(([0], np.cumsum(child_count)[:-1]))
     leaves = np.flatnonzero(child_count == 0)
     leaves = leaves[np.argsort(node_start[leaves], kind="stable")]
+    perm = perm[
+        progressive_order(pts[perm], node_start[leaves], node_count[leaves], node_lo[leaves], node_hi[leaves])
+    ]
     return KDTree(
         order=perm,
         node_lo=node_lo,
@@ -195,6 +202,51 @@ def build_kdtree(points: ArrayLike, leaf_size: int = DEFAULT_LEAF_SIZE, min_exte
         leaf_size=leaf_size,
         min_extent=min_extent,
     )
+
+
+MORTON_BITS = 10  # per axis: 2^30 cells of a leaf's cube, far finer than its 64 points
+
+
+def _spread_bits(q: np.ndarray) -> np.ndarray:
+    """The low MORTON_BITS bits of q (uint64) moved to every third bit (a Morton code's one axis)."""
+    q = q & 0x3FF
+    q = (q | (q << 16)) & 0x030000FF
+    q = (q | (q << 8)) & 0x0300F00F
+    q = (q | (q << 4)) & 0x030C30C3
+    return (q | (q << 2)) & 0x09249249
+
+
+def _reverse_bits(x: np.ndarray, bits: np.ndarray) -> np.ndarray:
+    """x (int64) with its low ``bits`` (per element, 0 to 32) bits in reverse order."""
+    out = np.zeros_like(x)
+    for b in range(32):  # bit positions, not data
+        out |= np.where(b < bits, ((x >> b) & 1) << np.maximum(bits - 1 - b, 0), 0)
+    return out
+
+
+def progressive_order(
+    pts: np.ndarray, start: np.ndarray, count: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> np.ndarray:
+    """Permutation of ``pts`` (N, 3, tree order) that reorders each leaf [start, start + count) so that
+    every prefix of it is spread over the leaf's box [lo, hi].
+
+    The leaf's points are ranked along a Morton (Z) curve of the leaf's box, scaled by its largest
+    extent so that a flat patch stays two-dimensional, and then taken in the bit-reversed order of
+    their ranks (0, n/2, n/4, 3n/4, ...): the first m points lie about n/m apart along the curve, one
+    in each of m runs of neighbours. Leaves keep their ranges; only the order inside each changes.
+    """
+    n = len(pts)
+    leaf = np.repeat(np.arange(len(start)), count)
+    scale = np.max(hi - lo, axis=1)
+    scale = np.where(scale > 0, scale, 1.0)
+    cells = (1 << MORTON_BITS) - 1
+    q = np.clip((pts - lo[leaf]) / scale[leaf, None] * cells, 0, cells).astype(np.uint64)
+    code = _spread_bits(q[:, 0]) | (_spread_bits(q[:, 1]) << 1) | (_spread_bits(q[:, 2]) << 2)
+    along = np.lexsort((code, leaf))  # leaves stay in order: each leaf's points along its curve
+    rank = np.empty(n, np.int64)
+    rank[along] = np.arange(n) - start[leaf]  # sorted by leaf first: position j is in leaf[j]
+    bits = np.ceil(np.log2(np.maximum(count, 1))).astype(np.int64)[leaf]
+    return np.lexsort((_reverse_bits(rank, bits), leaf))
 
 
 def transform_boxes(lo: ArrayLike, hi: ArrayLike, matrix: ArrayLike) -> tuple[np.ndarray, np.ndarray]:

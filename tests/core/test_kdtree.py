@@ -242,3 +242,39 @@ def test_rigid_motion_needs_no_rebuild():
     wlo, whi = transform_boxes(tree.node_lo[tree.leaves], tree.node_hi[tree.leaves], m)
     owner = np.repeat(np.arange(len(tree.leaves)), tree.node_count[tree.leaves])
     assert np.all(moved >= wlo[owner] - 1e-12) and np.all(moved <= whi[owner] + 1e-12)
+
+
+def _cover(subset: np.ndarray, pts: np.ndarray) -> float:
+    """Largest distance from a point of ``pts`` to its nearest point of ``subset``."""
+    d = np.linalg.norm(pts[:, None, :] - subset[None, :, :], axis=-1)
+    return float(d.min(axis=1).max())
+
+
+@pytest.mark.parametrize("fraction", [2, 4, 8])
+def test_every_leaf_prefix_spreads_over_the_leaf(fraction):
+    # Points on a plane, given in x order (as a mesh's faces come out of sampling, in runs): without
+    # the progressive order a leaf's prefix would be a strip along one side of it.
+    rng = np.random.default_rng(5)
+    pts = np.c_[rng.uniform(0, 4, (40000, 2)), np.zeros(40000)]
+    pts = pts[np.argsort(pts[:, 0])]
+    tree = build_kdtree(pts, leaf_size=64)
+    check_invariants(tree, pts)
+    ordered = pts[tree.order]
+    prefix, rand = [], []
+    for leaf in tree.leaves[::10]:  # a sample of the leaves, for the test's own brute force
+        s, c = tree.node_start[leaf], tree.node_count[leaf]
+        if c < 32:
+            continue
+        q, m = ordered[s : s + c], c // fraction
+        prefix.append(_cover(q[:m], q))
+        rand.append(_cover(q[rng.permutation(c)[:m]], q))
+    assert len(prefix) > 30
+    # Better spread than a random subset of the same size (measured: 0.55-0.85 of it).
+    assert np.mean(prefix) < 0.9 * np.mean(rand)
+
+
+def test_progressive_order_keeps_each_leafs_points():
+    pts = _sphere_surface(8000, seed=2)
+    tree = build_kdtree(pts, leaf_size=32)
+    check_invariants(tree, pts)
+    assert np.array_equal(np.sort(tree.order), np.arange(len(pts)))
