@@ -312,7 +312,7 @@ SPECS: dict[str, ShaderSpec] = {
             *_projections("WRITE"),
             ("R32UI", "UINT_2D_ATOMIC", "proj_counter", "RW"),
         ),  # fmt: skip
-        vertex_lib=SOLVER,
+        vertex_lib=(*SOLVER, "c3rc_footprint.glsl"),
         frame_block=True,
         contract=True,
         local_size=(64, 1, 1),
@@ -347,7 +347,7 @@ SPECS: dict[str, ShaderSpec] = {
             ("R32UI", "UINT_2D_ATOMIC", "counter_img", "RW"),
             *_projections("READ"),
         ),  # fmt: skip
-        vertex_lib=FORWARD_LIB,
+        vertex_lib=(*FORWARD_LIB, "c3rc_footprint.glsl"),
         frame_block=True,
         contract=True,
         local_size=(64, 1, 1),

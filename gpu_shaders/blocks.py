@@ -105,5 +105,10 @@ C3RC_FRAME = UniformBlock(
         ("int", "n_lights", "rows of lights_tex (core.lights.pack_lights)"),
         ("int", "shadow_tiles", "tiles in the shadow atlas shadow_tex (core.shadows); 0: no shadows"),
         ("int", "hidden_test", "1: a point shows only where its base is the reflectors' nearest surface"),
+        (
+            "float",
+            "thin_px2",
+            "compute path: a leaf's samples are thinned to this screen area each (px^2); 0: off",
+        ),
     ),
 )

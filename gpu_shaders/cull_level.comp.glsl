@@ -22,9 +22,10 @@ vec4 at(sampler2D tex, int index)
   return texelFetch(tex, xy_of(index), 0);
 }
 
-// A leaf pair (list 1) or a representative pair (list 2), both lists running over the levels; the
-// CPU sees a count over out_capacity and traverses again with larger lists.
-void emit(int list, vec2 pair)
+// A leaf pair (list 1, with its magnification bound: thinning, core/frame.py) or a representative
+// pair (list 2), both lists running over the levels; the CPU sees a count over out_capacity and
+// traverses again with larger lists.
+void emit(int list, vec2 pair, float mag)
 {
   int slot = int(imageAtomicAdd(counters, ivec2(list, 0), 1u));
   ivec2 xy = xy_of(slot);
@@ -32,10 +33,10 @@ void emit(int list, vec2 pair)
     return;
   }
   if (list == 1) {
-    imageStore(leaf_img, xy, vec4(pair, 0.0, 0.0));
+    imageStore(leaf_img, xy, vec4(pair, mag, 0.0));
   }
   else {
-    imageStore(rep_img, xy, vec4(pair, 0.0, 0.0));
+    imageStore(rep_img, xy, vec4(pair, mag, 0.0));
   }
 }
 
@@ -119,13 +120,14 @@ void main()
   imageAtomicAdd(counters, ivec2(3, 0), 1u);  // passed: the level's statistic
   // Level of detail (0 x inf, a point-sized node at a fold, is NaN: not representable).
   float radius = at(node_tex, node * NODE_TEXELS + 2).x;
-  if (use_lod == 1 && radius * node_magnification(cam, lo, hi) <= lod_px) {
-    emit(2, pr.xy);
+  float mag = use_lod == 1 ? node_magnification(cam, lo, hi) : 1.0 / 0.0;
+  if (use_lod == 1 && radius * mag <= lod_px) {
+    emit(2, pr.xy, mag);
     return;
   }
   int count = int(n1.w + 0.5);
   if (count == 0) {
-    emit(1, pr.xy);
+    emit(1, pr.xy, mag);
     return;
   }
   int first = int(imageAtomicAdd(counters, ivec2(0, 0), uint(count))) - next_base;

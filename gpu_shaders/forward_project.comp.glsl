@@ -7,6 +7,12 @@
 // branch with masked lanes, so a splat's code cost every candidate, valid or not (measured: the
 // splat code took 60 of the single pass's 87 ms on 379k candidates, none of them executing it).
 
+// A thinned leaf draws at least this many of its points: one point standing for a whole leaf has a
+// splat wider than the leaf and blurs its edge (the dense box in a sphere mirror, tests/test_render.py:
+// 0.9 % holes with 8, 0.6 % with 16, 0.3 % drawing every point); the level of detail's
+// representatives stand for whole nodes where those are small enough.
+#define MIN_KEPT 16.0
+
 int find_pair(int i)
 {
   // Largest p with prefix(p) <= i: prefix_tex holds the exclusive prefix sum of the pairs' counts (x)
@@ -43,7 +49,7 @@ float bary_per_px(C3RC cam)
   return 1.0 / sqrt(max(lmin, 1.0e-12));
 }
 
-void append(int cam, int point, float t, vec3 abc, float share)
+void append(int cam, int point, float t, vec3 abc, float share, float thin)
 {
   int slot = int(imageAtomicAdd(proj_counter, ivec2(0), 1u));
   if (slot >= record_capacity) {
@@ -51,7 +57,7 @@ void append(int cam, int point, float t, vec3 abc, float share)
   }
   ivec2 at = ivec2(slot & ((1 << record_shift) - 1), slot >> record_shift);
   imageStore(proj_tab, at, vec4(t, abc));
-  imageStore(proj_ids, at, vec4(float(cam), float(point), share, 0.0));  // ids exact: below 2^24
+  imageStore(proj_ids, at, vec4(float(cam), float(point), share, thin));  // ids exact: below 2^24
 }
 
 void main()
@@ -64,6 +70,7 @@ void main()
   vec4 pr = fetch(pairs_tex, pair, frame.pairs_shift);
   int point = int(pr.y) + (i - int(fetch(prefix_tex, pair, frame.pairs_shift).x));
   int cam_id = int(pr.x);
+  int rank = point - int(pr.y), leaf_count = int(pr.z + 0.5);  // in the leaf's progressive order
   bool planar;
   C3RC cam = c3rc_load(cams_tex, cam_id, frame.cams_shift, planar);
   int max_roots = pr.w > 0.5 ? 3 : 1;  // the sweeping analysis' flag: more than one root is possible
@@ -78,6 +85,9 @@ void main()
   if (one_sided && c3rc_faces_away(cam, P, n, slack + C3RC_BARY_TOL)) {
     return;
   }
+  // Only a diffuse source's samples (not representatives, which are already one per node, nor a
+  // mirror's own points, which stay as dense as its self-gap test assumes).
+  bool thinning = frame.thin_px2 > 0.0 && mirror == 0 && p_obj.w <= 1.0;
   vec3 t3, b0, b1, b2;
   int n_valid;
   if (planar) {
@@ -106,8 +116,24 @@ void main()
     // neighbour does not take it (its own level of detail chose the points) the weight falls short:
     // the teapot's holes 2.3 -> 3.1 %.
     float share = slack > 0.0 ? clamp(0.5 + 0.5 * min(min(abc.x, abc.y), abc.z) / slack, 0.0, 1.0) : 1.0;
+    // Thinning where the mirror minifies: a sample covering less than thin_px2 of the screen is
+    // one of p = cell / thin_px2 of its leaf's samples that are drawn, the first m = ceil(p x count)
+    // of the leaf's progressive order (core/kdtree.py: every prefix spreads over the leaf), each
+    // standing for count / m samples (its splat that much wider in area; 1 / p would weigh a leaf
+    // drawn by few points up to twice and grow its silhouette). Its neighbours in the leaf have
+    // about the same p, so the drawn ones are about a prefix and their weights still sum to one.
+    float thin = 1.0;
+    if (ok && thinning && leaf_count > 1) {
+      vec2 s1, s2, dd;
+      if (footprint(cam, abc, P, t, normalize(n), B, spacing, s1, s2, dd)) {
+        float m = ceil(min(abs(s1.x * s2.y - s1.y * s2.x) / frame.thin_px2, 1.0) * float(leaf_count));
+        m = max(m, min(float(leaf_count), MIN_KEPT));
+        ok = float(rank) < m;
+        thin = sqrt(float(leaf_count) / m);
+      }
+    }
     if (ok) {
-      append(cam_id, point, t, abc, share);
+      append(cam_id, point, t, abc, share, thin);
     }
   }
 }

@@ -32,12 +32,14 @@ def plans(gpu_info):
 
 
 def _covered(pairs, tree, n_cams):
-    """(cameras, points) bool: the points each camera's candidates hold, leaves and representatives."""
+    """(cameras, points) bool: the points each camera's candidates hold, leaves and representatives
+    (a thinned leaf's whole range: what culling kept, before the forward phase thins it)."""
     cov = np.zeros((n_cams, tree.n_points), bool)
     rep = pairs.start >= tree.n_points  # a representative of node start - n_points
     node = pairs.start[rep] - tree.n_points
+    leaf_count = pairs.count if pairs.leaf_count is None else pairs.leaf_count
     starts = np.r_[pairs.start[~rep], tree.node_start[node]]
-    counts = np.r_[pairs.count[~rep], tree.node_count[node]]
+    counts = np.r_[leaf_count[~rep], tree.node_count[node]]
     cams = np.r_[pairs.cam[~rep], pairs.cam[rep]]
     owner = np.repeat(np.arange(len(starts)), counts)
     pts = np.repeat(starts - (np.cumsum(counts) - counts), counts) + np.arange(int(counts.sum()))
@@ -57,6 +59,24 @@ def test_gpu_culling_keeps_what_numpy_keeps(plans):
         assert cb.sum() <= 1.01 * ca.sum() + 64
         # The same split into leaves and representatives (level of detail) up to a few pairs.
         assert abs(b.n_representatives - a.n_representatives) <= 0.01 * a.n_representatives + 4
+
+
+def test_gpu_thinning_keeps_at_least_what_numpy_keeps(plans):
+    # The GPU's leaf magnification bounds are float32 roundings up of numpy's: thinning by them keeps
+    # a prefix at least as long for every pair both keep.
+    (pn, _), (pg, _) = plans["numpy"], plans["gpu"]
+    a, b = pn.sources[0], pg.sources[0]
+    assert pn.stats.thinned_points > 0 and pg.stats.thinned_points > 0
+    ka = {(c, s): n for c, s, n in zip(a.cam.tolist(), a.start.tolist(), a.count.tolist(), strict=True)}
+    common = [
+        (n, ka[(c, s)])
+        for c, s, n in zip(b.cam.tolist(), b.start.tolist(), b.count.tolist(), strict=True)
+        if (c, s) in ka
+    ]
+    assert len(common) > 0.9 * len(ka)
+    gpu_n, ref_n = np.array(common).T
+    assert np.all(gpu_n >= ref_n)
+    assert gpu_n.sum() <= 1.01 * ref_n.sum() + 64
 
 
 def test_gpu_culling_loses_no_valid_projection(plans):

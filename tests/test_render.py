@@ -325,7 +325,7 @@ def test_level_of_detail_keeps_the_reflection_accurate(gpu_info, path):
     r = lod_renderer(path)
     scores, stats = {}, {}
     for lod in (None, 1.0):
-        inp = dense_sphere_scene(lod_px=lod)
+        inp = dense_sphere_scene(lod_px=lod, thin_px=None)  # the level of detail alone (thinning below)
         out = r.render(inp, aov=True)
         scores[lod], stats[lod] = alhazen_scores(out, inp), out["stats"]
     full, lod = scores[None], scores[1.0]
@@ -342,6 +342,31 @@ def test_level_of_detail_keeps_the_reflection_accurate(gpu_info, path):
         # at their points' size and drawn whole by both cameras of a shared edge; 0.6 % / 0.5 % with
         # the box's edge nodes represented by their means, inside the box (lod.NORMAL_AGREEMENT 0.7).
         assert lod[2] <= 0.005 and lod[3] <= 0.005, lod
+    r.free()
+
+
+def test_thinning_keeps_the_reflection_accurate(gpu_info):
+    """The dense box (300k points, a few per pixel's width where the sphere minifies it) drawn whole
+    and thinned to a sample per half pixel (forward_project), with the default level of detail,
+    against the exact (Alhazen) reflection: the geometry stays, and the silhouette moves by at most
+    a few pixels (thinned splats are wider, so its edge is drawn from fewer points)."""
+    r = compute_renderer()
+    scores, stats = {}, {}
+    for thin in (None, 0.5):
+        inp = dense_sphere_scene(thin_px=thin)
+        out = r.render(inp, aov=True)
+        scores[thin], stats[thin] = alhazen_scores(out, inp), out["stats"]
+    full, thin = scores[None], scores[0.5]
+    assert stats[0.5].splat_records < 0.5 * stats[None].splat_records, (
+        stats[0.5].splat_records,
+        stats[None].splat_records,
+    )
+    assert abs(thin[0] - full[0]) <= 0.05, (thin, full)  # median geometric error, px
+    assert thin[1] <= full[1] + 0.1, (thin, full)  # p95
+    # Measured: holes 0.6 % against 0.3 % drawing every point (4 and 2 of 643 pixels), spurious 0 and
+    # 0.2 %, with a third of the splats. (With each drawn point weighted 1 / p instead of count / m,
+    # the sub-pixel sphere test above showed 3.6 % spurious pixels.)
+    assert thin[2] <= full[2] + 0.01 and thin[3] <= full[3] + 0.01, (thin, full)
     r.free()
 
 

@@ -77,6 +77,9 @@ class CullResult:
     stats: dict = field(default_factory=dict)
     rep_cam: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     rep_node: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    # (K,) float64 upper bound of pixels per object unit over each leaf seen by its camera
+    # (``lod.node_magnification``), where the level of detail's bounds were built; inf: unbounded.
+    leaf_mag: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.cam.shape[0])
@@ -431,11 +434,14 @@ def cull_result(
     levels: list[dict],
     unbounded: np.ndarray,
     prefilter_pairs: int | None = None,
+    leaf_mag: np.ndarray | None = None,
 ) -> CullResult:
     """A :class:`CullResult` of leaf pairs (rc, rl) and representative pairs (pc, pn), each sorted by
-    camera then node, with its statistics (``prefilter_pairs``: before an exact test, if any)."""
+    camera then node, with its statistics (``prefilter_pairs``: before an exact test, if any) and
+    the leaf pairs' magnification bounds ``leaf_mag`` when known."""
     srt = np.lexsort((rl, rc))
     rc, rl = rc[srt], rl[srt]
+    leaf_mag = None if leaf_mag is None else np.asarray(leaf_mag, np.float64)[srt]
     srt = np.lexsort((pn, pc))
     pc, pn = pc[srt], pn[srt]
     stats = {
@@ -447,7 +453,7 @@ def cull_result(
         "representatives": int(len(pc)),
         "represented_points": int(tree.node_count[pn].sum()),
     }
-    return CullResult(cam=rc, leaf=rl, stats=stats, rep_cam=pc, rep_node=pn)
+    return CullResult(cam=rc, leaf=rl, stats=stats, rep_cam=pc, rep_node=pn, leaf_mag=leaf_mag)
 
 
 def expand_pairs(result: CullResult, tree: KDTree) -> tuple[np.ndarray, np.ndarray]:

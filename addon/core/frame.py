@@ -12,9 +12,10 @@ yields no pairs.
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -169,6 +170,12 @@ class Source:
         return float(np.sqrt(max(area, 1e-300) / max(len(self.positions), 1)))
 
 
+#: Default ``FrameInputs.thin_px``: samples spaced closer on screen than this (pixels) are thinned.
+#: Half a pixel keeps the reflection as sharp as drawing every sample (the splat of a sample spaced
+#: 0.5 px is about as wide as Cycles' pixel filter); C3RC_THIN_PX=0 turns thinning off, to compare.
+THIN_PX: float | None = float(os.environ.get("C3RC_THIN_PX", "0.5")) or None
+
+
 @dataclass
 class FrameInputs:
     """Everything one frame depends on (world space, Blender's column-vector matrices)."""
@@ -216,6 +223,9 @@ class FrameInputs:
     # hits follow the path from mirror to mirror scattering at most this often; the hit after the last
     # scatter shows the world and the lamps along its reflected ray, black where a reflector blocks it.
     glossy_bounces: int = 4
+    # Compute path: where the mirror minifies a diffuse object, its samples are thinned to about one
+    # per this many pixels on screen (a side; forward_project); None draws every sample.
+    thin_px: float | None = THIN_PX
     # Every shadow-casting lamp shadows the points by every occluder (core/shadows.py).
     shadows: bool = True
     # Those points (core.mirror_points.mirror_sources); None: the renderer samples them when needed.
@@ -251,6 +261,9 @@ class SourcePairs:
     n_multi: int
     n_representatives: int = 0
     represented_points: int = 0
+    # (K,) the points of each pair's leaf: ``count`` is a prefix of them where the leaf is thinned
+    # (:func:`thinned_counts`); None: every pair draws its whole leaf.
+    leaf_count: np.ndarray | None = None
 
     @property
     def n_pairs(self) -> int:
@@ -277,6 +290,21 @@ class FramePlan:
 
 
 NORMAL_FIXES = ("zero_normal", "flipped_normal", "tilted_normal")  # build_c3rcs's counts of corners
+
+
+def thinned_counts(count: np.ndarray, spacing_px: np.ndarray, thin_px: float) -> np.ndarray:
+    """How many of each leaf's ``count`` points to draw: the prefix of its progressive order
+    (core/kdtree.py) that holds every sample the forward phase keeps.
+
+    ``spacing_px`` bounds the leaf's sample spacing on screen through the pair's camera (the spacing
+    times the magnification bound, inf where unbounded). The forward phase keeps a sample of screen
+    area ``a`` (px^2) if its rank is below ``count x max(a / thin_px^2, 1 / count)``, and ``a`` is at
+    most ``spacing_px^2``: the prefix to that bound loses none of them.
+    """
+    with np.errstate(invalid="ignore", over="ignore"):
+        p = np.minimum((np.asarray(spacing_px, np.float64) / thin_px) ** 2, 1.0)
+    p = np.where(np.isfinite(p), p, 1.0)  # inf or NaN (0 x inf): draw them all
+    return np.clip(np.ceil(count * p), 1, count).astype(np.int64)
 
 
 def _screen_filter(cams: C3RCSet, view_proj: np.ndarray, viewport: tuple[int, int], min_px: float) -> tuple:
@@ -309,6 +337,7 @@ def plan_frame(
     lod_px: float | None = None,
     culler: Culler | None = None,
     max_ray_error_px: float | None = MAX_ERROR_PX,
+    thin_px: float | None = None,
 ) -> FramePlan:
     """Build the cameras and candidate pairs for one frame.
 
@@ -394,6 +423,7 @@ def plan_frame(
     pairs: list[SourcePairs] = []
     untouched = 0
     prefilter = 0
+    thinned = 0
     ppb = pixels_per_bary(cams.v, vp, viewport) if lod_px is not None and cams.count else None
     for src in sources:  # a handful of objects per scene, not a per-point loop
         tree = src.tree
@@ -416,7 +446,14 @@ def plan_frame(
             n_rep, n_represented = res.stats["representatives"], res.stats["represented_points"]
             res_cam = np.concatenate([res.cam, res.rep_cam])
             res_start = np.concatenate([tree.node_start[res.leaf], tree.n_points + res.rep_node])
-            res_count = np.concatenate([tree.node_count[res.leaf], np.ones(len(res.rep_node), np.int64)])
+            full = np.concatenate([tree.node_count[res.leaf], np.ones(len(res.rep_node), np.int64)])
+            res_count = full
+            if thin_px is not None and res.leaf_mag is not None and not src.mirror:
+                kept = thinned_counts(tree.node_count[res.leaf], src.spacing * res.leaf_mag, thin_px)
+                res_count = np.concatenate([kept, full[len(kept) :]])
+                thinned += int(full.sum() - res_count.sum())
+        else:
+            full = res_count
         order = np.argsort(~multi[res_cam], kind="stable")
         untouched += int(len(res_cam) == 0)
         pairs.append(
@@ -427,6 +464,7 @@ def plan_frame(
                 n_multi=int(np.count_nonzero(multi[res_cam])),
                 n_representatives=int(n_rep),
                 represented_points=int(n_represented),
+                leaf_count=full[order],
             )
         )
     t2 = time.perf_counter()
@@ -454,6 +492,7 @@ def plan_frame(
         represented_points=int(sum(p.represented_points for p in pairs)),
         coarse_reflectors=int(coarse),
         refined_cameras=int(n_refined),
+        thinned_points=thinned,
     )
     return FramePlan(
         cams=cams,
@@ -501,37 +540,54 @@ def cull_source(
     # Nodes whose every point faces away from the camera's base show nothing through it; a
     # reflector's own points (valid only beyond the self gap, t > 0) also where they face every ray.
     away = None if cones is None else facing_away_test(cones, v_base, d=d if src.mirror else None)
-    rep_test = None if ppb is None or lod_px is None else _representable(src, v, d, ppb, lod_px)
-    return cull(src.tree, v, d, None, representable=rep_test, facing_away=away)
+    lod = None if ppb is None or lod_px is None else _LevelOfDetail(src, v, d, ppb, lod_px)
+    res = cull(src.tree, v, d, None, representable=lod, facing_away=away)
+    if lod is not None and len(res):
+        res = replace(res, leaf_mag=lod.magnification(res.cam, res.leaf))
+    return res
 
 
-def _representable(src: Source, v: np.ndarray, d: np.ndarray, ppb: np.ndarray, lod_px: float) -> Callable:
+class _LevelOfDetail:
     """The culling's level-of-detail test for one source: radius x magnification bound <= lod_px.
 
-    The cameras' bounds are built on the first call (the root level), for the cameras that reach it.
+    The cameras' bounds are built on the first call (the root level), for the cameras that reach it;
+    ``magnification`` evaluates them for any (camera, node) pairs afterwards (the leaves' bounds).
     """
-    splats = src.node_splats()
-    tree = src.tree
-    state: dict = {}
 
-    def test(cam: np.ndarray, node: np.ndarray) -> np.ndarray:
-        if "bounds" not in state:
-            used = np.unique(cam)
-            slot = np.full(len(v), -1, np.int64)
-            slot[used] = np.arange(len(used))
-            state["slot"] = slot
-            state["bounds"] = camera_bounds(v[used], d[used], ppb[used], tree.node_lo[0], tree.node_hi[0])
-        radius = splats.radius[node]
+    def __init__(self, src: Source, v: np.ndarray, d: np.ndarray, ppb: np.ndarray, lod_px: float) -> None:
+        self.src, self.v, self.d, self.ppb, self.lod_px = src, v, d, ppb, lod_px
+        self.radius = src.node_splats().radius
+        self.slot: np.ndarray | None = None
+        self.bounds: object | None = None
+
+    def _build(self, cam: np.ndarray) -> None:
+        used = np.unique(cam)
+        self.slot = np.full(len(self.v), -1, np.int64)
+        self.slot[used] = np.arange(len(used))
+        tree = self.src.tree
+        self.bounds = camera_bounds(
+            self.v[used], self.d[used], self.ppb[used], tree.node_lo[0], tree.node_hi[0]
+        )
+
+    def magnification(self, cam: np.ndarray, node: np.ndarray) -> np.ndarray:
+        """(K,) pixels per object unit bound of each (camera, node) pair, cameras of the first call."""
+        if self.bounds is None:
+            self._build(cam)
+        assert self.slot is not None
+        tree = self.src.tree
+        return node_magnification(self.bounds, self.slot[cam], tree.node_lo[node], tree.node_hi[node])
+
+    def __call__(self, cam: np.ndarray, node: np.ndarray) -> np.ndarray:
+        if self.bounds is None:
+            self._build(cam)
+        radius = self.radius[node]
         out = np.zeros(len(cam), bool)
         some = np.flatnonzero(np.isfinite(radius))
         if len(some):
-            c = state["slot"][cam[some]]
-            mag = node_magnification(state["bounds"], c, tree.node_lo[node[some]], tree.node_hi[node[some]])
+            mag = self.magnification(cam[some], node[some])
             with np.errstate(invalid="ignore"):  # 0 x inf (a point-sized node at a fold): not representable
-                out[some] = radius[some] * mag <= lod_px
+                out[some] = radius[some] * mag <= self.lod_px
         return out
-
-    return test
 
 
 def sample_valid_ratio(

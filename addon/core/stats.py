@@ -30,6 +30,8 @@ class FrameStats:
     candidate_points: int = 0  # (camera, point) pairs those stand for, a representative counted once
     representatives: int = 0  # level of detail: (camera, node) pairs drawn as the node's representative
     represented_points: int = 0  # the (camera, point) pairs those representatives stand for
+    # (camera, point) pairs left out where the mirror minifies a leaf (core/frame.thinned_counts)
+    thinned_points: int = 0
     prefilter_pairs: int = 0
     valid_ratio: float | None = None  # sampled fraction of candidate points with a valid projection
     # What computes valid_ratio when to_dict() first needs it: a sampled diagnostic of the plan (about

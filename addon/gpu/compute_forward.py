@@ -225,7 +225,9 @@ class ComputeForward:
             if total == 0:
                 continue
             pairs = item.pairs
-            rows = np.stack([pairs.cam, pairs.start, pairs.count, item.multi.astype(np.int64)], 1)
+            # z: the leaf's whole count (forward_project thins within it); the prefix sums use count.
+            full = pairs.count if pairs.leaf_count is None else pairs.leaf_count
+            rows = np.stack([pairs.cam, pairs.start, full, item.multi.astype(np.int64)], 1)
             excl = np.cumsum(pairs.count) - pairs.count
             # Channel 1, per work group of pass 1a: the pair of its first invocation, so each
             # invocation's binary search runs over its group's pairs. A leaf the kd-tree could not

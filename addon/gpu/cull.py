@@ -44,11 +44,16 @@ def _tex(rows: np.ndarray) -> object:
     return texture_rgba32f(np.asarray(rows, np.float32).reshape(-1, 4), WIDTH)[0]
 
 
-def _pairs(tex: object, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _pairs(tex: object, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(camera, node, magnification bound) of the first n pairs of a list image."""
     if n == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
     data = np.asarray(read_texture_data(tex), np.float32).reshape(-1, 4)[:n]
-    return np.rint(data[:, 0]).astype(np.int64), np.rint(data[:, 1]).astype(np.int64)
+    return (
+        np.rint(data[:, 0]).astype(np.int64),
+        np.rint(data[:, 1]).astype(np.int64),
+        data[:, 2].astype(np.float64),
+    )
 
 
 def node_tables(tree: KDTree, radius: np.ndarray | None, cones: object | None) -> tuple[object, object]:
@@ -196,9 +201,9 @@ def gpu_cull(
             break
         capacity = int(1.25 * max(n_leaf, n_rep)) + WIDTH
     levels += levels_run
-    rc, rl = _pairs(pool.get("leaf_img", n_leaf), n_leaf)
-    pc, pn = _pairs(pool.get("rep_img", n_rep), n_rep)
-    return cull_result(tree, rc, rl, pc, pn, levels, unbounded)
+    rc, rl, mag = _pairs(pool.get("leaf_img", n_leaf), n_leaf)
+    pc, pn, _ = _pairs(pool.get("rep_img", n_rep), n_rep)
+    return cull_result(tree, rc, rl, pc, pn, levels, unbounded, leaf_mag=mag if lod else None)
 
 
 class CullLists:

@@ -295,6 +295,7 @@ class ReflectionRenderer:
             inputs.min_footprint_px,
             inputs.lod_px,
             inputs.max_ray_error_px,
+            inputs.thin_px,
             tuple((r.name, r.vertices.tobytes(), r.normals.tobytes()) for r in inputs.reflectors),
             tuple((s.key, np.asarray(s.matrix_world).tobytes()) for s in inputs.sources),
             inputs.self_reflection,
@@ -313,6 +314,7 @@ class ReflectionRenderer:
             multiple_projections=inputs.multiple_projections,
             lod_px=inputs.lod_px,
             max_ray_error_px=inputs.max_ray_error_px,
+            thin_px=inputs.thin_px,
             culler=partial(gpu_cull_source, lists=self._cull_lists) if self.cull_path == "gpu" else None,
         )
         plan.stats.cull_path = self.cull_path
@@ -411,6 +413,7 @@ class ReflectionRenderer:
             lod_px=inputs.lod_px or 0.0,
             n_lights=len(inputs.lights),
             hidden_test=int(hidden),
+            thin_px2=0.0 if inputs.thin_px is None else float(inputs.thin_px) ** 2,
         )
         models = [_mat(shift @ np.asarray(w.source.matrix_world, np.float64)) for w in work]
         setup = _FrameSetup(

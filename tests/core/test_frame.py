@@ -104,3 +104,36 @@ def test_the_valid_ratio_is_sampled_only_when_the_statistics_are_read():
     d = copy.to_dict()
     assert d["valid_ratio"] == 0.25 and "valid_ratio_source" not in d and calls == [1]
     assert copy.to_dict()["valid_ratio"] == 0.25 and calls == [1]  # once per copy
+
+
+def test_thinned_counts_hold_every_sample_the_forward_phase_keeps():
+    from c3rc_reflections.addon.core.frame import thinned_counts
+
+    rng = np.random.default_rng(4)
+    count = rng.integers(1, 65, 5000)
+    bound = rng.uniform(0.0, 1.2, 5000)  # the spacing on screen's bound, px
+    bound[:50] = np.inf
+    thin = 0.5
+    kept = thinned_counts(count, bound, thin)
+    assert np.all((kept >= 1) & (kept <= count))
+    assert np.all(kept[:50] == count[:50])  # unbounded: all of them
+    assert np.all(kept[bound >= thin] == count[bound >= thin])
+    assert kept.sum() < 0.8 * count.sum()
+    # forward_project keeps rank r of a sample of screen area a <= bound^2 if r < count max(a /
+    # thin^2, 1 / count): every such rank lies in the prefix.
+    area = bound**2 * rng.uniform(0.0, 1.0, 5000)
+    last = np.ceil(count * np.maximum(np.minimum(area / thin**2, 1.0), 1.0 / count)) - 1
+    assert np.all(last < kept)
+
+
+def test_a_minified_leaf_draws_a_prefix_of_its_points():
+    src, _ = box_source(center=(4.0, -1.5, 0.3), n=60000)  # dense, and far from the mirror
+    vp = PROJ @ look_at(EYE, (0, 0, 0))
+    # A fine level of detail, so that leaves (not only their representatives) are drawn.
+    full = plan_frame([sphere()], EYE, vp, (128, 128), [src], lod_px=0.05)
+    thin = plan_frame([sphere()], EYE, vp, (128, 128), [src], lod_px=0.05, thin_px=0.5)
+    a, b = full.sources[0], thin.sources[0]
+    assert np.array_equal(a.cam, b.cam) and np.array_equal(a.start, b.start)
+    assert np.array_equal(b.leaf_count, a.count)  # what culling kept is unchanged
+    assert np.all(b.count <= b.leaf_count) and np.any(b.count < b.leaf_count)
+    assert thin.stats.thinned_points == int(a.count.sum() - b.count.sum()) > 0

@@ -1,0 +1,34 @@
+// A sample's footprint on screen through a C3RC, shared by the projection pass (which thins
+// oversampled leaves with it) and the splat pass (which sizes the splat with it).
+
+// The sample's footprint on screen: F (columns s1, s2) maps an offset of one sample spacing sp along
+// the point's two tangents (normal n) to pixels, through the camera (the projection's Jacobian, see
+// addon/core/footprint.py) and the view; dd is the push-back depth's change |P - B| over those two
+// offsets (world units: P moves by the offset, B by its image on the base). Returns false where the
+// projection folds (unbounded).
+bool footprint(C3RC cam, vec3 abc, vec3 P, float t, vec3 n, vec3 B, float sp, out vec2 s1, out vec2 s2,
+               out vec2 dd)
+{
+  s1 = s2 = dd = vec2(0.0);
+  vec3 E1 = cam.v2 - cam.v1, E2 = cam.v3 - cam.v1;
+  mat3 A = mat3(E1 + t * (cam.d2 - cam.d1), E2 + t * (cam.d3 - cam.d1),
+                abc.x * cam.d1 + abc.y * cam.d2 + abc.z * cam.d3);
+  float det = determinant(A);
+  float size = dot(A[0], A[0]) + dot(A[1], A[1]) + dot(A[2], A[2]);
+  if (!(abs(det) > 1.0e-6 * pow(size, 1.5))) {
+    return false;
+  }
+  mat3 Ai = inverse(A);
+  vec3 h = abs(n.x) < 0.9 ? vec3(1.0, 0.0, 0.0) : vec3(0.0, 1.0, 0.0);
+  vec3 t1 = normalize(cross(n, h)), t2 = cross(n, t1);
+  vec3 g1 = Ai * (sp * t1), g2 = Ai * (sp * t2);  // (d beta, d gamma, dt) per spacing
+  vec3 dB1 = E1 * g1.x + E2 * g1.y, dB2 = E1 * g2.x + E2 * g2.y;
+  vec3 u = normalize(P - B);
+  dd = vec2(dot(u, sp * t1 - dB1), dot(u, sp * t2 - dB2));
+  vec4 c = frame.viewproj * vec4(B, 1.0);
+  vec4 c1 = frame.viewproj * vec4(dB1, 0.0), c2 = frame.viewproj * vec4(dB2, 0.0);
+  vec2 half_size = 0.5 * vec2(frame.width, frame.height);
+  s1 = (c1.xy * c.w - c.xy * c1.w) / (c.w * c.w) * half_size;
+  s2 = (c2.xy * c.w - c.xy * c2.w) / (c.w * c.w) * half_size;
+  return true;
+}
