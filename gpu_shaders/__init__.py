@@ -295,6 +295,20 @@ SPECS: dict[str, ShaderSpec] = {
         vertex_lib=("cull_common.glsl",),
         local_size=(64, 1, 1),
     ),
+    "forward_probe": ShaderSpec(
+        "forward_probe.comp.glsl",
+        push=(
+            ("MAT4", "model"),
+            ("INT", "pair_count"),
+            ("FLOAT", "spacing"),
+        ),  # fmt: skip
+        samplers=("points_tex", "normals_tex", "cams_tex", "pairs_tex"),
+        images=(("RGBA32F", "FLOAT_2D", "counts_img", "WRITE"),),
+        vertex_lib=(*SOLVER, "c3rc_footprint.glsl"),
+        frame_block=True,
+        contract=True,
+        local_size=(64, 1, 1),
+    ),
     "forward_project": ShaderSpec(
         "forward_project.comp.glsl",
         push=(

@@ -1,5 +1,18 @@
-// A sample's footprint on screen through a C3RC, shared by the projection pass (which thins
-// oversampled leaves with it) and the splat pass (which sizes the splat with it).
+// A sample's footprint on screen through a C3RC, shared by the leaf probe and the projection pass
+// (which thin oversampled leaves with it) and the splat pass (which sizes the splat with it).
+
+// A thinned leaf draws at least this many of its points: one point standing for a whole leaf has a
+// splat wider than the leaf and blurs its edge (the dense box in a sphere mirror, tests/test_render.py:
+// 0.9 % holes with 8, 0.6 % with 16, 0.3 % drawing every point); the level of detail's
+// representatives stand for whole nodes where those are small enough.
+#define MIN_KEPT 16.0
+
+// How many of a leaf's count points to draw where one of its samples covers cell px^2 of the screen:
+// one per thin_px2 of screen, at least MIN_KEPT (or all of them).
+float thinned_count(float cell, float count)
+{
+  return max(ceil(min(cell / frame.thin_px2, 1.0) * count), min(count, MIN_KEPT));
+}
 
 // The sample's footprint on screen: F (columns s1, s2) maps an offset of one sample spacing sp along
 // the point's two tangents (normal n) to pixels, through the camera (the projection's Jacobian, see

@@ -7,11 +7,6 @@
 // branch with masked lanes, so a splat's code cost every candidate, valid or not (measured: the
 // splat code took 60 of the single pass's 87 ms on 379k candidates, none of them executing it).
 
-// A thinned leaf draws at least this many of its points: one point standing for a whole leaf has a
-// splat wider than the leaf and blurs its edge (the dense box in a sphere mirror, tests/test_render.py:
-// 0.9 % holes with 8, 0.6 % with 16, 0.3 % drawing every point); the level of detail's
-// representatives stand for whole nodes where those are small enough.
-#define MIN_KEPT 16.0
 
 int find_pair(int i)
 {
@@ -70,10 +65,11 @@ void main()
   vec4 pr = fetch(pairs_tex, pair, frame.pairs_shift);
   int point = int(pr.y) + (i - int(fetch(prefix_tex, pair, frame.pairs_shift).x));
   int cam_id = int(pr.x);
-  int rank = point - int(pr.y), leaf_count = int(pr.z + 0.5);  // in the leaf's progressive order
+  // The leaf's count points in their progressive order; the pair dispatches the first `drawn`.
+  int rank = point - int(pr.y), leaf_count = int(abs(pr.z) + 0.5), drawn = int(pr.w + 0.5);
   bool planar;
   C3RC cam = c3rc_load(cams_tex, cam_id, frame.cams_shift, planar);
-  int max_roots = pr.w > 0.5 ? 3 : 1;  // the sweeping analysis' flag: more than one root is possible
+  int max_roots = pr.z < 0.0 ? 3 : 1;  // the sweeping analysis' flag (z's sign): more than one root
   vec4 p_obj = fetch(points_tex, point, frame.points_shift);
   vec3 P = (model * vec4(p_obj.xyz, 1.0)).xyz;
   vec3 n = mat3(model) * fetch(normals_tex, point, frame.points_shift).xyz;
@@ -117,20 +113,21 @@ void main()
     // the teapot's holes 2.3 -> 3.1 %.
     float share = slack > 0.0 ? clamp(0.5 + 0.5 * min(min(abc.x, abc.y), abc.z) / slack, 0.0, 1.0) : 1.0;
     // Thinning where the mirror minifies: a sample covering less than thin_px2 of the screen is
-    // one of p = cell / thin_px2 of its leaf's samples that are drawn, the first m = ceil(p x count)
-    // of the leaf's progressive order (core/kdtree.py: every prefix spreads over the leaf), each
-    // standing for count / m samples (its splat that much wider in area; 1 / p would weigh a leaf
-    // drawn by few points up to twice and grow its silhouette). Its neighbours in the leaf have
-    // about the same p, so the drawn ones are about a prefix and their weights still sum to one.
+    // one of the first m = thinned_count of its leaf's progressive order (core/kdtree.py: every
+    // prefix spreads over the leaf), each standing for count / m samples (its splat that much wider
+    // in area; 1 / p would weigh a leaf drawn by few points up to twice and grow its silhouette).
+    // Its neighbours in the leaf have about the same m, so the drawn ones are about a prefix and
+    // their weights sum to one. The pair dispatched only `drawn` of them (the leaf probe's
+    // estimate, forward_probe): where it is fewer, those are drawn, weighted as what they are.
     float thin = 1.0;
     if (ok && thinning && leaf_count > 1) {
       vec2 s1, s2, dd;
+      float m = float(drawn);  // a fold: the footprint is unbounded, draw what was dispatched
       if (footprint(cam, abc, P, t, normalize(n), B, spacing, s1, s2, dd)) {
-        float m = ceil(min(abs(s1.x * s2.y - s1.y * s2.x) / frame.thin_px2, 1.0) * float(leaf_count));
-        m = max(m, min(float(leaf_count), MIN_KEPT));
-        ok = float(rank) < m;
-        thin = sqrt(float(leaf_count) / m);
+        m = min(thinned_count(abs(s1.x * s2.y - s1.y * s2.x), float(leaf_count)), float(drawn));
       }
+      ok = float(rank) < m;
+      thin = sqrt(float(leaf_count) / m);
     }
     if (ok) {
       append(cam_id, point, t, abc, share, thin);

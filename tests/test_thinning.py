@@ -1,6 +1,6 @@
-"""Thinning on the compute path (forward_project): where the mirror minifies a densely sampled
-object, each leaf draws a prefix of its progressive order with wider splats, and the drawn
-reflection stays the same (coverage and colour), with far fewer splats."""
+"""Thinning on the compute path (forward_probe, forward_project): where the mirror minifies a densely
+sampled object, each leaf draws a prefix of its progressive order with wider splats, and the drawn
+reflection stays the same (coverage and colour), with far fewer points solved and splatted."""
 
 from dataclasses import replace
 
@@ -52,6 +52,10 @@ def test_thinning_draws_far_fewer_splats(frames):
     full, thin = frames[None]["stats"], frames[0.5]["stats"]
     assert full.splat_records > 50000
     assert thin.splat_records < 0.5 * full.splat_records
+    # The leaf probe (forward_probe) cuts what pass 1a solves, beyond the plan's bound (measured: to 66 %;
+    # the bound alone: 93 %).
+    assert thin.shader_vertices < 0.75 * full.shader_vertices, (thin.shader_vertices, full.shader_vertices)
+    assert thin.thinned_points == full.shader_vertices - thin.shader_vertices
 
 
 def test_the_thinned_reflection_covers_the_same_pixels_in_the_same_colours(frames):
@@ -59,8 +63,8 @@ def test_the_thinned_reflection_covers_the_same_pixels_in_the_same_colours(frame
     ma, mb = np.isfinite(a["position"][..., 0]), np.isfinite(b["position"][..., 0])
     assert ma.sum() > 3000
     # Thinned splats weigh as many samples as they stand for: no holes open, no silhouette grows.
-    # Measured: 0.9 % of the pixels differ, as many gained as lost, along the floor's far silhouette.
-    assert np.count_nonzero(ma != mb) <= 0.015 * ma.sum()
+    # Measured: 0.2 % of the pixels differ (3 lost, 4 gained), along the floor's far silhouette.
+    assert np.count_nonzero(ma != mb) <= 0.01 * ma.sum()
     both = ma & mb
     diff = np.abs(a["image"][..., :3].astype(np.float64) - b["image"][..., :3].astype(np.float64))
     scale = 255.0 if a["image"].dtype == np.uint8 else 1.0

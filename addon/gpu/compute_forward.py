@@ -80,6 +80,9 @@ class ComputeFrame:
     # The reflectors' nearest surface per pixel (mirror_gbuffer: position, normal, face normal): pass
     # 1b drops the splats whose base it hides. None where no reflector can hide another's camera.
     surface: tuple | None = None
+    # The diffuse sources' leaves are thinned where the mirror minifies them (the frame block's
+    # thin_px2): pass 0 (forward_probe) decides how many of each leaf's points pass 1a solves.
+    thinning: bool = False
 
 
 @dataclass
@@ -168,7 +171,8 @@ class ComputeForward:
         splats are packed through a counter into record images sized from the last frames; a frame
         that overflows them is drawn once more with larger ones.
         """
-        totals = [int(x.pairs.count.sum()) for x in frame.work]
+        counts = [self._drawn(frame, k) for k in range(len(frame.work))]
+        totals = [int(c.sum()) for c in counts]
         if any(t >= MAX_PAIRS_PER_SOURCE for t in totals):
             raise MemoryError(
                 f"{max(totals):,} candidate points in one object exceed the compute path's "
@@ -185,17 +189,59 @@ class ComputeForward:
         hits = frame.second_hits
         capacity = max(self._capacity, sum(totals) // 2 + 4096 + (hits.rect[2] * hits.rect[3] if hits else 0))
         for _attempt in range(2):
-            color, position, info = self._passes(frame, totals, capacity)
+            color, position, info = self._passes(frame, counts, capacity)
+            info["probe_thinned"] = sum(int(x.pairs.count.sum()) for x in frame.work) - sum(totals)
             if info["splat_records"] <= capacity:
                 break
             capacity = int(info["splat_records"] * 1.25) + 4096
         self._capacity = capacity
         return color, position, info
 
+    @staticmethod
+    def _rows(item: SourceWork, drawn: np.ndarray) -> np.ndarray:
+        """The pairs' table: camera, first point, the leaf's count (negative: the camera may show a
+        point more than once) and how many of its points are dispatched."""
+        full = item.pairs.count if item.pairs.leaf_count is None else item.pairs.leaf_count
+        signed = np.where(item.multi, -full, full)
+        return np.stack([item.pairs.cam, item.pairs.start, signed, drawn], 1).astype(np.float32)
+
+    def _drawn(self, frame: ComputeFrame, k: int) -> np.ndarray:
+        """(K,) points dispatched per pair of source k: the plan's count, or where the source's leaves
+        are thinned, what pass 0 (forward_probe) estimates they need (never more)."""
+        item = frame.work[k]
+        pairs = item.pairs
+        if not frame.thinning or item.source.mirror or pairs.n_pairs == 0:
+            return pairs.count
+        rows = self._rows(item, pairs.count)
+        pairs_tex = texture_rgba32f(rows, 1 << PAIRS_SHIFT)[0]
+        out = self._image(
+            "probe", (1 << PAIRS_SHIFT, -(-pairs.n_pairs // (1 << PAIRS_SHIFT))), "RGBA32F", grow=True
+        )
+        probe = gpu_shaders.get("forward_probe")
+        bind(
+            probe,
+            blocks={"frame": frame.ubo},
+            ints={"pair_count": pairs.n_pairs},
+            floats={"model": frame.models[k], "spacing": float(frame.spacing[k])},
+            samplers={
+                "points_tex": item.cloud.points_tex,
+                "normals_tex": item.cloud.normals_tex,
+                "cams_tex": frame.cams_tex,
+                "pairs_tex": pairs_tex,
+            },
+            images={"counts_img": out},
+        )
+        with GPU_CLOCK:
+            gpu.compute.dispatch(probe, *_groups(pairs.n_pairs, "forward_probe"), 1)
+        est = np.asarray(read_texture_data(out), np.float32).reshape(-1, 4)[: pairs.n_pairs, 0]
+        # A representative's pair (one point) and a leaf of at most MIN_KEPT points come back whole.
+        return np.clip(np.rint(est).astype(np.int64), 1, pairs.count)
+
     def _passes(
-        self, frame: ComputeFrame, totals: list[int], capacity: int
+        self, frame: ComputeFrame, counts: list[np.ndarray], capacity: int
     ) -> tuple[gpu.types.GPUTexture, gpu.types.GPUTexture, dict]:
         t0 = time.perf_counter()
+        totals = [int(c.sum()) for c in counts]
         w, h = frame.viewport
         rec_size = (1 << RECORD_SHIFT, max(1, -(-capacity // (1 << RECORD_SHIFT))))
         if rec_size[1] > 16384:
@@ -221,14 +267,14 @@ class ComputeForward:
         splats = gpu_shaders.get("forward_splats")
         records_ints = {"record_capacity": capacity, "record_shift": RECORD_SHIFT}
         proj_counter = self._image("proj_counter", (1, 1), "R32UI")
-        for item, total, model, spacing in zip(frame.work, totals, frame.models, frame.spacing, strict=True):
+        for item, drawn, total, model, spacing in zip(
+            frame.work, counts, totals, frame.models, frame.spacing, strict=True
+        ):
             if total == 0:
                 continue
             pairs = item.pairs
-            # z: the leaf's whole count (forward_project thins within it); the prefix sums use count.
-            full = pairs.count if pairs.leaf_count is None else pairs.leaf_count
-            rows = np.stack([pairs.cam, pairs.start, full, item.multi.astype(np.int64)], 1)
-            excl = np.cumsum(pairs.count) - pairs.count
+            rows = self._rows(item, drawn)
+            excl = np.cumsum(drawn) - drawn
             # Channel 1, per work group of pass 1a: the pair of its first invocation, so each
             # invocation's binary search runs over its group's pairs. A leaf the kd-tree could not
             # split (coincident points) may hold more points than a group has invocations, so
@@ -239,7 +285,7 @@ class ComputeForward:
             prefix[: pairs.n_pairs, 0] = excl
             prefix[: len(first), 1] = first
             # Kept in locals until the dispatch: a texture Python no longer references is freed.
-            pairs_tex = texture_rgba32f(rows.astype(np.float32), 1 << PAIRS_SHIFT)[0]
+            pairs_tex = texture_rgba32f(rows, 1 << PAIRS_SHIFT)[0]
             prefix_tex = texture_rgba32f(prefix, 1 << PAIRS_SHIFT)[0]
             common = {"points_tex": item.cloud.points_tex, "normals_tex": item.cloud.normals_tex}
             common["cams_tex"] = frame.cams_tex

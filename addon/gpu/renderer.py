@@ -513,6 +513,7 @@ class ReflectionRenderer:
                 second_hits,
                 setup.rect,
                 surface,
+                thinning=inputs.thin_px is not None,
             )
         )
         self._origin, self._pos_scale = setup.origin, setup.pos_scale
@@ -521,7 +522,12 @@ class ReflectionRenderer:
         return (
             color,
             position,
-            {**stats, "splat_records": info["splat_records"], "second_hits": info.get("second_hits", 0)},
+            {
+                **stats,
+                "splat_records": info["splat_records"],
+                "second_hits": info.get("second_hits", 0),
+                "probe_thinned": info.get("probe_thinned", 0),
+            },
         )
 
     @staticmethod
@@ -946,6 +952,7 @@ class ReflectionRenderer:
         s.shader_vertices = gpu_stats["shader_vertices"]
         s.forward_path = gpu_stats["forward_path"]
         s.splat_records = gpu_stats.get("splat_records", 0)
+        s.thinned_points += gpu_stats.get("probe_thinned", 0)
         s.second_hits = gpu_stats.get("second_hits", 0)
         s.leave_out = {
             "reused_candidates": reused,
