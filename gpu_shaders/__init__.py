@@ -34,6 +34,9 @@ def source(name: str) -> str:
 
 # The GPU culling's table layout (gpu/cull.py fills and reads these tables; culling_defines gives the
 # shaders the same numbers).
+# A thinned leaf draws at least this many of its points (c3rc_footprint.glsl's thinned_count): a
+# leaf of at most this many is never probed (forward_probe) nor thinned.
+MIN_KEPT = 16
 CULL_WIDTH = 1 << 12  # every table and list is 2^12 texels a row (the shaders' SHIFT)
 CAM_IN = 10  # per camera into the setup: c = v_0 (w: the bound on t or -1), v_i - c, d_i, the facing base
 CAM_TEXELS = 8  # per camera out of it: lo + plane count, hi, the widened base, the widened rays
@@ -307,6 +310,7 @@ SPECS: dict[str, ShaderSpec] = {
         vertex_lib=(*SOLVER, "c3rc_footprint.glsl"),
         frame_block=True,
         contract=True,
+        defines=(("MIN_KEPT", f"{MIN_KEPT}.0"),),
         local_size=(64, 1, 1),
     ),
     "forward_project": ShaderSpec(
@@ -329,6 +333,7 @@ SPECS: dict[str, ShaderSpec] = {
         vertex_lib=(*SOLVER, "c3rc_footprint.glsl"),
         frame_block=True,
         contract=True,
+        defines=(("MIN_KEPT", f"{MIN_KEPT}.0"),),
         local_size=(64, 1, 1),
     ),
     "forward_splats": ShaderSpec(
@@ -364,6 +369,7 @@ SPECS: dict[str, ShaderSpec] = {
         vertex_lib=(*FORWARD_LIB, "c3rc_footprint.glsl"),
         frame_block=True,
         contract=True,
+        defines=(("MIN_KEPT", f"{MIN_KEPT}.0"),),  # c3rc_footprint.glsl's
         local_size=(64, 1, 1),
     ),
     "forward_self": ShaderSpec(

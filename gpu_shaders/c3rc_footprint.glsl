@@ -1,11 +1,10 @@
 // A sample's footprint on screen through a C3RC, shared by the leaf probe and the projection pass
 // (which thin oversampled leaves with it) and the splat pass (which sizes the splat with it).
 
-// A thinned leaf draws at least this many of its points: one point standing for a whole leaf has a
-// splat wider than the leaf and blurs its edge (the dense box in a sphere mirror, tests/test_render.py:
-// 0.9 % holes with 8, 0.6 % with 16, 0.3 % drawing every point); the level of detail's
-// representatives stand for whole nodes where those are small enough.
-#define MIN_KEPT 16.0
+// A thinned leaf draws at least MIN_KEPT of its points (gpu_shaders.MIN_KEPT): one point standing
+// for a whole leaf has a splat wider than the leaf and blurs its edge (the dense box in a sphere
+// mirror, tests/test_render.py: 0.9 % holes with 8, 0.6 % with 16, 0.3 % drawing every point); the
+// level of detail's representatives stand for whole nodes where those are small enough.
 
 // How many of a leaf's count points to draw where one of its samples covers cell px^2 of the screen:
 // one per thin_px2 of screen, at least MIN_KEPT (or all of them).

@@ -36,3 +36,19 @@ def test_flat_color_shader_fills_exactly_the_left_half(gpu_info):
     pixels = pixels.reshape(h, w, 4)
     np.testing.assert_allclose(pixels[:, : w // 2], np.broadcast_to(color, (h, w // 2, 4)), atol=1 / 255)
     np.testing.assert_array_equal(pixels[:, w // 2 :], 0.0)
+
+
+def test_every_shader_compiles(gpu_info):
+    # compute_forward.supported() takes a shader that fails to build for a GPU without compute
+    # shaders, and the compute path's tests would then skip: a build error must fail here instead.
+    import bpy
+
+    from c3rc_reflections import gpu_shaders
+    from c3rc_reflections.addon.gpu import compute_forward
+
+    compute = bpy.app.version >= (5, 0, 0)  # 4.5's compute images are unusable (the vertex path draws)
+    for name, spec in gpu_shaders.SPECS.items():
+        if spec.is_compute and not compute:
+            continue
+        assert gpu_shaders.get(name) is not None, name
+    assert compute_forward.supported() == compute

@@ -210,18 +210,19 @@ class ComputeForward:
         are thinned, what pass 0 (forward_probe) estimates they need (never more)."""
         item = frame.work[k]
         pairs = item.pairs
-        if not frame.thinning or item.source.mirror or pairs.n_pairs == 0:
+        # Only leaves that may thin are probed: a pair of at most MIN_KEPT points draws them all.
+        some = np.flatnonzero(pairs.count > gpu_shaders.MIN_KEPT)
+        if not frame.thinning or item.source.mirror or len(some) == 0:
             return pairs.count
-        rows = self._rows(item, pairs.count)
-        pairs_tex = texture_rgba32f(rows, 1 << PAIRS_SHIFT)[0]
+        pairs_tex = texture_rgba32f(self._rows(item, pairs.count)[some], 1 << PAIRS_SHIFT)[0]
         out = self._image(
-            "probe", (1 << PAIRS_SHIFT, -(-pairs.n_pairs // (1 << PAIRS_SHIFT))), "RGBA32F", grow=True
+            "probe", (1 << PAIRS_SHIFT, -(-len(some) // (1 << PAIRS_SHIFT))), "RGBA32F", grow=True
         )
         probe = gpu_shaders.get("forward_probe")
         bind(
             probe,
             blocks={"frame": frame.ubo},
-            ints={"pair_count": pairs.n_pairs},
+            ints={"pair_count": len(some)},
             floats={"model": frame.models[k], "spacing": float(frame.spacing[k])},
             samplers={
                 "points_tex": item.cloud.points_tex,
@@ -232,10 +233,11 @@ class ComputeForward:
             images={"counts_img": out},
         )
         with GPU_CLOCK:
-            gpu.compute.dispatch(probe, *_groups(pairs.n_pairs, "forward_probe"), 1)
-        est = np.asarray(read_texture_data(out), np.float32).reshape(-1, 4)[: pairs.n_pairs, 0]
-        # A representative's pair (one point) and a leaf of at most MIN_KEPT points come back whole.
-        return np.clip(np.rint(est).astype(np.int64), 1, pairs.count)
+            gpu.compute.dispatch(probe, *_groups(len(some), "forward_probe"), 1)
+        est = np.asarray(read_texture_data(out), np.float32).reshape(-1, 4)[: len(some), 0]
+        drawn = pairs.count.copy()
+        drawn[some] = np.clip(np.rint(est).astype(np.int64), 1, pairs.count[some])
+        return drawn
 
     def _passes(
         self, frame: ComputeFrame, counts: list[np.ndarray], capacity: int
