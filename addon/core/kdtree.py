@@ -219,7 +219,7 @@ def _spread_bits(q: np.ndarray) -> np.ndarray:
 def _reverse_bits(x: np.ndarray, bits: np.ndarray) -> np.ndarray:
     """x (int64) with its low ``bits`` (per element, 0 to 32) bits in reverse order."""
     out = np.zeros_like(x)
-    for b in range(32):  # bit positions, not data
+    for b in range(int(bits.max(initial=0))):  # bit positions (about log2(leaf_size)), not data
         out |= np.where(b < bits, ((x >> b) & 1) << np.maximum(bits - 1 - b, 0), 0)
     return out
 
@@ -242,11 +242,13 @@ def progressive_order(
     cells = (1 << MORTON_BITS) - 1
     q = np.clip((pts - lo[leaf]) / scale[leaf, None] * cells, 0, cells).astype(np.uint64)
     code = _spread_bits(q[:, 0]) | (_spread_bits(q[:, 1]) << 1) | (_spread_bits(q[:, 2]) << 2)
-    along = np.lexsort((code, leaf))  # leaves stay in order: each leaf's points along its curve
+    # One int64 key a sort (the leaf above its 30-bit code): leaves stay in order, each leaf's points
+    # along its curve.
+    along = np.argsort((leaf.astype(np.int64) << 30) | code.astype(np.int64), kind="stable")
     rank = np.empty(n, np.int64)
     rank[along] = np.arange(n) - start[leaf]  # sorted by leaf first: position j is in leaf[j]
     bits = np.ceil(np.log2(np.maximum(count, 1))).astype(np.int64)[leaf]
-    return np.lexsort((_reverse_bits(rank, bits), leaf))
+    return np.argsort((leaf.astype(np.int64) << 32) | _reverse_bits(rank, bits), kind="stable")
 
 
 def transform_boxes(lo: ArrayLike, hi: ArrayLike, matrix: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
