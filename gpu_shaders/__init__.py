@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
+from ..addon.core.frame import MIN_KEPT  # c3rc_footprint.glsl's thinned_count; smaller leaves stay whole
 from ..addon.core.mirror_bvh import TABLE_SHIFT as MIRROR_BVH_SHIFT
 from .blocks import C3RC_FRAME
 
@@ -34,9 +35,6 @@ def source(name: str) -> str:
 
 # The GPU culling's table layout (gpu/cull.py fills and reads these tables; culling_defines gives the
 # shaders the same numbers).
-# A thinned leaf draws at least this many of its points (c3rc_footprint.glsl's thinned_count): a
-# leaf of at most this many is never probed (forward_probe) nor thinned.
-MIN_KEPT = 16
 CULL_WIDTH = 1 << 12  # every table and list is 2^12 texels a row (the shaders' SHIFT)
 CAM_IN = 10  # per camera into the setup: c = v_0 (w: the bound on t or -1), v_i - c, d_i, the facing base
 CAM_TEXELS = 8  # per camera out of it: lo + plane count, hi, the widened base, the widened rays

@@ -171,9 +171,12 @@ class Source:
 
 
 #: Default ``FrameInputs.thin_px``: samples spaced closer on screen than this (pixels) are thinned.
-#: Half a pixel keeps the reflection as sharp as drawing every sample (the splat of a sample spaced
-#: 0.5 px is about as wide as Cycles' pixel filter); C3RC_THIN_PX=0 turns thinning off, to compare.
+#: At half a pixel FLIP on the eight examples is unchanged (docs/COMPARE.md); C3RC_THIN_PX=0 turns
+#: thinning off, to compare.
 THIN_PX: float | None = float(os.environ.get("C3RC_THIN_PX", "0.5")) or None
+#: A thinned leaf keeps at least this many of its points (all of a smaller one): one point standing
+#: for a whole leaf has a splat wider than the leaf and blurs its edge (forward_project's weights).
+MIN_KEPT = 16
 
 
 @dataclass
@@ -298,13 +301,14 @@ def thinned_counts(count: np.ndarray, spacing_px: np.ndarray, thin_px: float) ->
 
     ``spacing_px`` bounds the leaf's sample spacing on screen through the pair's camera (the spacing
     times the magnification bound, inf where unbounded). The forward phase keeps a sample of screen
-    area ``a`` (px^2) if its rank is below ``count x max(a / thin_px^2, 1 / count)``, and ``a`` is at
-    most ``spacing_px^2``: the prefix to that bound loses none of them.
+    area ``a`` (px^2) if its rank is below ``max(ceil(count x a / thin_px^2), min(count, MIN_KEPT))``,
+    and ``a`` is at most ``spacing_px^2``: the prefix to that bound loses none of them.
     """
+    count = np.asarray(count, np.int64)
     with np.errstate(invalid="ignore", over="ignore"):
         p = np.minimum((np.asarray(spacing_px, np.float64) / thin_px) ** 2, 1.0)
     p = np.where(np.isfinite(p), p, 1.0)  # inf or NaN (0 x inf): draw them all
-    return np.clip(np.ceil(count * p), 1, count).astype(np.int64)
+    return np.clip(np.ceil(count * p), np.minimum(count, MIN_KEPT), count).astype(np.int64)
 
 
 def _screen_filter(cams: C3RCSet, view_proj: np.ndarray, viewport: tuple[int, int], min_px: float) -> tuple:

@@ -107,7 +107,7 @@ def test_the_valid_ratio_is_sampled_only_when_the_statistics_are_read():
 
 
 def test_thinned_counts_hold_every_sample_the_forward_phase_keeps():
-    from c3rc_reflections.addon.core.frame import thinned_counts
+    from c3rc_reflections.addon.core.frame import MIN_KEPT, thinned_counts
 
     rng = np.random.default_rng(4)
     count = rng.integers(1, 65, 5000)
@@ -118,11 +118,12 @@ def test_thinned_counts_hold_every_sample_the_forward_phase_keeps():
     assert np.all((kept >= 1) & (kept <= count))
     assert np.all(kept[:50] == count[:50])  # unbounded: all of them
     assert np.all(kept[bound >= thin] == count[bound >= thin])
-    assert kept.sum() < 0.8 * count.sum()
-    # forward_project keeps rank r of a sample of screen area a <= bound^2 if r < count max(a /
-    # thin^2, 1 / count): every such rank lies in the prefix.
+    assert kept.sum() < 0.9 * count.sum()
+    assert np.all(kept >= np.minimum(count, MIN_KEPT))
+    # forward_project keeps rank r of a sample of screen area a <= bound^2 if r < max(ceil(count a /
+    # thin^2), min(count, MIN_KEPT)): every such rank lies in the prefix.
     area = bound**2 * rng.uniform(0.0, 1.0, 5000)
-    last = np.ceil(count * np.maximum(np.minimum(area / thin**2, 1.0), 1.0 / count)) - 1
+    last = np.maximum(np.ceil(count * np.minimum(area / thin**2, 1.0)), np.minimum(count, MIN_KEPT)) - 1
     assert np.all(last < kept)
 
 
