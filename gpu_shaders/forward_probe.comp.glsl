@@ -20,7 +20,7 @@ void main()
   int max_roots = pr.z < 0.0 ? 3 : 1;
   bool planar;
   C3RC cam = c3rc_load(cams_tex, cam_id, frame.cams_shift, planar);
-  float cell = 0.0;
+  float cell = 0.0, stretch = 0.0;  // largest area and largest singular value of a footprint
   bool unbounded = false, seen = false;
   for (int j = 0; j < PROBES && j < count; j++) {
     vec4 p_obj = fetch(points_tex, start + j, frame.points_shift);
@@ -43,7 +43,9 @@ void main()
       vec3 B = abc.x * cam.v1 + abc.y * cam.v2 + abc.z * cam.v3;
       vec2 s1, s2, dd;
       if (footprint(cam, abc, P, t, n, B, spacing, s1, s2, dd)) {
-        cell = max(cell, abs(s1.x * s2.y - s1.y * s2.x));
+        float det = abs(s1.x * s2.y - s1.y * s2.x), a = dot(s1, s1) + dot(s2, s2);
+        cell = max(cell, det);
+        stretch = max(stretch, sqrt(0.5 * (a + sqrt(max(a * a - 4.0 * det * det, 0.0)))));
       }
       else {
         unbounded = true;  // a fold: draw them all
@@ -51,5 +53,8 @@ void main()
     }
   }
   float m = unbounded || !seen ? float(count) : min(thinned_count(SAFETY * cell, float(count)), float(count));
-  imageStore(counts_img, ivec2(i & ((1 << frame.pairs_shift) - 1), i >> frame.pairs_shift), vec4(m));
+  // y: the leaf's pixels per world unit at its probes (the level of detail's magnification, exact
+  // there instead of bounded; inf where unknown), for the CPU's choice of its representative.
+  float mag = unbounded || !seen ? 1.0e30 : stretch / spacing;
+  imageStore(counts_img, ivec2(i & ((1 << frame.pairs_shift) - 1), i >> frame.pairs_shift), vec4(m, mag, 0.0, 0.0));
 }

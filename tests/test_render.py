@@ -364,7 +364,8 @@ def test_thinning_keeps_the_reflection_accurate(gpu_info):
     assert abs(thin[0] - full[0]) <= 0.05, (thin, full)  # median geometric error, px
     assert thin[1] <= full[1] + 0.1, (thin, full)  # p95
     # Measured: holes 0.5 % against 0.3 % drawing every point (3 and 2 of 643 pixels), spurious 0.3
-    # and 0.2 %, with 37 % of the splats. (With each drawn point weighted 1 / p instead of count / m,
+    # and 0.2 %, median 0.080 against 0.064 px, p95 0.15 against 0.11, with 25 % of the splats
+    # (the probe's representatives included). (With each drawn point weighted 1 / p instead of count / m,
     # the sub-pixel sphere test above showed 3.6 % spurious pixels.)
     assert thin[2] <= full[2] + 0.01 and thin[3] <= full[3] + 0.01, (thin, full)
     r.free()

@@ -56,6 +56,9 @@ def test_thinning_draws_far_fewer_splats(frames):
     # the bound alone: 93 %).
     assert thin.shader_vertices < 0.75 * full.shader_vertices, (thin.shader_vertices, full.shader_vertices)
     assert thin.thinned_points == full.shader_vertices - thin.shader_vertices
+    # Leaves whose points the probe puts within the level of detail's pixel of their mean are drawn
+    # as their representatives, beyond those the (looser) bound chose.
+    assert thin.representatives > full.representatives
 
 
 def test_the_thinned_reflection_covers_the_same_pixels_in_the_same_colours(frames):

@@ -83,6 +83,9 @@ class ComputeFrame:
     # The diffuse sources' leaves are thinned where the mirror minifies them (the frame block's
     # thin_px2): pass 0 (forward_probe) decides how many of each leaf's points pass 1a solves.
     thinning: bool = False
+    # With thinning, a leaf whose points pass 0 finds within this many pixels of their mean draws
+    # its representative instead (the frame's lod_px; None: never).
+    rep_px: float | None = None
 
 
 @dataclass
@@ -172,7 +175,7 @@ class ComputeForward:
         that overflows them is drawn once more with larger ones.
         """
         counts = [self._drawn(frame, k) for k in range(len(frame.work))]
-        totals = [int(c.sum()) for c in counts]
+        totals = [int(c[2].sum()) for c in counts]
         if any(t >= MAX_PAIRS_PER_SOURCE for t in totals):
             raise MemoryError(
                 f"{max(totals):,} candidate points in one object exceed the compute path's "
@@ -191,6 +194,10 @@ class ComputeForward:
         for _attempt in range(2):
             color, position, info = self._passes(frame, counts, capacity)
             info["probe_thinned"] = sum(int(x.pairs.count.sum()) for x in frame.work) - sum(totals)
+            # pairs pass 0 turned into their leaf's representative (the plan's were reps already)
+            info["probe_representatives"] = sum(
+                int(np.count_nonzero(c[0] != x.pairs.start)) for c, x in zip(counts, frame.work, strict=True)
+            )
             if info["splat_records"] <= capacity:
                 break
             capacity = int(info["splat_records"] * 1.25) + 4096
@@ -198,23 +205,27 @@ class ComputeForward:
         return color, position, info
 
     @staticmethod
-    def _rows(item: SourceWork, drawn: np.ndarray) -> np.ndarray:
+    def _rows(item: SourceWork, start: np.ndarray, full: np.ndarray, drawn: np.ndarray) -> np.ndarray:
         """The pairs' table: camera, first point, the leaf's count (negative: the camera may show a
         point more than once) and how many of its points are dispatched."""
-        full = item.pairs.count if item.pairs.leaf_count is None else item.pairs.leaf_count
         signed = np.where(item.multi, -full, full)
-        return np.stack([item.pairs.cam, item.pairs.start, signed, drawn], 1).astype(np.float32)
+        return np.stack([item.pairs.cam, start, signed, drawn], 1).astype(np.float32)
 
-    def _drawn(self, frame: ComputeFrame, k: int) -> np.ndarray:
-        """(K,) points dispatched per pair of source k: the plan's count, or where the source's leaves
-        are thinned, what pass 0 (forward_probe) estimates they need (never more)."""
+    def _drawn(self, frame: ComputeFrame, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(first point, leaf count, points dispatched) per pair of source k: the plan's, or where the
+        source's leaves are thinned, what pass 0 (forward_probe) finds they need (never more). A leaf
+        whose points the probe puts within ``frame.rep_px`` pixels of their mean is drawn as its
+        representative (the level of detail with the probes' exact magnification, not its bound)."""
         item = frame.work[k]
         pairs = item.pairs
+        start = pairs.start
+        full = pairs.count if pairs.leaf_count is None else pairs.leaf_count
         # Only leaves that may thin are probed: a pair of at most MIN_KEPT points draws them all.
         some = np.flatnonzero(pairs.count > gpu_shaders.MIN_KEPT)
         if not frame.thinning or item.source.mirror or len(some) == 0:
-            return pairs.count
-        pairs_tex = texture_rgba32f(self._rows(item, pairs.count)[some], 1 << PAIRS_SHIFT)[0]
+            return start, full, pairs.count
+        rows = self._rows(item, start, full, pairs.count)[some]
+        pairs_tex = texture_rgba32f(rows, 1 << PAIRS_SHIFT)[0]
         out = self._image(
             "probe", (1 << PAIRS_SHIFT, -(-len(some) // (1 << PAIRS_SHIFT))), "RGBA32F", grow=True
         )
@@ -234,16 +245,32 @@ class ComputeForward:
         )
         with GPU_CLOCK:
             gpu.compute.dispatch(probe, *_groups(len(some), "forward_probe"), 1)
-        est = np.asarray(read_texture_data(out), np.float32).reshape(-1, 4)[: len(some), 0]
+        est = np.asarray(read_texture_data(out), np.float32).reshape(-1, 4)[: len(some)]
         drawn = pairs.count.copy()
-        drawn[some] = np.clip(np.rint(est).astype(np.int64), 1, pairs.count[some])
-        return drawn
+        drawn[some] = np.clip(np.rint(est[:, 0]).astype(np.int64), 1, pairs.count[some])
+        if frame.rep_px is None:
+            return start, full, drawn
+        tree = item.source.tree
+        leaves = tree.leaves
+        node = leaves[np.clip(np.searchsorted(tree.node_start[leaves], start[some]), 0, len(leaves) - 1)]
+        scale = item.source.world_spacing / max(item.source.spacing, 1e-300)  # object to world lengths
+        radius = item.source.node_splats().radius[node] * scale
+        # sqrt(2): the probes' largest magnification, with the margin their counts take (SAFETY 2)
+        # on an area, on a length; inf radius (normals that disagree) is never represented.
+        with np.errstate(invalid="ignore", over="ignore"):
+            rep = np.isfinite(radius) & (radius * np.sqrt(2.0) * est[:, 1] <= frame.rep_px)
+        if not rep.any():
+            return start, full, drawn
+        start, full = start.copy(), full.copy()
+        at = some[rep]
+        start[at], full[at], drawn[at] = tree.n_points + node[rep], 1, 1
+        return start, full, drawn
 
     def _passes(
-        self, frame: ComputeFrame, counts: list[np.ndarray], capacity: int
+        self, frame: ComputeFrame, counts: list[tuple[np.ndarray, np.ndarray, np.ndarray]], capacity: int
     ) -> tuple[gpu.types.GPUTexture, gpu.types.GPUTexture, dict]:
         t0 = time.perf_counter()
-        totals = [int(c.sum()) for c in counts]
+        totals = [int(c[2].sum()) for c in counts]
         w, h = frame.viewport
         rec_size = (1 << RECORD_SHIFT, max(1, -(-capacity // (1 << RECORD_SHIFT))))
         if rec_size[1] > 16384:
@@ -269,13 +296,13 @@ class ComputeForward:
         splats = gpu_shaders.get("forward_splats")
         records_ints = {"record_capacity": capacity, "record_shift": RECORD_SHIFT}
         proj_counter = self._image("proj_counter", (1, 1), "R32UI")
-        for item, drawn, total, model, spacing in zip(
+        for item, (start, full, drawn), total, model, spacing in zip(
             frame.work, counts, totals, frame.models, frame.spacing, strict=True
         ):
             if total == 0:
                 continue
             pairs = item.pairs
-            rows = self._rows(item, drawn)
+            rows = self._rows(item, start, full, drawn)
             excl = np.cumsum(drawn) - drawn
             # Channel 1, per work group of pass 1a: the pair of its first invocation, so each
             # invocation's binary search runs over its group's pairs. A leaf the kd-tree could not

@@ -514,6 +514,7 @@ class ReflectionRenderer:
                 setup.rect,
                 surface,
                 thinning=inputs.thin_px is not None,
+                rep_px=inputs.lod_px,
             )
         )
         self._origin, self._pos_scale = setup.origin, setup.pos_scale
@@ -527,6 +528,7 @@ class ReflectionRenderer:
                 "splat_records": info["splat_records"],
                 "second_hits": info.get("second_hits", 0),
                 "probe_thinned": info.get("probe_thinned", 0),
+                "probe_representatives": info.get("probe_representatives", 0),
             },
         )
 
@@ -953,6 +955,7 @@ class ReflectionRenderer:
         s.forward_path = gpu_stats["forward_path"]
         s.splat_records = gpu_stats.get("splat_records", 0)
         s.thinned_points += gpu_stats.get("probe_thinned", 0)
+        s.representatives += gpu_stats.get("probe_representatives", 0)
         s.second_hits = gpu_stats.get("second_hits", 0)
         s.leave_out = {
             "reused_candidates": reused,
