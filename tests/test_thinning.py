@@ -52,7 +52,7 @@ def test_thinning_draws_far_fewer_splats(frames):
     full, thin = frames[None]["stats"], frames[0.5]["stats"]
     assert full.splat_records > 50000
     assert thin.splat_records < 0.5 * full.splat_records
-    # The leaf probe (forward_probe) cuts what pass 1a solves, beyond the plan's bound (measured: to 66 %;
+    # The leaf probe (forward_probe) cuts what pass 1a solves, beyond the plan's bound (measured: to 60 %;
     # the bound alone: 93 %).
     assert thin.shader_vertices < 0.75 * full.shader_vertices, (thin.shader_vertices, full.shader_vertices)
     assert thin.thinned_points == full.shader_vertices - thin.shader_vertices
@@ -66,7 +66,7 @@ def test_the_thinned_reflection_covers_the_same_pixels_in_the_same_colours(frame
     ma, mb = np.isfinite(a["position"][..., 0]), np.isfinite(b["position"][..., 0])
     assert ma.sum() > 3000
     # Thinned splats weigh as many samples as they stand for: no holes open, no silhouette grows.
-    # Measured: 0.2 % of the pixels differ (3 lost, 4 gained), along the floor's far silhouette.
+    # Measured: 0.2 % of the pixels differ (4 lost, 4 gained), along the floor's far silhouette.
     assert np.count_nonzero(ma != mb) <= 0.01 * ma.sum()
     both = ma & mb
     diff = np.abs(a["image"][..., :3].astype(np.float64) - b["image"][..., :3].astype(np.float64))
