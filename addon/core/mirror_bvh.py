@@ -5,8 +5,12 @@ of its surface spans hundreds of pixels: its own points (core/mirror_points.py) 
 pixels. There the frame traces the second bounce instead (gpu_shaders/forward_self.comp.glsl): the
 pixel's eye ray hits a reflector, its reflected ray hits a reflector again, and the hit joins the
 push-back visibility as the mirror's own splat. The triangles are few (the reflectors' meshes, not the
-diffuse points), so a complete binary tree over Morton-ordered triangles is enough: built in numpy,
-read by the shader as two tables (heap order: the children of node i are 2i + 1 and 2i + 2).
+diffuse points), so a complete binary tree is enough: built in numpy, read by the shader as two tables
+(heap order: the children of node i are 2i + 1 and 2i + 2). Each node splits its triangles at the
+median along the longest axis of their centres (``median_split_slots``): a reflected ray starts on
+the mirror and runs close along it, so it enters every box that overlaps its path, and boxes split
+where the triangles spread most overlap less than a Morton curve's cells (measured on the bench's teapot:
+42 box tests a ray against 79, 12 triangle tests against 22).
 
 ``intersect`` is the float64 reference the shader's output is tested against.
 """
@@ -19,7 +23,6 @@ import numpy as np
 
 LEAF_SIZE = 4  # triangles a leaf holds (the last leaves are padded with empty slots)
 EMPTY = 1.0e30  # an empty node's box: lo above hi on every axis
-MORTON_BITS = 10  # per axis: 2^30 cells over the triangles' bounding box
 
 
 @dataclass(frozen=True)
@@ -41,13 +44,38 @@ class MirrorBVH:
         return int(self.n_leaves).bit_length() - 1
 
 
-def _morton(cells: np.ndarray) -> np.ndarray:
-    """Interleaved bits of (N, 3) integer cells in [0, 2^MORTON_BITS)."""
-    code = np.zeros(len(cells), np.int64)
-    for bit in range(MORTON_BITS):  # bits of the code, not data: 10 vectorised steps
-        for axis in range(3):
-            code |= ((cells[:, axis] >> bit) & 1) << (3 * bit + axis)
-    return code
+def _reduce_last(op: np.ufunc, x: np.ndarray) -> np.ndarray:
+    """``op`` over the last axis by halving it: numpy reduces many short rows one at a time."""
+    while x.shape[-1] > 1 and x.shape[-1] % 2 == 0:
+        x = op(x[..., 0::2], x[..., 1::2])
+    return op.reduce(x, axis=-1)
+
+
+def median_split_slots(centres: np.ndarray, leaf_size: int, n_leaves: int) -> np.ndarray:
+    """The triangle in each leaf slot (-1: empty) of a complete tree of ``n_leaves`` (a power of
+    two) leaves of ``leaf_size``, for (F, 3) triangle ``centres``: every node's first child takes
+    the half of its slots' triangles lowest along the longest axis of their centres. Empty slots
+    rank last on every axis, so they fill the last leaves only. One partition per level."""
+    n = len(centres)
+    size = n_leaves * leaf_size
+    if n > size:
+        raise ValueError(f"{n} triangles do not fit {n_leaves} leaves of {leaf_size}")
+    low_key = np.full((3, size), np.inf)  # empty slots: last on every axis, and no extent
+    low_key[:, :n] = np.asarray(centres, np.float64).T
+    high_key = np.where(np.isinf(low_key), -np.inf, low_key)
+    order = np.arange(size)
+    width = size
+    while width > leaf_size:  # one level: each subtree of ``width`` slots split at its median
+        c = low_key[:, order].reshape(3, -1, width)
+        spread = _reduce_last(np.maximum, high_key[:, order].reshape(3, -1, width)) - _reduce_last(
+            np.minimum, c
+        )
+        axis = np.argmax(np.nan_to_num(spread, nan=0.0, neginf=0.0), axis=0)  # -inf: all empty
+        key = c[axis[:, None], np.arange(c.shape[1])[:, None], np.arange(width)]
+        low = np.argpartition(key, width // 2 - 1, axis=1)  # a split, not a full sort, is needed
+        order = np.take_along_axis(order.reshape(-1, width), low, axis=1).ravel()
+        width //= 2
+    return np.where(order < n, order, -1)
 
 
 def build_bvh(vertices: np.ndarray, faces: np.ndarray, leaf_size: int = LEAF_SIZE) -> MirrorBVH:
@@ -60,21 +88,13 @@ def build_bvh(vertices: np.ndarray, faces: np.ndarray, leaf_size: int = LEAF_SIZ
         raise ValueError("faces index vertices that do not exist")
     tri = v[f]  # (F, 3, 3)
     tlo, thi = tri.min(axis=1), tri.max(axis=1)
-    if len(f):
-        centre = 0.5 * (tlo + thi)
-        lo, hi = centre.min(axis=0), centre.max(axis=0)
-        scale = (2**MORTON_BITS - 1) / np.maximum(hi - lo, 1e-300)
-        cells = np.clip(((centre - lo) * scale).astype(np.int64), 0, 2**MORTON_BITS - 1)
-        order = np.argsort(_morton(cells), kind="stable")
-    else:
-        order = np.zeros(0, np.int64)
     leaves = max(1, -(-len(f) // leaf_size))
     n_leaves = 1 << (leaves - 1).bit_length()  # a power of two: a complete tree
-    slots = np.full(n_leaves * leaf_size, -1, np.int64)
-    slots[: len(f)] = order
+    slots = median_split_slots(0.5 * (tlo + thi), leaf_size, n_leaves)
+    full = slots >= 0
     slot_lo = np.full((len(slots), 3), EMPTY)
     slot_hi = np.full((len(slots), 3), -EMPTY)
-    slot_lo[: len(f)], slot_hi[: len(f)] = tlo[order], thi[order]
+    slot_lo[full], slot_hi[full] = tlo[slots[full]], thi[slots[full]]
     level_lo = slot_lo.reshape(n_leaves, leaf_size, 3).min(axis=1)
     level_hi = slot_hi.reshape(n_leaves, leaf_size, 3).max(axis=1)
     lo = np.empty((2 * n_leaves - 1, 3))

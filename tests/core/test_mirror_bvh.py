@@ -90,6 +90,37 @@ def test_every_node_box_holds_its_triangles():
         node = (node - 1) // 2 if node.max() > 0 else node
 
 
+@pytest.mark.parametrize("leaf_size", [1, 4, 7])
+def test_every_node_splits_at_the_median_of_its_longest_axis(leaf_size):
+    """A node's first child holds its half of the triangles lowest along the axis its triangles'
+    centres spread most on (a Morton curve splits on fixed planes, whatever the spread), and the
+    empty slots fill the last leaves only."""
+    v, f = shapes.torus(1.0, 0.35, 40, 14)  # 1,120 triangles: some leaves stay empty
+    bvh = B.build_bvh(v, f, leaf_size)
+    centre = 0.5 * (v[f].min(axis=1) + v[f].max(axis=1))
+    slots = bvh.slots.reshape(bvh.n_leaves, leaf_size)
+    real = slots >= 0
+    filled = real.any(axis=1)
+    assert not filled.all() and np.all(np.diff(filled.astype(int)) <= 0)  # filled leaves first
+    assert real[filled][:-1].all()  # one leaf at most is partly empty
+    width = bvh.n_leaves
+    checked = 0
+    while width > 1:
+        for first in range(0, bvh.n_leaves, width):
+            group = slots[first : first + width]
+            a, b = group[: width // 2].ravel(), group[width // 2 :].ravel()
+            a, b = a[a >= 0], b[b >= 0]
+            if len(a) == 0 or len(b) == 0:
+                continue
+            both = centre[np.r_[a, b]]
+            axis = np.argmax(np.ptp(both, axis=0))
+            assert centre[a, axis].max() <= centre[b, axis].min()
+            assert len(a) == (width // 2) * leaf_size  # the first half is full
+            checked += 1
+        width //= 2
+    assert checked > 10
+
+
 def test_tables_lay_out_triangles_normals_tints_and_sides():
     a, b = shapes.bowl(2.0, 16, 6, 60.0), shapes.box((0.5, 0.5, 0.5))
     refl = [
