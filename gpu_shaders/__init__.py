@@ -408,13 +408,15 @@ SPECS: dict[str, ShaderSpec] = {
     ),
     "forward_accumulate": ShaderSpec(
         "forward_accumulate.comp.glsl",
-        # acc_cols: the sums' layout, 8 channels a pixel in an acc_cols x (8 / acc_cols) block
+        # acc_cols: the sums' layout, 8 channels a pixel in an acc_cols x (8 / acc_cols) block;
+        # positions 0: the frame's positions are not read (channels 4-7 stay empty)
         push=(
             ("INT", "total"),
             ("INT", "record_shift"),
             ("INT", "width"),
             ("INT", "height"),
             ("INT", "acc_cols"),
+            ("INT", "positions"),
         ),
         images=(
             *_records("READ"),
@@ -427,7 +429,14 @@ SPECS: dict[str, ShaderSpec] = {
     "forward_resolve": ShaderSpec(
         "forward_resolve.comp.glsl",
         # rect: the reflectors' screen rectangle (x, y), the only pixels the composite reads
-        push=(("INT", "width"), ("INT", "height"), ("INT", "rect_x"), ("INT", "rect_y"), ("INT", "acc_cols")),
+        push=(
+            ("INT", "width"),
+            ("INT", "height"),
+            ("INT", "rect_x"),
+            ("INT", "rect_y"),
+            ("INT", "acc_cols"),
+            ("INT", "positions"),
+        ),
         images=(
             ("R32UI", "UINT_2D", "accum_img", "READ"),
             ("RGBA32F", "FLOAT_2D", "color_out", "WRITE"),

@@ -50,6 +50,9 @@ void main()
       imageAtomicAdd(accum_img, acc_at(x, y, 1), uint(w * clamp(col.r, 0.0, 64.0) * COLOR_FIXED + 0.5));
       imageAtomicAdd(accum_img, acc_at(x, y, 2), uint(w * clamp(col.g, 0.0, 64.0) * COLOR_FIXED + 0.5));
       imageAtomicAdd(accum_img, acc_at(x, y, 3), uint(w * clamp(col.b, 0.0, 64.0) * COLOR_FIXED + 0.5));
+      if (positions == 0) {
+        continue;  // only the colour is read (the viewport): atomics are most of this pass's time
+      }
       imageAtomicAdd(accum_img, acc_at(x, y, 4), uint(w * clamp(pos.x, 0.0, 1.0) * FIXED + 0.5));
       imageAtomicAdd(accum_img, acc_at(x, y, 5), uint(w * clamp(pos.y, 0.0, 1.0) * FIXED + 0.5));
       imageAtomicAdd(accum_img, acc_at(x, y, 6), uint(w * clamp(pos.z, 0.0, 1.0) * FIXED + 0.5));

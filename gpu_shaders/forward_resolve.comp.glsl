@@ -45,8 +45,12 @@ void main()
     }
   }
   vec3 c = vec3(acc(px, 1), acc(px, 2), acc(px, 3)) * (FIXED / COLOR_FIXED) / w;
-  vec3 p = vec3(acc(px, 4), acc(px, 5), acc(px, 6)) / w;
   imageStore(color_out, px, vec4(c, 1.0));
+  if (positions == 0) {
+    imageStore(position_out, px, vec4(0.0, 0.0, 0.0, 1.0));  // not summed (forward_accumulate)
+    return;
+  }
+  vec3 p = vec3(acc(px, 4), acc(px, 5), acc(px, 6)) / w;
   // position w: 1 plus the share of the reflectors' own points (above 1.5 the pixel shows the mirror).
   imageStore(position_out, px, vec4(p, 1.0 + acc(px, 7) / w));
 }

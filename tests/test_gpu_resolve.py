@@ -13,13 +13,15 @@ def _resolve(
     traced: np.ndarray | None = None,
     rect: tuple[int, int, int, int] | None = None,
     cols: int = 4,
+    positions: bool = True,
 ) -> np.ndarray:
     """(H, W) bool: the pixels the resolve shows for these weight sums (row 0 at the bottom). The sums
     are made by the accumulation pass itself, from one splat record a pixel: a point-sized ellipse on
     its centre (the kernel is 1 there) with the pixel's weight and colour 0.5. ``traced`` (H, W) bool:
     where the mirror's traced second hit (colour 0.25, position 0.75) was found. ``rect`` (x, y, width,
     height): resolve only those pixels (the reflectors' screen rectangle); the others keep the images'
-    prior content (colour 0.125, position 0.375 here). ``cols``: the sums' layout (accum_layout)."""
+    prior content (colour 0.125, position 0.375 here). ``cols``: the sums' layout (accum_layout).
+    ``positions`` False: the frame reads no positions, so the passes sum and write none."""
     import gpu
 
     from c3rc_reflections import gpu_shaders
@@ -54,7 +56,13 @@ def _resolve(
     size = {"width": w, "height": h}
     shader = bind(
         gpu_shaders.get("forward_accumulate"),
-        ints={"total": width, "record_shift": RECORD_SHIFT, "acc_cols": cols, **size},
+        ints={
+            "total": width,
+            "record_shift": RECORD_SHIFT,
+            "acc_cols": cols,
+            "positions": int(positions),
+            **size,
+        },
         images={**rec, "depth_img": depth_img, "accum_img": accum, "counter_img": counter},
     )
     gpu.compute.dispatch(shader, -(-n // 64), 1, 1)
@@ -68,7 +76,7 @@ def _resolve(
     self_pos = texture_rgba32f(np.where(hit[..., None], [0.75, 0.75, 0.75, 1.0], 0.0).reshape(-1, 4), w)[0]
     shader = bind(
         gpu_shaders.get("forward_resolve"),
-        ints={**size, "rect_x": rx, "rect_y": ry, "acc_cols": cols},
+        ints={**size, "rect_x": rx, "rect_y": ry, "acc_cols": cols, "positions": int(positions)},
         images={
             "accum_img": accum,
             "color_out": color,
@@ -92,6 +100,7 @@ def _resolve(
     points = shown & (weights > 0) & ~(hit & (weights < 0.5))
     assert np.allclose(out[points][:, :3], 0.5, atol=1e-3)  # filled pixels keep their own colour
     assert np.allclose(pos[points][:, 3], 1.0, atol=1e-3)  # diffuse points won there
+    assert np.allclose(pos[points][:, :3], 0.5 if positions else 0.0, atol=1e-3)
     traced_shown = shown & ~points
     assert np.allclose(out[traced_shown][:, :3], 0.25)  # the traced hit, shown as the mirror
     assert np.allclose(pos[traced_shown], [0.75, 0.75, 0.75, 2.0])
@@ -152,6 +161,15 @@ def test_every_layout_of_the_sums_resolves_the_same(gpu_info, cols):
     w = np.where(rng.random((20, 28)) < 0.7, rng.choice([0.3, 1.0], (20, 28)), 0.0)
     traced = rng.random((20, 28)) < 0.3
     assert np.array_equal(_resolve(w, traced, cols=cols), _resolve(w, traced))
+
+
+def test_a_frame_that_reads_no_positions_shows_the_same_pixels(gpu_info):
+    """The viewport reads colours only: without positions, passes 2 and 3 skip their sums (most of
+    pass 2's atomics), and the pixels shown and their colours do not change."""
+    rng = np.random.default_rng(7)
+    w = np.where(rng.random((20, 28)) < 0.7, rng.choice([0.3, 1.0], (20, 28)), 0.0)
+    traced = rng.random((20, 28)) < 0.3
+    assert np.array_equal(_resolve(w, traced, positions=False), _resolve(w, traced))
 
 
 def test_the_layout_of_the_sums_fits_the_gpus_images():

@@ -393,6 +393,19 @@ def test_leaves_larger_than_a_work_group_render_the_same(gpu_info):
     assert (shown[64] ^ shown[2048]).sum() <= 0.02 * shown[64].sum()
 
 
+def test_a_frame_without_positions_draws_the_same_image(gpu_info):
+    """Without the position AOV (the viewport, `c3rc render` without --stats' maps) the compute path
+    sums colours only: the image is the same, bit for bit, as the frame that also sums positions."""
+    r = compute_renderer()
+    inp = dense_sphere_scene()
+    with_positions = r.render(inp, aov=True)
+    colour_only = r.render(inp)
+    r.free()
+    assert np.isfinite(with_positions["position"][..., 0]).sum() > 500  # the box shows
+    assert colour_only["position"] is None
+    assert np.array_equal(colour_only["image"], with_positions["image"])
+
+
 def test_compute_splats_keep_their_accuracy_far_from_the_origin(gpu_info):
     """Everything moved by 1e5: the frame is drawn relative to the reflectors, so float32 holds."""
     r = compute_renderer()

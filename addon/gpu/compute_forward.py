@@ -86,6 +86,8 @@ class ComputeFrame:
     # With thinning, a leaf whose points pass 0 finds within this many pixels of their mean draws
     # its representative instead (the frame's lod_px; None: never).
     rep_px: float | None = None
+    # Whether the position image is read (the headless AOVs); without, pass 2 sums colours only.
+    positions: bool = True
 
 
 @dataclass
@@ -406,7 +408,13 @@ class ComputeForward:
         size = {"width": w, "height": h}
         accumulate = bind(
             gpu_shaders.get("forward_accumulate"),
-            ints={"total": capacity, "record_shift": RECORD_SHIFT, "acc_cols": cols, **size},
+            ints={
+                "total": capacity,
+                "record_shift": RECORD_SHIFT,
+                "acc_cols": cols,
+                "positions": int(frame.positions),
+                **size,
+            },
             images={**rec, "depth_img": depth, "accum_img": accum, "counter_img": counter},
         )
         if records:
@@ -422,7 +430,7 @@ class ComputeForward:
                 tex.clear(format="FLOAT", value=(0.0, 0.0, 0.0, 0.0))
         resolve = bind(
             gpu_shaders.get("forward_resolve"),
-            ints={**size, "rect_x": rx, "rect_y": ry, "acc_cols": cols},
+            ints={**size, "rect_x": rx, "rect_y": ry, "acc_cols": cols, "positions": int(frame.positions)},
             images={"accum_img": accum, "color_out": color, "position_out": position, **traced},
         )
         if rw > 0 and rh > 0:

@@ -488,8 +488,11 @@ class ReflectionRenderer:
         self._origin = setup.origin
         return {"upload_ms": upload_ms, "shader_vertices": int(vertices), "forward_path": "vertex"}
 
-    def forward_compute(self, inputs: FrameInputs, plan: FramePlan) -> tuple[object, object, dict]:
-        """Compute path: (reflection texture, relative-position texture, stats) of the frame."""
+    def forward_compute(
+        self, inputs: FrameInputs, plan: FramePlan, positions: bool = True
+    ) -> tuple[object, object, dict]:
+        """Compute path: (reflection texture, relative-position texture, stats) of the frame; with
+        ``positions`` False the position texture holds no positions (nothing reads them)."""
         setup = self._setup(inputs, plan)
         if self._compute is None:
             self._compute = ComputeForward()
@@ -515,6 +518,7 @@ class ReflectionRenderer:
                 surface,
                 thinning=inputs.thin_px is not None,
                 rep_px=inputs.lod_px,
+                positions=positions,
             )
         )
         self._origin, self._pos_scale = setup.origin, setup.pos_scale
@@ -831,7 +835,7 @@ class ReflectionRenderer:
         t0 = time.perf_counter()
         plan, reused = self.plan(inputs)
         if self.forward_path == "compute":
-            reflection, _position, gpu_stats = self.forward_compute(inputs, plan)
+            reflection, _position, gpu_stats = self.forward_compute(inputs, plan, positions=False)
         else:
             target = self._target(inputs.viewport)
             with target.bind():
@@ -873,7 +877,7 @@ class ReflectionRenderer:
         final = RenderTarget(w, h)
         position_tex = None
         if self.forward_path == "compute":
-            reflection, position_tex, gpu_stats = self.forward_compute(inputs, plan)
+            reflection, position_tex, gpu_stats = self.forward_compute(inputs, plan, positions=aov)
             sync(reflection)  # GPU sync, so the projection time is honest
         else:
             refl = RenderTarget(w, h)
