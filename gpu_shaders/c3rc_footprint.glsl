@@ -44,3 +44,20 @@ bool footprint(C3RC cam, vec3 abc, vec3 P, float t, vec3 n, vec3 B, float sp, ou
   s2 = (c2.xy * c.w - c.xy * c2.w) / (c.w * c.w) * half_size;
   return true;
 }
+
+// Every valid projection of P through the camera, one code path for the leaf probe and pass 1a:
+// the pinhole's one where the camera is planar (its t where the construction rays meet P, so the
+// footprint above holds), else the cubic's, at most max_roots. Returns how many; their t in t3 and
+// barycentrics in b0, b1, b2.
+int c3rc_roots(C3RC cam, bool planar, vec3 P, int max_roots, float slack, out vec3 t3, out vec3 b0,
+               out vec3 b1, out vec3 b2)
+{
+  if (!planar) {
+    return c3rc_project_all(cam, P, max_roots, slack, t3, b0, b1, b2);
+  }
+  b1 = b2 = vec3(0.0);
+  int n_valid = c3rc_planar_project(cam, P, frame.eye.xyz, slack, b0) ? 1 : 0;
+  vec3 D = b0.x * cam.d1 + b0.y * cam.d2 + b0.z * cam.d3;
+  t3 = vec3(dot(P - (b0.x * cam.v1 + b0.y * cam.v2 + b0.z * cam.v3), D) / max(dot(D, D), 1.0e-30), 0.0, 0.0);
+  return n_valid;
+}

@@ -27,15 +27,7 @@ void main()
     vec3 P = (model * vec4(p_obj.xyz, 1.0)).xyz;
     vec3 n = normalize(mat3(model) * fetch(normals_tex, start + j, frame.points_shift).xyz);
     vec3 t3, b0, b1, b2;
-    int n_valid;
-    if (planar) {
-      n_valid = c3rc_planar_project(cam, P, frame.eye.xyz, 0.0, b0) ? 1 : 0;
-      vec3 D = b0.x * cam.d1 + b0.y * cam.d2 + b0.z * cam.d3;
-      t3 = vec3(dot(P - (b0.x * cam.v1 + b0.y * cam.v2 + b0.z * cam.v3), D) / max(dot(D, D), 1.0e-30), 0.0, 0.0);
-    }
-    else {
-      n_valid = c3rc_project_all(cam, P, max_roots, 0.0, t3, b0, b1, b2);
-    }
+    int n_valid = c3rc_roots(cam, planar, P, max_roots, 0.0, t3, b0, b1, b2);
     seen = seen || n_valid > 0;
     for (int k = 0; k < n_valid; k++) {
       vec3 abc = k == 0 ? b0 : (k == 1 ? b1 : b2);

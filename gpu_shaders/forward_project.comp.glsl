@@ -84,19 +84,10 @@ void main()
   // Only a diffuse source's samples (not representatives, which are already one per node, nor a
   // mirror's own points, which stay as dense as its self-gap test assumes).
   bool thinning = frame.thin_px2 > 0.0 && mirror == 0 && p_obj.w <= 1.0;
+  // One solve gives every valid root (the sweeping analysis' flag caps them at one where it proved
+  // no camera ray meets P twice).
   vec3 t3, b0, b1, b2;
-  int n_valid;
-  if (planar) {
-    n_valid = c3rc_planar_project(cam, P, frame.eye.xyz, slack, b0) ? 1 : 0;
-    // Where the construction rays meet P: the pinhole's rays are the C3RC's, so its footprint holds.
-    vec3 D = b0.x * cam.d1 + b0.y * cam.d2 + b0.z * cam.d3;
-    t3 = vec3(dot(P - (b0.x * cam.v1 + b0.y * cam.v2 + b0.z * cam.v3), D) / max(dot(D, D), 1.0e-30), 0.0, 0.0);
-  }
-  else {
-    // One solve gives every valid root (the sweeping analysis' flag caps them at one where it proved
-    // no camera ray meets P twice).
-    n_valid = c3rc_project_all(cam, P, max_roots, slack, t3, b0, b1, b2);
-  }
+  int n_valid = c3rc_roots(cam, planar, P, max_roots, slack, t3, b0, b1, b2);
   bool own = mirror != 0 && c3rc_reflector_of(cams_tex, cam_id, frame.cams_shift) == mirror_of;
   float gap = own ? c3rc_self_gap(cam.v1, cam.v2, cam.v3, spacing) : 0.0;
   for (int k = 0; k < n_valid; k++) {
