@@ -73,3 +73,27 @@ def test_the_thinned_reflection_covers_the_same_pixels_in_the_same_colours(frame
     scale = 255.0 if a["image"].dtype == np.uint8 else 1.0
     assert np.median(diff[both]) / scale < 0.01
     assert np.percentile(diff[both], 95) / scale < 0.06
+
+
+def test_a_reused_plan_reuses_the_leaf_probe(gpu_info):
+    """A frame whose view and objects have not moved reuses its plan (its candidate pairs) and so
+    pass 0's answer for them: the probe runs again only for a new plan, and the image is the same."""
+    from c3rc_reflections.addon.gpu.compute_forward import supported
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    if not supported():
+        pytest.skip("Blender 4.5 draws with the vertex path only (thinning is the compute path's)")
+    inp = _inputs()
+    r = ReflectionRenderer(forward_path="compute")
+    first = r.render(inp)
+    runs = r._compute.probe_runs
+    assert runs >= 1  # the floor's leaves were probed
+    again = r.render(inp)
+    assert again["stats"].leave_out["reused_candidates"]
+    assert r._compute.probe_runs == runs
+    assert np.array_equal(again["image"], first["image"])
+    assert again["stats"].thinned_points == first["stats"].thinned_points
+    r._plan_key = None  # as after a camera move: a new plan, probed again
+    r.render(inp)
+    assert r._compute.probe_runs > runs
+    r.free()

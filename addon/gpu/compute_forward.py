@@ -153,6 +153,10 @@ class ComputeForward:
     def __init__(self) -> None:
         self._images: dict[str, gpu.types.GPUTexture] = {}
         self._capacity = 0  # splat records the images hold (grows with the scene)
+        # Per source, pass 0's answer for the pairs it was computed for (a reused plan keeps its
+        # SourcePairs objects: the view and the objects have not moved) and how often it ran.
+        self._probed: dict[int, tuple[object, object, tuple]] = {}
+        self.probe_runs = 0
 
     def _image(self, name: str, size: tuple[int, int], fmt: str, grow: bool = False) -> gpu.types.GPUTexture:
         """The image ``name`` of ``size`` (with ``grow``: at least that many rows), made when needed."""
@@ -168,6 +172,7 @@ class ComputeForward:
 
     def free(self) -> None:
         self._images.clear()
+        self._probed.clear()
 
     def run(self, frame: ComputeFrame) -> tuple[gpu.types.GPUTexture, gpu.types.GPUTexture, dict]:
         """Splat every source; returns (reflection RGBA32F, relative position RGBA32F, stats).
@@ -226,6 +231,22 @@ class ComputeForward:
         some = np.flatnonzero(pairs.count > gpu_shaders.MIN_KEPT)
         if not frame.thinning or item.source.mirror or len(some) == 0:
             return start, full, pairs.count
+        known = self._probed.get(k)
+        if known is not None and known[0] is pairs and known[1] == frame.rep_px:
+            return known[2]  # the same pairs through the same view: pass 0 would find the same
+        counts = self._probe(frame, k, some)
+        self._probed[k] = (pairs, frame.rep_px, counts)
+        return counts
+
+    def _probe(
+        self, frame: ComputeFrame, k: int, some: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pass 0 for the pairs ``some`` of source k (see _drawn)."""
+        self.probe_runs += 1
+        item = frame.work[k]
+        pairs = item.pairs
+        start = pairs.start
+        full = pairs.count if pairs.leaf_count is None else pairs.leaf_count
         rows = self._rows(item, start, full, pairs.count)[some]
         pairs_tex = texture_rgba32f(rows, 1 << PAIRS_SHIFT)[0]
         out = self._image(
