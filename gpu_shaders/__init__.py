@@ -40,6 +40,7 @@ CAM_IN = 10  # per camera into the setup: c = v_0 (w: the bound on t or -1), v_i
 CAM_TEXELS = 8  # per camera out of it: lo + plane count, hi, the widened base, the widened rays
 MAX_PLANES = 16
 LOD_TEXELS = 23  # per camera: u, u_min; u_max, b_min, b_max, pixels; t0, scale, log_ratio; 80 table values
+SLAB_TEXELS = MAX_PLANES + 2  # per slab hull (MAX_SLABS a camera): lo + plane count, hi, its planes
 
 
 def culling_defines() -> dict[str, str]:
@@ -48,9 +49,11 @@ def culling_defines() -> dict[str, str]:
     from ..addon.core.culling import REL_EDGE, REL_EXTENT
     from ..addon.core.facing import BASE_SLACK
     from ..addon.core.lod import BINS
+    from ..addon.core.slabs import MAX_SLABS
 
     ints = {"SHIFT": CULL_WIDTH.bit_length() - 1, "CAM_IN": CAM_IN, "CAM_TEXELS": CAM_TEXELS}
     ints |= {"MAX_PLANES": MAX_PLANES, "LOD_TEXELS": LOD_TEXELS, "BINS": BINS}
+    ints |= {"MAX_SLABS": MAX_SLABS, "SLAB_TEXELS": SLAB_TEXELS}
     floats = {"REL_EDGE": REL_EDGE, "REL_EXTENT": REL_EXTENT, "BASE_SLACK": BASE_SLACK}
     return {k: str(int(v)) for k, v in ints.items()} | {k: repr(float(v)) for k, v in floats.items()}
 
@@ -261,7 +264,13 @@ SPECS: dict[str, ShaderSpec] = {
     # traversal, one level a dispatch.
     "cull_setup": ShaderSpec(
         "cull_setup.comp.glsl",
-        push=(("INT", "n_cams"), ("INT", "use_lod"), ("VEC4", "root_box_lo"), ("VEC4", "root_box_hi")),
+        push=(
+            ("INT", "n_cams"),
+            ("INT", "use_lod"),
+            ("INT", "use_slabs"),
+            ("VEC4", "root_box_lo"),
+            ("VEC4", "root_box_hi"),
+        ),  # fmt: skip
         samplers=("cams_in",),
         culling=True,
         images=(
@@ -269,6 +278,7 @@ SPECS: dict[str, ShaderSpec] = {
             ("RGBA32F", "FLOAT_2D", "planes_img", "WRITE"),
             ("RGBA32F", "FLOAT_2D", "first_img", "WRITE"),
             ("RGBA32F", "FLOAT_2D", "lod_img", "WRITE"),
+            ("RGBA32F", "FLOAT_2D", "slab_img", "WRITE"),
             ("R32UI", "UINT_2D_ATOMIC", "counters", "RW"),
         ),  # fmt: skip
         vertex_lib=("cull_common.glsl", "cull_lod_bounds.glsl"),
@@ -284,7 +294,7 @@ SPECS: dict[str, ShaderSpec] = {
             ("INT", "use_facing"),
             ("FLOAT", "lod_px"),
         ),  # fmt: skip
-        samplers=("cam_tex", "planes_tex", "lod_tex", "node_tex", "cone_tex"),
+        samplers=("cam_tex", "planes_tex", "lod_tex", "node_tex", "cone_tex", "slab_tex"),
         images=(
             ("RGBA32F", "FLOAT_2D", "pairs_img", "READ"),
             ("RGBA32F", "FLOAT_2D", "next_img", "WRITE"),

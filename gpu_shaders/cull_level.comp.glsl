@@ -9,7 +9,9 @@
 // Per-camera tables (2^12 texels a row, `stride` texels a camera), written by cull_setup.comp.glsl
 // (Blender's dispatch ends with a texture-fetch barrier):
 // cam_tex (lo + plane count, hi; the widened base triangle's three vertices, the widened rays),
-// planes_tex (MAX_PLANES a camera, the first `count` used); and lod_tex (LOD_TEXELS: see gpu/cull.py).
+// planes_tex (MAX_PLANES a camera, the first `count` used); lod_tex (LOD_TEXELS: see gpu/cull.py);
+// slab_tex (SLAB_TEXELS a slab, MAX_SLABS a camera, as many as hi's w in cam_tex: the hulls of the view
+// volume's slabs, addon/core/slabs.py, which a leaf must meet one of).
 // Per node: node_tex (lo + first child, hi + child count, the representative's radius), cone_tex
 // (axis + sin half-angle, centre + bounding radius, min axis . P; read only with `facing`).
 
@@ -68,6 +70,36 @@ float node_magnification(int cam, vec3 lo, vec3 hi)
   return max(m1, m2);
 }
 
+// Whether the box (centre, half size) is outside one of the count planes at texel base of tex.
+bool outside_planes(sampler2D tex, int base, int count, vec3 centre, vec3 half_size)
+{
+  for (int p = 0; p < count; p++) {
+    vec4 pl = at(tex, base + p);
+    float nc = dot(pl.xyz, centre), nh = dot(abs(pl.xyz), half_size);
+    // The rounding of the centre and half size, of each product and of each sum is below REL_PLANE
+    // of the sum of their magnitudes (at most about 9 float32 ulps; cull_setup's planes are exact).
+    if (nc - nh + pl.w > REL_PLANE * (dot(abs(pl.xyz), abs(centre)) + nh + abs(pl.w))) {
+      return true;
+    }
+  }
+  return false;
+}
+
+// Whether the box [lo, hi] meets one of the camera's n_slabs slab hulls (bounds, then planes).
+bool meets_a_slab(int cam, int n_slabs, vec3 lo, vec3 hi)
+{
+  vec3 centre = 0.5 * (lo + hi), half_size = 0.5 * (hi - lo);
+  for (int s = 0; s < n_slabs; s++) {
+    int base = (cam * MAX_SLABS + s) * SLAB_TEXELS;
+    vec4 a = at(slab_tex, base), b = at(slab_tex, base + 1);
+    if (all(lessThanEqual(lo, b.xyz)) && all(greaterThanEqual(hi, a.xyz)) &&
+        !outside_planes(slab_tex, base + 2, int(a.w + 0.5), centre, half_size)) {
+      return true;
+    }
+  }
+  return false;
+}
+
 void main()
 {
   int i = int(gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x);
@@ -78,20 +110,11 @@ void main()
   int cam = int(pr.x + 0.5), node = int(pr.y + 0.5);
   vec4 n0 = at(node_tex, node * NODE_TEXELS), n1 = at(node_tex, node * NODE_TEXELS + 1);
   vec3 lo = n0.xyz, hi = n1.xyz;
-  vec4 c0 = at(cam_tex, cam * CAM_TEXELS);
-  vec3 clo = c0.xyz, chi = at(cam_tex, cam * CAM_TEXELS + 1).xyz;
+  vec4 c0 = at(cam_tex, cam * CAM_TEXELS), c1 = at(cam_tex, cam * CAM_TEXELS + 1);
+  vec3 clo = c0.xyz, chi = c1.xyz;
   bool keep = all(lessThanEqual(lo, chi)) && all(greaterThanEqual(hi, clo));
   vec3 centre = 0.5 * (lo + hi), half_size = 0.5 * (hi - lo);
-  int n_planes = int(c0.w + 0.5);
-  for (int p = 0; p < n_planes && keep; p++) {
-    vec4 pl = at(planes_tex, cam * MAX_PLANES + p);
-    float nc = dot(pl.xyz, centre), nh = dot(abs(pl.xyz), half_size);
-    // The rounding of the centre and half size, of each product and of each sum is below REL_PLANE
-    // of the sum of their magnitudes (at most about 9 float32 ulps; cull_setup's planes are exact).
-    if (nc - nh + pl.w > REL_PLANE * (dot(abs(pl.xyz), abs(centre)) + nh + abs(pl.w))) {
-      keep = false;
-    }
-  }
+  keep = keep && !outside_planes(planes_tex, cam * MAX_PLANES, int(c0.w + 0.5), centre, half_size);
   if (keep && use_facing >= 1) {
     vec4 cone_a = at(cone_tex, node * CONE_TEXELS), cone_b = at(cone_tex, node * CONE_TEXELS + 1);
     vec4 cone_c = at(cone_tex, node * CONE_TEXELS + 2);  // every point faces away from every point of the (widened) base: no candidate
@@ -127,6 +150,13 @@ void main()
   }
   int count = int(n1.w + 0.5);
   if (count == 0) {
+    // A leaf no slab hull of a camera whose sweeping triangle turns over reaches holds no valid
+    // projection (its inner nodes are not tested: the leaves are most of the pairs and the gain).
+    int n_slabs = int(c1.w + 0.5);
+    if (n_slabs > 0 && !meets_a_slab(cam, n_slabs, lo, hi)) {
+      imageAtomicAdd(counters, ivec2(4, 0), 1u);
+      return;
+    }
     emit(1, pr.xy, mag);
     return;
   }

@@ -13,10 +13,13 @@
 // holds.
 //
 // In:  cams_in (CAM_IN texels a camera: c with w = the CPU's bound on t or -1; v_0 - c..v_2 - c
-//      (differences taken in float64); d_0..d_2; the base vertices of the facing test). Out: cam_img (CAM_TEXELS a camera: lo + plane count,
+//      (differences taken in float64; the w of v_1 - c.. d_0 the slabs' turn-over times or -1);
+//      d_0..d_2; the base vertices of the facing test). Out: cam_img (CAM_TEXELS a camera: lo + plane count,
 //      hi, widened base, widened rays), planes_img (MAX_PLANES a camera), first_img (the live cameras' root pairs),
 //      counters (0: live cameras, 1: unbounded cameras); with use_lod, lod_img (cull_lod_bounds.glsl;
-//      the pixels per barycentric unit come in v_0 - c's w).
+//      the pixels per barycentric unit come in v_0 - c's w); slab_img (SLAB_TEXELS a slab, MAX_SLABS a
+//      camera: lo + plane count, hi, the planes), the hulls of the view volume's slabs where the sweeping
+//      triangle turns over or narrows (addon/core/slabs.py), their count in hi's w of cam_img.
 
 #define REL_ROUND 1.0e-6   // float32 rounding of a point and of a dot product with it (16 ulps), relative
 #define ULPS_8 4.8e-7    // 8 float32 ulps: a sum, a difference or a 3-term dot product, relative
@@ -88,6 +91,64 @@ float t_max_for_box(vec3 v[3], vec3 d[3], vec3 c)
   return min(t_dir, t_len) * (1.0 + 16.0 * REL_ROUND);
 }
 
+// The hull's faces among the 20 planes through three of the six points p (relative to c), either
+// orientation, offsets from all six points pushed out by margin, then moved to the tree's coordinates;
+// a plane already kept (the same normal, as a quad face's four triangles give) is not kept again.
+// Returns how many are in kept (fewer planes only ever keep more nodes).
+int hull_planes(vec3 p[6], vec3 c, float margin, float diag, out vec4 kept[MAX_PLANES])
+{
+  int count = 0;
+  float tol = 1.0e-5 * diag;
+  for (int i = 0; i < 6; i++) {
+    for (int j = i + 1; j < 6; j++) {
+      for (int k = j + 1; k < 6; k++) {
+        vec3 n = cross(p[j] - p[i], p[k] - p[i]);
+        float len = length(n);
+        if (!(len > 1.0e-6 * diag * diag)) {
+          continue;
+        }
+        n /= len;
+        float pmax = -1.0 / 0.0, pmin = 1.0 / 0.0;
+        for (int q = 0; q < 6; q++) {
+          float x = dot(n, p[q]);
+          pmax = max(pmax, x);
+          pmin = min(pmin, x);
+        }
+        float pa = dot(n, p[i]);
+        for (int side = 0; side < 2; side++) {
+          bool face = side == 0 ? pmax - pa <= tol : pmin - pa >= -tol;
+          vec4 plane = side == 0 ? vec4(n, -pmax - margin) : vec4(-n, pmin - margin);
+          // n . (x - c) + w <= 0 is n . x + (w - n . c) <= 0, less the rounding of n . c and the sum.
+          plane.w -= dot(plane.xyz, c) + ULPS_8 * (dot(abs(plane.xyz), abs(c)) + abs(plane.w));
+          bool seen = false;
+          for (int q = 0; q < count; q++) {
+            seen = seen || dot(kept[q].xyz, plane.xyz) > 1.0 - 1.0e-6;
+          }
+          if (face && !seen && count < MAX_PLANES) {
+            kept[count] = plane;
+            count++;
+          }
+        }
+      }
+    }
+  }
+  return count;
+}
+
+// The points p (relative to c) bounded, widened by margin, in the tree's coordinates, widened by the
+// rounding of that move.
+void widened_bounds(vec3 p[6], vec3 c, float margin, out vec3 lo, out vec3 hi)
+{
+  lo = vec3(1.0 / 0.0);
+  hi = vec3(-1.0 / 0.0);
+  for (int k = 0; k < 6; k++) {
+    lo = min(lo, p[k]);
+    hi = max(hi, p[k]);
+  }
+  lo = (c + (lo - margin)) - ULPS_8 * (abs(c) + abs(lo) + margin);
+  hi = (c + (hi + margin)) + ULPS_8 * (abs(c) + abs(hi) + margin);
+}
+
 void main()
 {
   int cam = int(gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x);
@@ -137,55 +198,54 @@ void main()
   }
   float diag = length(hi - lo);
   // The reference's margin, plus the rounding of v + t d and of a plane's n . p (each a few ulps of
-  // the coordinates' magnitudes, far from the origin too).
+  // the coordinates' magnitudes, far from the origin too). A slab's points are no larger (each is
+  // between v and v + t d), so it bounds the slabs' too.
   float margin = REL_EDGE * edge + REL_EXTENT * diag + 2.0 * REL_ROUND * size + 1.0e-30;
-  // Back to the tree's coordinates, widened by the rounding of that sum.
-  lo = (c + (lo - margin)) - ULPS_8 * (abs(c) + abs(lo) + margin);
-  hi = (c + (hi + margin)) + ULPS_8 * (abs(c) + abs(hi) + margin);
-  imageStore(cam_img, xy_of(out_base + 1), vec4(hi, 0.0));
+  widened_bounds(p, c, margin, lo, hi);
   if (!(all(lessThanEqual(root_lo, hi)) && all(greaterThanEqual(root_hi, lo)))) {
     imageStore(cam_img, xy_of(out_base), vec4(lo, 0.0));
+    imageStore(cam_img, xy_of(out_base + 1), vec4(hi, 0.0));
     return;  // sees nothing: no planes, not in the first level
   }
-
-  // The hull's faces among the 20 planes through three of the six points, either orientation; a
-  // plane already kept (the same normal, as a quad face's four triangles give) is not kept again.
-  vec4 kept[MAX_PLANES];
-  int count = 0;
-  float tol = 1.0e-5 * diag;
-  for (int i = 0; i < 6; i++) {
-    for (int j = i + 1; j < 6; j++) {
-      for (int k = j + 1; k < 6; k++) {
-        vec3 n = cross(p[j] - p[i], p[k] - p[i]);
-        float len = length(n);
-        if (!(len > 1.0e-6 * diag * diag)) {
-          continue;
-        }
-        n /= len;
-        float pmax = -1.0 / 0.0, pmin = 1.0 / 0.0;
-        for (int q = 0; q < 6; q++) {
-          float x = dot(n, p[q]);
-          pmax = max(pmax, x);
-          pmin = min(pmin, x);
-        }
-        float pa = dot(n, p[i]);
-        for (int side = 0; side < 2; side++) {
-          bool face = side == 0 ? pmax - pa <= tol : pmin - pa >= -tol;
-          vec4 plane = side == 0 ? vec4(n, -pmax - margin) : vec4(-n, pmin - margin);
-          // n . (x - c) + w <= 0 is n . x + (w - n . c) <= 0, less the rounding of n . c and the sum.
-          plane.w -= dot(plane.xyz, c) + ULPS_8 * (dot(abs(plane.xyz), abs(c)) + abs(plane.w));
-          bool seen = false;
-          for (int q = 0; q < count; q++) {
-            seen = seen || dot(kept[q].xyz, plane.xyz) > 1.0 - 1.0e-6;
-          }
-          if (face && !seen && count < MAX_PLANES) {  // fewer planes only ever keep more nodes
-            kept[count] = plane;
-            count++;
-          }
-        }
-      }
+  // The slabs, where the sweeping triangle turns over or narrows (the CPU's times, ascending, -1 for
+  // none: addon/core/slabs.py), those before this bound on t, each with the whole's margin.
+  float times[3];
+  int n_times = 0;
+  for (int k = 0; k < 3 && use_slabs == 1; k++) {
+    float x = texelFetch(cams_in, xy_of(base + 2 + k), 0).w;
+    if (x > 0.0 && x < t) {
+      times[n_times] = x;
+      n_times++;
     }
   }
+  int n_slabs = n_times > 0 ? n_times + 1 : 0;
+  for (int s = 0; s < n_slabs; s++) {
+    float t0 = s == 0 ? 0.0 : times[s - 1], t1 = s == n_times ? t : times[s];
+    vec3 q[6];
+    for (int k = 0; k < 3; k++) {
+      q[k] = v[k] + t0 * d[k];
+      q[k + 3] = v[k] + t1 * d[k];
+    }
+    vec3 qlo = q[0], qhi = q[0];
+    for (int k = 1; k < 6; k++) {
+      qlo = min(qlo, q[k]);
+      qhi = max(qhi, q[k]);
+    }
+    vec3 slo, shi;
+    widened_bounds(q, c, margin, slo, shi);
+    vec4 planes[MAX_PLANES];
+    int n_planes = hull_planes(q, c, margin, length(qhi - qlo), planes);
+    int at = (cam * MAX_SLABS + s) * SLAB_TEXELS;
+    imageStore(slab_img, xy_of(at), vec4(slo, float(n_planes)));
+    imageStore(slab_img, xy_of(at + 1), vec4(shi, 0.0));
+    for (int k = 0; k < n_planes; k++) {
+      imageStore(slab_img, xy_of(at + 2 + k), planes[k]);
+    }
+  }
+  imageStore(cam_img, xy_of(out_base + 1), vec4(hi, float(n_slabs)));
+
+  vec4 kept[MAX_PLANES];
+  int count = hull_planes(p, c, margin, diag, kept);
   for (int q = 0; q < count; q++) {
     imageStore(planes_img, xy_of(cam * MAX_PLANES + q), kept[q]);
   }

@@ -132,3 +132,39 @@ def test_gpu_culling_renders_the_same_frame(plans, gpu_info):
         r.free()
     diff = np.abs(images["numpy"] - images["gpu"]).max(axis=-1)
     assert np.count_nonzero(diff > 1e-3) <= 2  # the few extra candidates may add a splat, nothing more
+
+
+def test_slabs_draw_the_same_frame_from_fewer_candidates(gpu_info, monkeypatch):
+    """A box seen through a concave bowl's focus: the slab hulls (core/slabs.py) drop a third of the
+    candidate points on the GPU, none of which had a valid projection, so the frame is the same,
+    bit for bit."""
+    import scenes_numpy as S
+
+    from c3rc_reflections.addon.core import slabs
+    from c3rc_reflections.addon.core.c3rc import weld_vertex_normals
+    from c3rc_reflections.addon.dev import shapes
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    v, f = shapes.bowl(2.0, 24, 8, 60.0)
+    bv, bf = shapes.box((0.5, 0.5, 0.5))
+    box = S.source("box", bv, bf, (0.8, 0.3, 0.1), 20000, S.translation(0.0, 1.5, 1.5))
+    inp = S.inputs((v, f, weld_vertex_normals(v, f)[1]), [(box, (bv, bf))], eye=(0.5, -3.0, 3.5),
+                   target=(0.0, 0.0, 0.5), size=(160, 160), background=(0.2, 0.4, 0.9))  # fmt: skip
+    out = {}
+    for on in (True, False):
+        monkeypatch.setattr(slabs, "ENABLED", on)
+        r = ReflectionRenderer()
+        out[on] = r.render(inp)
+        r.free()
+    with_slabs, without = out[True]["stats"], out[False]["stats"]
+    assert with_slabs.cull_path == "gpu" or not _compute()
+    assert with_slabs.slab_dropped_pairs > 100 and without.slab_dropped_pairs == 0
+    assert with_slabs.candidate_points < 0.8 * without.candidate_points
+    assert without.splat_records > 1000
+    assert np.array_equal(out[True]["image"], out[False]["image"])
+
+
+def _compute():
+    from c3rc_reflections.addon.gpu.compute_forward import supported
+
+    return supported()

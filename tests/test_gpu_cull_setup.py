@@ -34,10 +34,11 @@ def _needs_compute():
 
 
 def _gpu_cull(tree, v, d, t_box=None):
+    """The GPU's culling with the reference's tests (``cull``: one hull a camera, no slabs)."""
     from c3rc_reflections.addon.gpu.cull import gpu_cull
 
     _needs_compute()
-    return gpu_cull(tree, v, d, t_box=t_box)
+    return gpu_cull(tree, v, d, t_box=t_box, slabs=False)
 
 
 @pytest.mark.parametrize("offset", [0.0, 1e3, 1e5])
@@ -112,3 +113,49 @@ def test_gpu_lod_bounds_match_the_reference(gpu_info, spread):
     ratio = table_got[fin] / table_ref[fin]
     assert ratio.min() >= 1.0 - 2e-5
     assert np.median(ratio) <= 1.001 and np.percentile(ratio, 99) <= 1.01
+
+
+def test_gpu_slabs_keep_what_the_reference_slabs_keep(gpu_info):
+    """Rays that cross (a concave mirror's): both cullers also test each leaf against the hulls of
+    the view volume's slabs (core/slabs.py) and drop far more; the GPU keeps every pair numpy's
+    filter keeps, not many more, and every valid projection (float64 brute force)."""
+    from c3rc_reflections.addon.core.c3rc import make_c3rcs
+    from c3rc_reflections.addon.core.projection import project_all
+    from c3rc_reflections.addon.core.slabs import filter_leaf_pairs
+    from c3rc_reflections.addon.gpu.cull import gpu_cull
+
+    _needs_compute()
+    rng = np.random.default_rng(5)
+    pts = rng.uniform(-3.0, 3.0, size=(20_000, 3))
+    tree = build_kdtree(pts.astype(np.float32))
+    # Base triangles on the unit sphere, rays aimed through a point near the centre: they cross there.
+    v, _ = _cameras(rng, 400, 0.0)
+    aim = 0.3 * rng.normal(size=(400, 1, 3)) + 0.02 * rng.normal(size=(400, 3, 3))
+    d = aim - v
+    d /= np.linalg.norm(d, axis=2, keepdims=True)
+    whole = cull(tree, v, d)
+    lo, hi = tree.node_lo, tree.node_hi
+    ref = filter_leaf_pairs(whole, lo[0], hi[0], lo, hi, v, d)
+    gpu = gpu_cull(tree, v, d)
+    # Measured: numpy drops 1,624 of 7,534 leaf pairs, the GPU 1,626.
+    assert ref.stats["slab_dropped"] > 0.15 * len(whole), (ref.stats["slab_dropped"], len(whole))
+    missing = _pairs(ref) - _pairs(gpu)
+    assert not missing, f"{len(missing)} pairs lost, e.g. {sorted(missing)[:3]}"
+    assert gpu.stats["slab_dropped"] > 0.9 * ref.stats["slab_dropped"]
+    assert len(gpu) <= 1.02 * len(ref) + 32
+    # Every valid projection of a sample of points stays a candidate of its camera.
+    leaves = np.flatnonzero(tree.node_child_count == 0)
+    leaves = leaves[np.argsort(tree.node_start[leaves])]
+    leaf_of = np.repeat(leaves, tree.node_count[leaves])  # tree position -> leaf
+    sample = rng.choice(tree.n_points, 5000, replace=False)
+    world = pts[tree.order][sample]
+    valid = project_all(make_c3rcs(v, d, dtype=np.float64), world).valid.any(axis=2)  # (cams, sample)
+    cam_i, pt_i = np.nonzero(valid)
+    assert len(cam_i) > 300
+    kept = _pairs(gpu)
+    lost = [
+        (c, p)
+        for c, p in zip(cam_i.tolist(), leaf_of[sample][pt_i].tolist(), strict=True)
+        if (c, p) not in kept
+    ]
+    assert not lost, f"{len(lost)} valid projections lost"

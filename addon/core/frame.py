@@ -19,6 +19,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from . import slabs
 from .c3rc import C3RCSet, build_c3rcs, make_c3rcs
 from .contract import self_gap
 from .culling import CullResult, box_corners, cull, t_max_for_box, to_object_space
@@ -38,6 +39,7 @@ from .planar import planar_cameras, project_planar
 from .projection import project
 from .refine import MAX_ERROR_PX, corner_normals, refine_cameras
 from .reflector_lod import coarse_cameras_mesh
+from .slabs import filter_leaf_pairs
 from .stats import FrameStats
 from .sweeping import multi_projection_intervals
 
@@ -427,6 +429,7 @@ def plan_frame(
     pairs: list[SourcePairs] = []
     untouched = 0
     prefilter = 0
+    slab_dropped = 0
     thinned = 0
     ppb = pixels_per_bary(cams.v, vp, viewport) if lod_px is not None and cams.count else None
     for src in sources:  # a handful of objects per scene, not a per-point loop
@@ -446,6 +449,7 @@ def plan_frame(
                 gap = self_gap(cams.L, src.world_spacing)
                 v_obj = v_obj + np.asarray(gap, v_obj.dtype)[:, None, None] * d_obj
             res = culler(src, v_obj, d_obj, v_base, ppb, lod_px)
+            slab_dropped += res.stats.get("slab_dropped", 0)
             prefilter += res.stats["prefilter_pairs"]
             n_rep, n_represented = res.stats["representatives"], res.stats["represented_points"]
             res_cam = np.concatenate([res.cam, res.rep_cam])
@@ -492,6 +496,7 @@ def plan_frame(
         candidate_pairs=int(sum(p.n_pairs for p in pairs)),
         candidate_points=int(sum(p.n_candidate_points for p in pairs)),
         prefilter_pairs=int(prefilter),
+        slab_dropped_pairs=slab_dropped,
         representatives=int(sum(p.n_representatives for p in pairs)),
         represented_points=int(sum(p.represented_points for p in pairs)),
         coarse_reflectors=int(coarse),
@@ -548,6 +553,9 @@ def cull_source(
     res = cull(src.tree, v, d, None, representable=lod, facing_away=away)
     if lod is not None and len(res):
         res = replace(res, leaf_mag=lod.magnification(res.cam, res.leaf))
+    if slabs.ENABLED:  # where the sweeping triangle turns over, its slabs' hulls hold far less
+        tree = src.tree
+        res = filter_leaf_pairs(res, tree.node_lo[0], tree.node_hi[0], tree.node_lo, tree.node_hi, v, d)
     return res
 
 

@@ -33,6 +33,8 @@ class FrameStats:
     # (camera, point) pairs left out where the mirror minifies a leaf (core/frame.thinned_counts)
     thinned_points: int = 0
     prefilter_pairs: int = 0
+    # leaf pairs culling kept that no slab hull of their camera reaches (core/slabs.py): dropped
+    slab_dropped_pairs: int = 0
     valid_ratio: float | None = None  # sampled fraction of candidate points with a valid projection
     # What computes valid_ratio when to_dict() first needs it: a sampled diagnostic of the plan (about
     # 15 ms of numpy), so a frame nobody reads the statistics of does not pay for it.

@@ -19,11 +19,14 @@ from ... import gpu_shaders
 from ..core.culling import CullResult, cull_result
 from ..core.frame import Source
 from ..core.kdtree import KDTree
+from ..core.slabs import MAX_SLABS, turn_over_times
 from .targets import GPU_CLOCK, bind, read_texture_data, texture_rgba32f
 
 WIDTH = gpu_shaders.CULL_WIDTH  # the tables' layout lives with the shaders (gpu_shaders.culling_defines)
 CAM_IN, CAM_TEXELS = gpu_shaders.CAM_IN, gpu_shaders.CAM_TEXELS
 MAX_PLANES, LOD_TEXELS = gpu_shaders.MAX_PLANES, gpu_shaders.LOD_TEXELS
+SLAB_TEXELS = gpu_shaders.SLAB_TEXELS
+
 MAX_ROWS = 16384
 MAX_GROUPS_X = 32768
 LOCAL = 64
@@ -102,11 +105,14 @@ def _setup(
     v_base: np.ndarray,
     t_box: np.ndarray | None,
     ppb: np.ndarray | None = None,
+    slabs: bool = True,
 ) -> tuple[int, int]:
     """``core.culling.cull_setup`` on the GPU (cull_setup.comp.glsl): each camera's bounds, hull planes
     and widened base into the pool's ``cam_img`` and ``planes_img``, the live cameras' root pairs into
     ``first_img``; with ``ppb`` (pixels per barycentric unit) the level of detail's bounds into
-    ``lod_img`` (``lod.camera_bounds``). Returns the live and the unbounded camera counts."""
+    ``lod_img`` (``lod.camera_bounds``); with ``slabs`` the hulls of the slabs of the cameras whose
+    sweeping triangle turns over into ``slab_img`` (``core.slabs``). Returns the live and the unbounded
+    camera counts."""
     import gpu
 
     n_cam = len(va)
@@ -120,6 +126,9 @@ def _setup(
         rows[:, 1, 3] = _f32_up(np.asarray(ppb, np.float64))
     rows[:, 4:7, :3] = da
     rows[:, 7:10, :3] = v_base
+    if slabs:  # where each camera's sweeping triangle turns over or narrows (the shader keeps t < its bound)
+        times = turn_over_times(va, da, np.full(n_cam, np.inf))
+        rows[:, 2:5, 3] = np.where(np.isfinite(times), times, -1.0)
     cams_in = _tex(rows)
     counters = gpu.types.GPUTexture((4, 1), format="R32UI")
     counters.clear(format="UINT", value=(0,))
@@ -134,11 +143,13 @@ def _setup(
             "planes_img": pool.get("planes_img", MAX_PLANES * n_cam),
             "first_img": pool.get("first_img", n_cam),
             "lod_img": pool.get("lod_img", LOD_TEXELS * n_cam if ppb is not None else 1),
+            "slab_img": pool.get("slab_img", SLAB_TEXELS * MAX_SLABS * n_cam if slabs else 1),
             "counters": counters,
         },
     )
     shader.uniform_int("n_cams", n_cam)
     shader.uniform_int("use_lod", int(ppb is not None))
+    shader.uniform_int("use_slabs", int(slabs))
     shader.uniform_float("root_box_lo", root_lo)
     shader.uniform_float("root_box_hi", root_hi)
     groups = -(-n_cam // LOCAL)
@@ -162,13 +173,16 @@ def gpu_cull(
     lists: CullLists | None = None,
     t_box: np.ndarray | None = None,
     facing_rays: bool = False,
+    slabs: bool = True,
 ) -> CullResult:
     """``core.culling.cull`` on the GPU, with its ``facing_away`` test from ``cones`` (against the
     base triangles ``v_base``, and with ``facing_rays`` against the construction rays ``d`` too: a
     reflector's own points, see core/facing.py) and its level of detail from ``node_radius``,
     ``ppb`` and ``lod_px`` (as ``core.frame`` builds them). ``tables``: :func:`node_tables` of this
     tree, when kept; ``lists``: the list images to reuse, else new ones; ``t_box``:
-    ``t_max_for_box`` of the root box when the caller has it (else the setup shader computes it)."""
+    ``t_max_for_box`` of the root box when the caller has it (else the setup shader computes it);
+    ``slabs``: drop the leaf pairs no slab hull reaches, as ``core.slabs`` does (``stats["slab_dropped"]``
+    counts them)."""
     pool = lists if lists is not None else CullLists()
 
     va = np.asarray(v, np.float64)
@@ -177,33 +191,40 @@ def gpu_cull(
     empty = np.zeros(0, np.int64)
     if n_cam == 0:
         levels = [{"depth": -1, "tested": 0, "passed": 0}]
-        return cull_result(tree, empty, empty, empty, empty, levels, np.zeros(0, bool))
+        res = cull_result(tree, empty, empty, empty, empty, levels, np.zeros(0, bool))
+        res.stats["slab_dropped"] = 0
+        return res
     facing = cones is not None and v_base is not None
     lod = lod_px is not None and ppb is not None and node_radius is not None
     base = va if v_base is None else v_base
-    n_live, n_unbounded = _setup(pool, tree, va, da, base, t_box, ppb if lod else None)
+    n_live, n_unbounded = _setup(pool, tree, va, da, base, t_box, ppb if lod else None, slabs)
     unbounded = np.ones(n_unbounded, bool)  # cull_result only counts them
     levels: list[dict] = [{"depth": -1, "tested": int(n_cam), "passed": n_live}]
     if n_live == 0:
-        return cull_result(tree, empty, empty, empty, empty, levels, unbounded)
+        res = cull_result(tree, empty, empty, empty, empty, levels, unbounded)
+        res.stats["slab_dropped"] = 0
+        return res
     node_tex, cone_tex = tables or node_tables(tree, node_radius, cones if facing else None)
     # Without the level of detail the table is bound but never read (use_lod 0).
     samplers = {"lod_tex": pool.get("lod_img", 1), "node_tex": node_tex, "cone_tex": cone_tex}
     samplers |= {"cam_tex": pool.get("cam_img", 0), "planes_tex": pool.get("planes_img", 0)}
+    samplers["slab_tex"] = pool.get("slab_img", 0)  # read only for cameras with slabs
     ints = {"use_lod": int(lod), "use_facing": (2 if facing_rays else 1) if facing else 0}
     lod_value = float(lod_px) if lod else 0.0
     capacity = max(pool.rows("leaf_img"), pool.rows("rep_img"), 1) * WIDTH
     for _attempt in range(2):  # a traversal that overflows the leaf or representative lists runs again
         first = pool.get("first_img", 0)
         out = _traverse(pool, first, n_live, samplers, ints, lod_value, capacity)
-        levels_run, n_leaf, n_rep = out
+        levels_run, n_leaf, n_rep, n_slab = out
         if max(n_leaf, n_rep) <= capacity:
             break
         capacity = int(1.25 * max(n_leaf, n_rep)) + WIDTH
     levels += levels_run
     rc, rl, mag = _pairs(pool.get("leaf_img", n_leaf), n_leaf)
     pc, pn, _ = _pairs(pool.get("rep_img", n_rep), n_rep)
-    return cull_result(tree, rc, rl, pc, pn, levels, unbounded, leaf_mag=mag if lod else None)
+    res = cull_result(tree, rc, rl, pc, pn, levels, unbounded, leaf_mag=mag if lod else None)
+    res.stats["slab_dropped"] = n_slab
+    return res
 
 
 class CullLists:
@@ -235,17 +256,18 @@ class CullLists:
 
 def _traverse(
     pool: CullLists, first: object, n: int, samplers: dict, ints: dict, lod_px: float, capacity: int
-) -> tuple[list[dict], int, int]:
-    """Every level from the (camera, root) pairs in ``first``; returns the levels' statistics and the
-    leaf and representative pair counts (their lists hold the first ``capacity`` of each)."""
+) -> tuple[list[dict], int, int, int]:
+    """Every level from the (camera, root) pairs in ``first``; returns the levels' statistics, the
+    leaf and representative pair counts (their lists hold the first ``capacity`` of each) and the
+    leaf pairs no slab hull reached."""
     import gpu
 
     shader = gpu_shaders.get("cull_level")
-    counters = gpu.types.GPUTexture((4, 1), format="R32UI")
+    counters = gpu.types.GPUTexture((8, 1), format="R32UI")  # 5 used (cull_level.comp.glsl)
     counters.clear(format="UINT", value=(0,))
     leaf_img, rep_img = pool.get("leaf_img", capacity), pool.get("rep_img", capacity)
     levels: list[dict] = []
-    pairs_img, before = first, np.zeros(4, np.int64)
+    pairs_img, before = first, np.zeros(5, np.int64)
     depth = 0
     while n:
         # The counters run on over the levels (no clear between dispatches): the next level's list
@@ -275,12 +297,12 @@ def _traverse(
         groups = -(-n // LOCAL)
         with GPU_CLOCK:
             gpu.compute.dispatch(shader, min(groups, MAX_GROUPS_X), -(-groups // MAX_GROUPS_X), 1)
-        now = np.asarray(read_texture_data(counters), np.uint32).ravel()[:4].astype(np.int64)  # waits
+        now = np.asarray(read_texture_data(counters), np.uint32).ravel()[:5].astype(np.int64)  # waits
         levels.append({"depth": depth, "tested": int(n), "passed": int(now[3] - before[3])})
         pairs_img, n = next_img, int(now[0] - before[0])
         before = now
         depth += 1
-    return levels, int(before[1]), int(before[2])
+    return levels, int(before[1]), int(before[2]), int(before[4])
 
 
 def gpu_cull_source(
@@ -294,6 +316,8 @@ def gpu_cull_source(
 ) -> CullResult:
     """``core.frame.cull_source`` on the GPU: the same tests for one source; its node tables are kept
     with the source's other per-tree data, the list images in ``lists``."""
+    from ..core import slabs
+
     cones = src.node_cones()
     radius = src.node_splats().radius if lod_px is not None and ppb is not None else None
     key = ("gpu cull tables", radius is not None, cones is not None)
@@ -312,6 +336,7 @@ def gpu_cull_source(
         tables=tables,
         lists=lists,
         facing_rays=bool(src.mirror),
+        slabs=slabs.ENABLED,
     )
 
 
