@@ -234,8 +234,16 @@ void main()
     vec3 slo, shi;
     widened_bounds(q, c, margin, slo, shi);
     vec4 planes[MAX_PLANES];
-    int n_planes = hull_planes(q, c, margin, length(qhi - qlo), planes);
+    int n_planes = 0;
     int at = (cam * MAX_SLABS + s) * SLAB_TEXELS;
+    if (!(all(lessThanEqual(root_lo, shi)) && all(greaterThanEqual(root_hi, slo)))) {
+      // The slab misses the tree: its bounds say so to every leaf, and it needs no planes (most of
+      // a camera's slabs for a small object).
+      imageStore(slab_img, xy_of(at), vec4(vec3(1.0 / 0.0), 0.0));
+      imageStore(slab_img, xy_of(at + 1), vec4(vec3(-1.0 / 0.0), 0.0));
+      continue;
+    }
+    n_planes = hull_planes(q, c, margin, length(qhi - qlo), planes);
     imageStore(slab_img, xy_of(at), vec4(slo, float(n_planes)));
     imageStore(slab_img, xy_of(at + 1), vec4(shi, 0.0));
     for (int k = 0; k < n_planes; k++) {

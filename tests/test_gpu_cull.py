@@ -154,13 +154,15 @@ def test_slabs_draw_the_same_frame_from_fewer_candidates(gpu_info, monkeypatch):
     for on in (True, False):
         monkeypatch.setattr(slabs, "ENABLED", on)
         r = ReflectionRenderer()
-        out[on] = r.render(inp)
+        out[on] = r.render(inp, aov=True)
         r.free()
     with_slabs, without = out[True]["stats"], out[False]["stats"]
     assert with_slabs.cull_path == "gpu" or not _compute()
     assert with_slabs.slab_dropped_pairs > 100 and without.slab_dropped_pairs == 0
     assert with_slabs.candidate_points < 0.8 * without.candidate_points
-    assert without.splat_records > 1000
+    shown = np.isfinite(out[False]["position"][..., 0])
+    assert shown.sum() > 200  # the box shows in the bowl
+    assert np.array_equal(np.isfinite(out[True]["position"][..., 0]), shown)
     assert np.array_equal(out[True]["image"], out[False]["image"])
 
 

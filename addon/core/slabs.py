@@ -80,8 +80,11 @@ def filter_leaf_pairs(
     stats = {**res.stats, "slab_dropped": 0}
     if len(res) == 0:
         return replace(res, stats=stats)
-    t_max = t_max_for_box(v, d, root_lo, root_hi)
-    cams, ends = slab_breaks(v, d, t_max)
+    seen = np.unique(res.cam)  # only the cameras with leaf pairs to test
+    t_max = np.full(len(v), np.nan)
+    t_max[seen] = t_max_for_box(v[seen], d[seen], root_lo, root_hi)
+    cams, ends = slab_breaks(v[seen], d[seen], t_max[seen])
+    cams = seen[cams]
     where = np.full(len(v), -1, np.int64)
     where[cams] = np.arange(len(cams))
     slot = where[res.cam]
@@ -89,7 +92,8 @@ def filter_leaf_pairs(
     if len(tested) == 0:
         return replace(res, stats=stats)
     # The slab hulls of the cameras that turn over, each with its camera's whole-hull margin (the
-    # projection's tolerances scale with the camera, not with the slab).
+    # projection's tolerances scale with the camera, not with the slab); a slab that misses the
+    # tree's root box holds no leaf and needs no planes.
     t0, t1 = ends[:, :-1], ends[:, 1:]
     live = np.isfinite(t0) & np.isfinite(t1) & (t1 > t0)  # (K, MAX_SLABS)
     k_of, s_of = np.nonzero(live)
@@ -100,6 +104,8 @@ def filter_leaf_pairs(
     margin = _margin(whole, v[cams], None)[k_of]
     lo = pts6.min(axis=1) - margin[:, None]
     hi = pts6.max(axis=1) + margin[:, None]
+    meets = np.all((lo <= root_hi) & (hi >= root_lo), axis=1)
+    k_of, pts6, margin, lo, hi = k_of[meets], pts6[meets], margin[meets], lo[meets], hi[meets]
     planes = _hull_planes(pts6, margin)
     aplanes = np.abs(planes[..., :3])
     first = np.searchsorted(k_of, np.arange(len(cams)))  # each camera's slabs are contiguous
