@@ -10,8 +10,9 @@
 // (Blender's dispatch ends with a texture-fetch barrier):
 // cam_tex (lo + plane count, hi; the widened base triangle's three vertices, the widened rays),
 // planes_tex (MAX_PLANES a camera, the first `count` used); lod_tex (LOD_TEXELS: see gpu/cull.py);
-// slab_tex (SLAB_TEXELS a slab, MAX_SLABS a camera, as many as hi's w in cam_tex: the hulls of the view
-// volume's slabs, addon/core/slabs.py, which a leaf must meet one of).
+// slab_tex (SLAB_TEXELS a slab, MAX_SLABS a camera with slabs, at the place in cam_tex's third texel's w,
+// as many as hi's w: the hulls of the view volume's slabs, addon/core/slabs.py, which a leaf must meet
+// one of).
 // Per node: node_tex (lo + first child, hi + child count, the representative's radius), cone_tex
 // (axis + sin half-angle, centre + bounding radius, min axis . P; read only with `facing`).
 
@@ -85,12 +86,13 @@ bool outside_planes(sampler2D tex, int base, int count, vec3 centre, vec3 half_s
   return false;
 }
 
-// Whether the box [lo, hi] meets one of the camera's n_slabs slab hulls (bounds, then planes).
-bool meets_a_slab(int cam, int n_slabs, vec3 lo, vec3 hi)
+// Whether the box [lo, hi] meets one of the n_slabs slab hulls stored at place slot (bounds, then
+// planes).
+bool meets_a_slab(int slot, int n_slabs, vec3 lo, vec3 hi)
 {
   vec3 centre = 0.5 * (lo + hi), half_size = 0.5 * (hi - lo);
   for (int s = 0; s < n_slabs; s++) {
-    int base = (cam * MAX_SLABS + s) * SLAB_TEXELS;
+    int base = (slot * MAX_SLABS + s) * SLAB_TEXELS;
     vec4 a = at(slab_tex, base), b = at(slab_tex, base + 1);
     if (all(lessThanEqual(lo, b.xyz)) && all(greaterThanEqual(hi, a.xyz)) &&
         !outside_planes(slab_tex, base + 2, int(a.w + 0.5), centre, half_size)) {
@@ -153,7 +155,8 @@ void main()
     // A leaf no slab hull of a camera whose sweeping triangle turns over reaches holds no valid
     // projection (its inner nodes are not tested: the leaves are most of the pairs and the gain).
     int n_slabs = int(c1.w + 0.5);
-    if (n_slabs > 0 && !meets_a_slab(cam, n_slabs, lo, hi)) {
+    int slot = int(at(cam_tex, cam * CAM_TEXELS + 2).w + 0.5);
+    if (n_slabs > 0 && !meets_a_slab(slot, n_slabs, lo, hi)) {
       imageAtomicAdd(counters, ivec2(4, 0), 1u);
       return;
     }

@@ -13,13 +13,15 @@
 // holds.
 //
 // In:  cams_in (CAM_IN texels a camera: c with w = the CPU's bound on t or -1; v_0 - c..v_2 - c
-//      (differences taken in float64; the w of v_1 - c.. d_0 the slabs' turn-over times or -1);
+//      (differences taken in float64; the w of v_1 - c.. d_0 the slabs' turn-over times or -1, of d_1
+//      the camera's place among those whose slabs are stored or -1);
 //      d_0..d_2; the base vertices of the facing test). Out: cam_img (CAM_TEXELS a camera: lo + plane count,
 //      hi, widened base, widened rays), planes_img (MAX_PLANES a camera), first_img (the live cameras' root pairs),
 //      counters (0: live cameras, 1: unbounded cameras); with use_lod, lod_img (cull_lod_bounds.glsl;
 //      the pixels per barycentric unit come in v_0 - c's w); slab_img (SLAB_TEXELS a slab, MAX_SLABS a
-//      camera: lo + plane count, hi, the planes), the hulls of the view volume's slabs where the sweeping
-//      triangle turns over or narrows (addon/core/slabs.py), their count in hi's w of cam_img.
+//      camera with a place: lo + plane count, hi, the planes), the hulls of the view volume's slabs where
+//      the sweeping triangle turns over or narrows (addon/core/slabs.py), their count in hi's w of
+//      cam_img and the place in the first widened base vertex's w.
 
 #define REL_ROUND 1.0e-6   // float32 rounding of a point and of a dot product with it (16 ulps), relative
 #define ULPS_8 4.8e-7    // 8 float32 ulps: a sum, a difference or a 3-term dot product, relative
@@ -170,8 +172,10 @@ void main()
   int out_base = cam * CAM_TEXELS;
   vec3 total = b[0] + b[1] + b[2];
   vec3 d_total = d[0] + d[1] + d[2];
+  int slab_slot = int(texelFetch(cams_in, xy_of(base + 5), 0).w);  // its slabs' place, -1: none stored
   for (int k = 0; k < 3; k++) {  // the facing tests' base and rays, barycentrics in [-slack, 1 + 2 slack]
-    imageStore(cam_img, xy_of(out_base + 2 + k), vec4((1.0 + 3.0 * BASE_SLACK) * b[k] - BASE_SLACK * total, 0.0));
+    vec3 corner = (1.0 + 3.0 * BASE_SLACK) * b[k] - BASE_SLACK * total;
+    imageStore(cam_img, xy_of(out_base + 2 + k), vec4(corner, k == 0 ? float(slab_slot) : 0.0));
     imageStore(cam_img, xy_of(out_base + 5 + k), vec4((1.0 + 3.0 * BASE_SLACK) * d[k] - BASE_SLACK * d_total, 0.0));
   }
   if (unbounded) {  // every node is kept for it (no bounds, no planes), as in the reference
@@ -211,7 +215,7 @@ void main()
   // none: addon/core/slabs.py), those before this bound on t, each with the whole's margin.
   float times[3];
   int n_times = 0;
-  for (int k = 0; k < 3 && use_slabs == 1; k++) {
+  for (int k = 0; k < 3 && use_slabs == 1 && slab_slot >= 0; k++) {
     float x = texelFetch(cams_in, xy_of(base + 2 + k), 0).w;
     if (x > 0.0 && x < t) {
       times[n_times] = x;
@@ -235,7 +239,7 @@ void main()
     widened_bounds(q, c, margin, slo, shi);
     vec4 planes[MAX_PLANES];
     int n_planes = 0;
-    int at = (cam * MAX_SLABS + s) * SLAB_TEXELS;
+    int at = (slab_slot * MAX_SLABS + s) * SLAB_TEXELS;
     if (!(all(lessThanEqual(root_lo, shi)) && all(greaterThanEqual(root_hi, slo)))) {
       // The slab misses the tree: its bounds say so to every leaf, and it needs no planes (most of
       // a camera's slabs for a small object).

@@ -121,8 +121,8 @@ def test_gpu_slabs_keep_what_the_reference_slabs_keep(gpu_info):
     filter keeps, not many more, and every valid projection (float64 brute force)."""
     from c3rc_reflections.addon.core.c3rc import make_c3rcs
     from c3rc_reflections.addon.core.projection import project_all
-    from c3rc_reflections.addon.core.slabs import filter_leaf_pairs
-    from c3rc_reflections.addon.gpu.cull import gpu_cull
+    from c3rc_reflections.addon.core.slabs import MAX_SLABS, filter_leaf_pairs
+    from c3rc_reflections.addon.gpu.cull import SLAB_TEXELS, WIDTH, CullLists, gpu_cull
 
     _needs_compute()
     rng = np.random.default_rng(5)
@@ -136,7 +136,14 @@ def test_gpu_slabs_keep_what_the_reference_slabs_keep(gpu_info):
     whole = cull(tree, v, d)
     lo, hi = tree.node_lo, tree.node_hi
     ref = filter_leaf_pairs(whole, lo[0], hi[0], lo, hi, v, d)
-    gpu = gpu_cull(tree, v, d)
+    lists = CullLists()
+    gpu = gpu_cull(tree, v, d, lists=lists)
+    # Only cameras with a turn-over or a waist store slabs (up to MAX_SLABS hulls each).
+    assert lists.rows("slab_img") * WIDTH >= 300 * SLAB_TEXELS * MAX_SLABS
+    spread, _ = _cameras(rng, 400, 0.0)  # rays from the centre through each vertex: they only diverge
+    diverging = CullLists()
+    gpu_cull(tree, spread, spread / np.linalg.norm(spread, axis=2, keepdims=True), lists=diverging)
+    assert diverging.rows("slab_img") == 1
     # Measured: numpy drops 1,624 of 7,534 leaf pairs, the GPU 1,626.
     assert ref.stats["slab_dropped"] > 0.15 * len(whole), (ref.stats["slab_dropped"], len(whole))
     missing = _pairs(ref) - _pairs(gpu)

@@ -126,9 +126,14 @@ def _setup(
         rows[:, 1, 3] = _f32_up(np.asarray(ppb, np.float64))
     rows[:, 4:7, :3] = da
     rows[:, 7:10, :3] = v_base
+    n_split = 0
+    rows[:, 5, 3] = -1.0
     if slabs:  # where each camera's sweeping triangle turns over or narrows (the shader keeps t < its bound)
         times = turn_over_times(va, da, np.full(n_cam, np.inf))
         rows[:, 2:5, 3] = np.where(np.isfinite(times), times, -1.0)
+        split = np.isfinite(times[:, 0])
+        n_split = int(np.count_nonzero(split))
+        rows[split, 5, 3] = np.arange(n_split)  # its slabs' place in slab_img: only those are stored
     cams_in = _tex(rows)
     counters = gpu.types.GPUTexture((4, 1), format="R32UI")
     counters.clear(format="UINT", value=(0,))
@@ -143,7 +148,7 @@ def _setup(
             "planes_img": pool.get("planes_img", MAX_PLANES * n_cam),
             "first_img": pool.get("first_img", n_cam),
             "lod_img": pool.get("lod_img", LOD_TEXELS * n_cam if ppb is not None else 1),
-            "slab_img": pool.get("slab_img", SLAB_TEXELS * MAX_SLABS * n_cam if slabs else 1),
+            "slab_img": pool.get("slab_img", SLAB_TEXELS * MAX_SLABS * max(n_split, 1)),
             "counters": counters,
         },
     )
