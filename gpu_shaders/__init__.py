@@ -40,6 +40,9 @@ CAM_IN = 10  # per camera into the setup: c = v_0 (w: the bound on t or -1), v_i
 CAM_TEXELS = 8  # per camera out of it: lo + plane count, hi, the widened base, the widened rays
 MAX_PLANES = 16
 LOD_TEXELS = 23  # per camera: u, u_min; u_max, b_min, b_max, pixels; t0, scale, log_ratio; 80 table values
+# Pass 1a's candidate points an invocation (forward_project.comp.glsl): each reads its pair's row and
+# camera once for them.
+POINTS_PER_INVOCATION = 4
 SLAB_TEXELS = MAX_PLANES + 2  # per slab hull (MAX_SLABS a camera): lo + plane count, hi, its planes
 
 
@@ -341,7 +344,7 @@ SPECS: dict[str, ShaderSpec] = {
         vertex_lib=(*SOLVER, "c3rc_footprint.glsl"),
         frame_block=True,
         contract=True,
-        defines=(("MIN_KEPT", f"{MIN_KEPT}.0"),),
+        defines=(("MIN_KEPT", f"{MIN_KEPT}.0"), ("POINTS_PER_INVOCATION", str(POINTS_PER_INVOCATION))),
         local_size=(64, 1, 1),
     ),
     "forward_splats": ShaderSpec(

@@ -1,6 +1,8 @@
-// Compute forward phase, pass 1a (paper sec. 5.1): one invocation per candidate (camera, point) pair of
-// one source. The pair is found by binary search over the prefix sums of the (camera, leaf) pairs'
-// point counts, so the list has no empty slots. The cubic is solved once; every valid root that can
+// Compute forward phase, pass 1a (paper sec. 5.1): one invocation per POINTS_PER_INVOCATION
+// consecutive candidate points of one (camera, leaf) pair of one source. The pair is found by binary
+// search over the prefix sums of the pairs' invocation counts, so the list has no empty slots; the
+// pair's row and its camera are read once for its points (on llvmpipe those reads were most of the
+// pass: 175 of its 275 ms on the torus example, one point an invocation). The cubic is solved once; every valid root that can
 // show (not a back face of a one-sided surface, not the camera's own surface, in front of the eye)
 // is appended through a counter as a projection record, (t, barycentrics) and (camera, point).
 // Pass 1b (forward_splats) splats only those. Why two passes: llvmpipe runs both sides of every
@@ -55,21 +57,10 @@ void append(int cam, int point, float t, vec3 abc, float share, float thin)
   imageStore(proj_ids, at, vec4(float(cam), float(point), share, thin));  // ids exact: below 2^24
 }
 
-void main()
+// One candidate point: the leaf's point of rank `rank` (its progressive order) through camera cam_id.
+void project_point(int cam_id, C3RC cam, bool planar, int max_roots, int point, int rank, int leaf_count,
+                   int drawn)
 {
-  int i = int(gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x);
-  if (i >= total) {
-    return;
-  }
-  int pair = find_pair(i);
-  vec4 pr = fetch(pairs_tex, pair, frame.pairs_shift);
-  int point = int(pr.y) + (i - int(fetch(prefix_tex, pair, frame.pairs_shift).x));
-  int cam_id = int(pr.x);
-  // The leaf's count points in their progressive order; the pair dispatches the first `drawn`.
-  int rank = point - int(pr.y), leaf_count = int(abs(pr.z) + 0.5), drawn = int(pr.w + 0.5);
-  bool planar;
-  C3RC cam = c3rc_load(cams_tex, cam_id, frame.cams_shift, planar);
-  int max_roots = pr.z < 0.0 ? 3 : 1;  // the sweeping analysis' flag (z's sign): more than one root
   vec4 p_obj = fetch(points_tex, point, frame.points_shift);
   vec3 P = (model * vec4(p_obj.xyz, 1.0)).xyz;
   vec3 n = mat3(model) * fetch(normals_tex, point, frame.points_shift).xyz;
@@ -123,5 +114,26 @@ void main()
     if (ok) {
       append(cam_id, point, t, abc, share, thin);
     }
+  }
+}
+
+void main()
+{
+  int i = int(gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x);
+  if (i >= total) {
+    return;
+  }
+  int pair = find_pair(i);
+  vec4 pr = fetch(pairs_tex, pair, frame.pairs_shift);
+  // The leaf's count points in their progressive order; the pair dispatches the first `drawn`, this
+  // invocation POINTS_PER_INVOCATION of them.
+  int first = (i - int(fetch(prefix_tex, pair, frame.pairs_shift).x)) * POINTS_PER_INVOCATION;
+  int cam_id = int(pr.x);
+  int leaf_count = int(abs(pr.z) + 0.5), drawn = int(pr.w + 0.5);
+  bool planar;
+  C3RC cam = c3rc_load(cams_tex, cam_id, frame.cams_shift, planar);
+  int max_roots = pr.z < 0.0 ? 3 : 1;  // the sweeping analysis' flag (z's sign): more than one root
+  for (int k = 0; k < POINTS_PER_INVOCATION && first + k < drawn; k++) {
+    project_point(cam_id, cam, planar, max_roots, int(pr.y) + first + k, first + k, leaf_count, drawn);
   }
 }

@@ -406,6 +406,34 @@ def test_a_frame_without_positions_draws_the_same_image(gpu_info):
     assert np.array_equal(colour_only["image"], with_positions["image"])
 
 
+@pytest.mark.parametrize("per_invocation", [1, 3])
+def test_pass_1a_draws_the_same_frame_whatever_its_points_an_invocation(
+    gpu_info, monkeypatch, per_invocation
+):
+    """Pass 1a takes POINTS_PER_INVOCATION of a pair's points an invocation (its row and camera read
+    once for them): with 1, or 3 (pairs whose points do not divide by it), the frame is the same."""
+    from dataclasses import replace
+
+    from c3rc_reflections import gpu_shaders
+
+    r = compute_renderer()
+    inp = dense_sphere_scene()
+    default = r.render(inp)
+    spec = gpu_shaders.SPECS["forward_project"]
+    defines = tuple((k, str(per_invocation) if k == "POINTS_PER_INVOCATION" else v) for k, v in spec.defines)
+    assert defines != spec.defines
+    monkeypatch.setitem(gpu_shaders.SPECS, "forward_project", replace(spec, defines=defines))
+    monkeypatch.setattr(gpu_shaders, "POINTS_PER_INVOCATION", per_invocation)
+    monkeypatch.delitem(gpu_shaders._cache, "forward_project")
+    r._plan_key = None
+    other = r.render(inp)
+    r.free()
+    gpu_shaders._cache.pop("forward_project", None)  # the next test compiles the default again
+    assert default["stats"].splat_records > 1000
+    assert other["stats"].splat_records == default["stats"].splat_records
+    assert np.array_equal(other["image"], default["image"])
+
+
 def test_compute_splats_keep_their_accuracy_far_from_the_origin(gpu_info):
     """Everything moved by 1e5: the frame is drawn relative to the reflectors, so float32 holds."""
     r = compute_renderer()

@@ -326,13 +326,16 @@ class ComputeForward:
                 continue
             pairs = item.pairs
             rows = self._rows(item, start, full, drawn)
-            excl = np.cumsum(drawn) - drawn
+            # Pass 1a's invocations: POINTS_PER_INVOCATION of a pair's points each.
+            chunks = -(-drawn // gpu_shaders.POINTS_PER_INVOCATION)
+            excl = np.cumsum(chunks) - chunks
+            invocations = int(chunks.sum())
             # Channel 1, per work group of pass 1a: the pair of its first invocation, so each
             # invocation's binary search runs over its group's pairs. A leaf the kd-tree could not
-            # split (coincident points) may hold more points than a group has invocations, so
-            # there may be more groups than pairs: the table is as long as the longer of the two.
+            # split (coincident points) may need more invocations than a group has, so there may
+            # be more groups than pairs: the table is as long as the longer of the two.
             step = gpu_shaders.SPECS["forward_project"].local_size[0]
-            first = np.searchsorted(excl, np.arange(0, total, step), side="right") - 1
+            first = np.searchsorted(excl, np.arange(0, invocations, step), side="right") - 1
             prefix = np.zeros((max(pairs.n_pairs, len(first)), 4), np.float32)
             prefix[: pairs.n_pairs, 0] = excl
             prefix[: len(first), 1] = first
@@ -346,7 +349,7 @@ class ComputeForward:
                 project,
                 blocks={"frame": frame.ubo},
                 ints={
-                    "total": total,
+                    "total": invocations,
                     "pair_count": pairs.n_pairs,
                     "mirror": item.source.mirror,
                     "mirror_of": item.mirror_of,
@@ -358,7 +361,7 @@ class ComputeForward:
             )
             # The count read back also waits for pass 1a.
             with GPU_CLOCK:
-                gpu.compute.dispatch(project, *_groups(total, "forward_project"), 1)
+                gpu.compute.dispatch(project, *_groups(invocations, "forward_project"), 1)
             found = int(np.asarray(read_texture_data(proj_counter), np.uint32).ravel()[0])
             if found > capacity:  # grow the images (run() draws again) before splatting any
                 return color, position, {"splat_records": found, "invocations": int(sum(totals))}
