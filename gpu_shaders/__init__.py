@@ -44,6 +44,18 @@ LOD_TEXELS = 23  # per camera: u, u_min; u_max, b_min, b_max, pixels; t0, scale,
 # camera once for them.
 POINTS_PER_INVOCATION = 4
 SLAB_TEXELS = MAX_PLANES + 2  # per slab hull (MAX_SLABS a camera): lo + plane count, hi, its planes
+# c3rc_construct.comp.glsl's verdict on a triangle (gpu/construct.py reads it): a camera, or why not;
+# UNSURE: the eye's side of its plane is within float32 rounding (the CPU decides in float64).
+CONSTRUCT_CODES = {
+    "KEEP": 0,
+    "DEGENERATE": 1,
+    "EYE_ON_PLANE": 2,
+    "BACKFACING": 3,
+    "OFF_SCREEN": 4,
+    "SMALL": 5,
+    "UNSURE": 6,
+}
+CONSTRUCT_TRI_SHIFT = 10  # 2^10 triangles a row of its tables
 
 
 def culling_defines() -> dict[str, str]:
@@ -192,6 +204,25 @@ def _projections(access: str) -> tuple[tuple[str, str, str, str], ...]:
 
 
 SPECS: dict[str, ShaderSpec] = {
+    # The frame's C3RC construction, one invocation per reflector triangle (gpu/construct.py).
+    "c3rc_construct": ShaderSpec(
+        "c3rc_construct.comp.glsl",
+        push=(
+            ("MAT4", "view_proj"),
+            ("VEC4", "eye"),
+            ("VEC4", "screen"),
+            ("INT", "n_tris"),
+            ("INT", "two_sided"),
+        ),  # fmt: skip
+        samplers=("tris_tex",),
+        images=(("RGBA32F", "FLOAT_2D", "rays_img", "WRITE"),),
+        vertex_lib=("c3rc_valid.glsl",),
+        defines=(
+            ("TRI_SHIFT", str(CONSTRUCT_TRI_SHIFT)),
+            *((f"CODE_{k}", str(v)) for k, v in CONSTRUCT_CODES.items()),
+        ),
+        local_size=(64, 1, 1),
+    ),
     "flat_color": ShaderSpec(
         "flat_color.vert.glsl",
         "flat_color.frag.glsl",

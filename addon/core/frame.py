@@ -20,7 +20,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import slabs
-from .c3rc import C3RCSet, build_c3rcs, make_c3rcs
+from .c3rc import C3RCSet, make_c3rcs
+from .construction import NORMAL_FIXES, SKIP_KEYS, CameraMesh, Constructor, construct_cameras
 from .contract import self_gap
 from .culling import CullResult, box_corners, cull, t_max_for_box, to_object_space
 from .facing import NodeCones, facing_away_test, node_cones
@@ -34,7 +35,6 @@ from .lod import (
     node_magnification,
     pixels_per_bary,
 )
-from .orient import face_eye
 from .planar import planar_cameras, project_planar
 from .projection import project
 from .refine import MAX_ERROR_PX, corner_normals, refine_cameras
@@ -294,9 +294,6 @@ class FramePlan:
     culling_ms: float = 0.0
 
 
-NORMAL_FIXES = ("zero_normal", "flipped_normal", "tilted_normal")  # build_c3rcs's counts of corners
-
-
 def thinned_counts(count: np.ndarray, spacing_px: np.ndarray, thin_px: float) -> np.ndarray:
     """How many of each leaf's ``count`` points to draw: the prefix of its progressive order
     (core/kdtree.py) that holds every sample the forward phase keeps.
@@ -313,24 +310,6 @@ def thinned_counts(count: np.ndarray, spacing_px: np.ndarray, thin_px: float) ->
     return np.clip(np.ceil(count * p), np.minimum(count, MIN_KEPT), count).astype(np.int64)
 
 
-def _screen_filter(cams: C3RCSet, view_proj: np.ndarray, viewport: tuple[int, int], min_px: float) -> tuple:
-    """Masks (off_screen, too_small) from the base triangles' clip coordinates."""
-    v = cams.v.reshape(-1, 3)
-    clip = (np.c_[v, np.ones(len(v))] @ view_proj.T).reshape(-1, 3, 4)
-    x, y, z, w = clip[..., 0], clip[..., 1], clip[..., 2], clip[..., 3]
-    # Off screen: all three vertices beyond one clip plane.
-    beyond = (x > w, x < -w, y > w, y < -w, z < -w, w <= 0)
-    off = np.any([np.all(b, axis=1) for b in beyond], axis=0)
-    in_front = np.all(w > 0, axis=1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ndc = clip[..., :2] / np.where(w > 0, w, 1)[..., None]
-    px = ndc * (0.5 * np.asarray(viewport, np.float64))
-    e1, e2 = px[:, 1] - px[:, 0], px[:, 2] - px[:, 0]
-    area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
-    small = in_front & ~off & (area < min_px)
-    return off, small
-
-
 def plan_frame(
     reflectors: list[Reflector],
     eye: np.ndarray,
@@ -342,6 +321,7 @@ def plan_frame(
     multiple_projections: bool = True,
     lod_px: float | None = None,
     culler: Culler | None = None,
+    constructor: Constructor | None = None,
     max_ray_error_px: float | None = MAX_ERROR_PX,
     thin_px: float | None = None,
 ) -> FramePlan:
@@ -354,6 +334,8 @@ def plan_frame(
     camera is at most this many pixels is drawn as that representative; None draws every point.
     culler: the backward phase, :func:`cull_source` (numpy, the default) or one with its signature
     (``gpu/cull.py``).
+    constructor: the cameras, :func:`core.construction.construct_cameras` (numpy, the default) or one
+    with its signature (``gpu/construct.py``).
     max_ray_error_px: cameras whose rays may stray from the exact reflection by more than this many
     pixels split (``core/refine.py``); None keeps one camera per triangle (the paper's).
     """
@@ -370,20 +352,14 @@ def plan_frame(
     for r in reflectors:  # a handful of reflectors
         copy = coarse_cameras_mesh(r.key, r.vertices, r.faces, r.normals, eye, vp, viewport, min_footprint_px)
         coarse += copy is not None
-        meshes.append(copy if copy is not None else (r.vertices, r.faces, r.normals))
-    offs = np.cumsum([0] + [len(m[0]) for m in meshes])
-    vertices = np.concatenate([np.asarray(m[0], np.float64) for m in meshes])
-    normals = np.concatenate([np.asarray(m[2], np.float64) for m in meshes])
-    faces = np.concatenate(
-        [
-            (face_eye(m[0], m[1], eye) if r.two_sided else np.asarray(m[1], np.int64)) + o
-            for r, m, o in zip(reflectors, meshes, offs, strict=False)
-        ]
+        if copy is None:
+            meshes.append(CameraMesh(r.vertices, r.faces, r.normals, r.two_sided, r.key))
+        else:  # the copy is cached (reflector_lod): the GPU knows it by identity
+            meshes.append(CameraMesh(*copy, two_sided=r.two_sided))
+    built = (constructor or construct_cameras)(
+        meshes, np.asarray(eye, np.float64), vp, viewport, min_footprint_px
     )
-    owner = np.repeat(np.arange(len(meshes)), [len(m[1]) for m in meshes])
-    all_cams = build_c3rcs(vertices, faces, np.asarray(eye, np.float64), normals, dtype=np.float64)
-    off, small = _screen_filter(all_cams, vp, viewport, min_footprint_px)
-    cams = all_cams.subset(~off & ~small)
+    cams, normals, faces, owner = built.cams, built.normals, built.faces, built.owner
     n_refined = 0
     if max_ray_error_px is not None and cams.count and sources:
         # Smaller cameras where the interpolated construction rays stray from the mirror's exact ones
@@ -479,14 +455,8 @@ def plan_frame(
     stats = FrameStats(
         reflector_triangles=int(len(faces)),
         cameras=int(cams.count),
-        skipped={
-            **{
-                k: v for k, v in all_cams.skipped.items() if k in ("degenerate", "eye_on_plane", "backfacing")
-            },
-            "off_screen": int(np.count_nonzero(off)),
-            "small_footprint": int(np.count_nonzero(small)),
-        },
-        normal_fixes={k: v for k, v in all_cams.skipped.items() if k in NORMAL_FIXES},
+        skipped={k: int(cams.skipped.get(k, 0)) for k in SKIP_KEYS},
+        normal_fixes={k: int(cams.skipped.get(k, 0)) for k in NORMAL_FIXES},
         planar_cameras=int(np.count_nonzero(planar)),
         multi_cameras=int(np.count_nonzero(multi)),
         multi_beyond_reach=stats_multi_far,

@@ -43,6 +43,7 @@ from .compute_forward import (
     supported,
     sync,
 )
+from .construct import GPUConstructor
 from .cull import CullLists, gpu_cull_source
 from .targets import (
     CAMS_SHIFT,
@@ -118,6 +119,9 @@ def _mat(m: np.ndarray) -> Matrix:
 
 
 FORWARD_PATHS = ("auto", "compute", "vertex")
+# With GPU culling, the cameras are built in compute too (gpu/construct.py); C3RC_GPU_CONSTRUCTION=0
+# builds them in numpy, to compare.
+GPU_CONSTRUCTION = os.environ.get("C3RC_GPU_CONSTRUCTION", "1") != "0"
 CULL_PATHS = ("auto", "gpu", "numpy")
 SPLAT_RADIUS_PX = (0.5, 12.0)  # compute path: splat radius clamp (a centre within 0.5 px of a pixel's)
 FOOTPRINT_SPACINGS = 2.5  # compute path: splat radius in sample spacings (see docs/BENCHMARKS.md)
@@ -173,6 +177,7 @@ class ReflectionRenderer:
         self._asked_cull = cull_path
         self._cull_path: str | None = None
         self._cull_lists = CullLists()  # the GPU culling's list images, kept between frames
+        self._constructor = GPUConstructor()  # with GPU culling: the reflector meshes, kept on the GPU
         self._forward_path: str | None = None
         self._compute: ComputeForward | None = None
         self._origin = np.zeros(3)
@@ -255,6 +260,7 @@ class ReflectionRenderer:
         self._gbuffer = None
         self._lights.clear()
         self._cull_lists.clear()
+        self._constructor.free()
         if self._compute is not None:
             self._compute.free()
         self._plan = self._plan_key = None
@@ -316,6 +322,8 @@ class ReflectionRenderer:
             max_ray_error_px=inputs.max_ray_error_px,
             thin_px=inputs.thin_px,
             culler=partial(gpu_cull_source, lists=self._cull_lists) if self.cull_path == "gpu" else None,
+            # The GPU's backward phase implies compute shaders: the cameras are built there too.
+            constructor=self._constructor if self.cull_path == "gpu" and GPU_CONSTRUCTION else None,
         )
         plan.stats.cull_path = self.cull_path
         plan.stats.valid_ratio_source = cache(

@@ -1,0 +1,194 @@
+"""The frame's C3RC construction on the GPU: ``core.construction.construct_cameras`` in one compute
+dispatch a reflector mesh (c3rc_construct.comp.glsl), one invocation a triangle.
+
+Each mesh goes to the GPU once (its corners relative to its centre, so float32 keeps its accuracy far
+from the origin; the degenerate test, which does not depend on the eye, decided in float64); a frame
+uploads the eye and the view. The construction rays come back per triangle with each triangle's verdict,
+and the CPU gathers the kept ones into a ``C3RCSet``: the base vertices from the float64 mesh, the rays
+renormalised in float64. A triangle whose eye side float32 cannot tell (the eye within rounding of its
+plane) is decided by the float64 reference, so every verdict but the screen tests' (whose thresholds are
+heuristics) is the reference's.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import gpu
+import numpy as np
+from mathutils import Matrix
+
+from ... import gpu_shaders
+from ..core.c3rc import C3RCSet, _coefficients, degenerate_triangles
+from ..core.construction import (
+    NORMAL_FIXES,
+    SKIP_KEYS,
+    CameraMesh,
+    Construction,
+    build_screened,
+    concatenated,
+)
+from ..core.orient import face_eye
+from .targets import GPU_CLOCK, bind, read_texture_data
+
+CODES = gpu_shaders.CONSTRUCT_CODES
+SHIFT = gpu_shaders.CONSTRUCT_TRI_SHIFT
+ROW = 1 << SHIFT
+MAX_GROUPS_X = 32768
+CACHE_ENTRIES = 8  # meshes kept on the GPU (a scene's reflectors and their coarse copies)
+# Each code's count in skipped (KEEP and UNSURE have none: UNSURE is recounted by the reference).
+_SKIP_OF = {
+    CODES[c]: k
+    for c, k in zip(
+        ("DEGENERATE", "EYE_ON_PLANE", "BACKFACING", "OFF_SCREEN", "SMALL"), SKIP_KEYS, strict=True
+    )
+}
+
+
+@dataclass
+class _GPUMesh:
+    """One mesh on the GPU and what the CPU keeps of it."""
+
+    vertices: np.ndarray  # the caller's array (identity: the cache's check when there is no key)
+    centre: np.ndarray  # (3,) float64
+    corners: np.ndarray  # (F, 3, 3) float64, world
+    tris: object  # GPUTexture, 6 texels a triangle
+    rays: object  # GPUTexture, 3 texels a triangle
+    n_tris: int
+
+
+def _matrix(m: np.ndarray) -> Matrix:
+    return Matrix(np.asarray(m, np.float64).tolist())
+
+
+def _tri_rows(mesh: CameraMesh, centre: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """(rows, 6 ROW, 4) float32: each triangle's relative corners (w: degenerate) and normals."""
+    f = np.asarray(mesh.faces, np.int64)
+    n = len(f)
+    rows = np.zeros((max(1, -(-n // ROW)) * ROW, 6, 4), np.float32)
+    rows[:n, 0:3, :3] = corners - centre
+    rows[:n, 0, 3] = degenerate_triangles(corners, np.float64)
+    rows[:n, 3:6, :3] = np.asarray(mesh.normals, np.float64)[f]
+    return rows.reshape(-1, 6 * ROW, 4)
+
+
+class GPUConstructor:
+    """``construct_cameras`` on the GPU; keeps the last CACHE_ENTRIES meshes there."""
+
+    def __init__(self) -> None:
+        self._meshes: OrderedDict[object, _GPUMesh] = OrderedDict()
+        self._joined: tuple[tuple[int, ...], tuple] | None = None  # the last frame's concatenation
+        self.uploads = 0  # meshes sent to the GPU (a test's count)
+        self.unsure = 0  # the last frame's triangles float32 could not decide (the reference did)
+
+    def free(self) -> None:
+        self._meshes.clear()
+        self._joined = None
+
+    def _mesh(self, mesh: CameraMesh) -> _GPUMesh:
+        key = ("key", mesh.key) if mesh.key is not None else ("id", id(mesh.vertices))
+        hit = self._meshes.get(key)
+        same = hit is not None and hit.n_tris == len(mesh.faces)
+        if same and (mesh.key is not None or hit.vertices is mesh.vertices):
+            self._meshes.move_to_end(key)
+            return hit
+        vertices = np.asarray(mesh.vertices, np.float64)
+        corners = vertices[np.asarray(mesh.faces, np.int64)]
+        lo, hi = (vertices.min(0), vertices.max(0)) if len(vertices) else (np.zeros(3), np.zeros(3))
+        centre = 0.5 * (lo + hi)
+        rows = _tri_rows(mesh, centre, corners)
+        height = rows.shape[0]
+        buf = gpu.types.Buffer("FLOAT", rows.size, rows.ravel())
+        tris = gpu.types.GPUTexture((6 * ROW, height), format="RGBA32F", data=buf)
+        rays = gpu.types.GPUTexture((3 * ROW, height), format="RGBA32F")
+        entry = _GPUMesh(mesh.vertices, centre, corners, tris, rays, len(corners))
+        self._meshes[key] = entry
+        self.uploads += 1
+        while len(self._meshes) > CACHE_ENTRIES:
+            self._meshes.popitem(last=False)
+        return entry
+
+    def _rays(
+        self, entry: _GPUMesh, two_sided: bool, eye: np.ndarray, vp: np.ndarray, screen: tuple
+    ) -> np.ndarray:
+        """(F, 3, 4) the shader's output for one mesh: rays (xyz) and the verdicts (w)."""
+        shift = np.eye(4)
+        shift[:3, 3] = entry.centre
+        shader = gpu_shaders.get("c3rc_construct")
+        bind(
+            shader,
+            ints={"n_tris": entry.n_tris, "two_sided": int(two_sided)},
+            floats={
+                "view_proj": _matrix(vp @ shift),
+                "eye": (*(eye - entry.centre), 1.0),
+                "screen": screen,
+            },
+            samplers={"tris_tex": entry.tris},
+            images={"rays_img": entry.rays},
+        )
+        local = gpu_shaders.SPECS["c3rc_construct"].local_size[0]
+        groups = max(1, -(-entry.n_tris // local))
+        gx = min(groups, MAX_GROUPS_X)
+        with GPU_CLOCK:
+            gpu.compute.dispatch(shader, gx, -(-groups // gx), 1)
+        out = np.asarray(read_texture_data(entry.rays), np.float32)
+        return out.reshape(-1, 3, 4)[: entry.n_tris]
+
+    def __call__(
+        self,
+        meshes: list[CameraMesh],
+        eye: np.ndarray,
+        view_proj: np.ndarray,
+        viewport: tuple[int, int],
+        min_px: float,
+    ) -> Construction:
+        eye = np.asarray(eye, np.float64)
+        vp = np.asarray(view_proj, np.float64)
+        entries = [self._mesh(m) for m in meshes]
+        ids = tuple(id(e) for e in entries)
+        if self._joined is None or self._joined[0] != ids:
+            vertices, normals, faces, owner = concatenated(meshes)
+            corners = np.concatenate([e.corners for e in entries])
+            self._joined = (ids, (vertices, normals, faces, owner, corners))
+        vertices, normals, faces, owner, corners = self._joined[1]
+        screen = (float(viewport[0]), float(viewport[1]), float(min_px), 0.0)
+        out = np.concatenate(
+            [self._rays(e, m.two_sided, eye, vp, screen) for e, m in zip(entries, meshes, strict=True)]
+        )
+        code = np.rint(out[:, 0, 3]).astype(np.int64)
+        turned = out[:, 2, 3] > 0.5
+        if turned.any():  # two-sided triangles wound to the eye, as the cameras are
+            faces = np.where(turned[:, None], faces[:, [0, 2, 1]], faces)
+        counts = np.bincount(code, minlength=len(CODES))
+        skipped = {k: int(counts[c]) for c, k in _SKIP_OF.items()}
+        made = (code == CODES["KEEP"]) | (code == CODES["OFF_SCREEN"]) | (code == CODES["SMALL"])
+        fixes = np.rint(out[made, 1, 3]).astype(np.int64)
+        for k, name in enumerate(NORMAL_FIXES):  # zero + 4 flipped + 16 tilted corners
+            skipped[name] = int(((fixes >> (2 * k)) & 3).sum())
+
+        tri = np.flatnonzero(code == CODES["KEEP"])
+        v = corners[tri]
+        v = np.where(turned[tri, None, None], v[:, [0, 2, 1]], v)
+        d = out[tri, :, :3].astype(np.float64)
+        d /= np.linalg.norm(d, axis=-1, keepdims=True)
+        unsure = np.flatnonzero(code == CODES["UNSURE"])
+        self.unsure = len(unsure)
+        if len(unsure):
+            # The float64 reference decides these (their faces wound as face_eye winds them).
+            sub = faces[unsure]
+            two = np.repeat([m.two_sided for m in meshes], [len(m.faces) for m in meshes])[unsure]
+            if two.any():
+                sub = np.where(two[:, None], face_eye(vertices, sub, eye), sub)
+                faces = faces.copy()
+                faces[unsure] = sub
+            ref = build_screened(vertices, sub, normals, eye, vp, viewport, min_px)
+            for k in (*SKIP_KEYS, *NORMAL_FIXES):
+                skipped[k] += int(ref.skipped.get(k, 0))
+            order = np.argsort(np.concatenate([tri, unsure[ref.tri]]), kind="stable")
+            tri = np.concatenate([tri, unsure[ref.tri]])[order]
+            v = np.concatenate([v, ref.v])[order]
+            d = np.concatenate([d, ref.d])[order]
+        L, ca, cb, n0, n1, n2 = _coefficients(v, d)
+        cams = C3RCSet(v, d, tri.astype(np.int64), L, ca, cb, n0, n1, n2, skipped)
+        return Construction(cams, vertices, normals, faces, owner)

@@ -1,0 +1,183 @@
+"""The C3RC construction in compute (gpu/construct.py, c3rc_construct.comp.glsl) against the float64
+reference (core/construction.py): the same cameras from the same triangles, the same counts of what was
+left out and why, rays within float32 rounding; stiff cases: degenerate and sliver triangles, zero and
+flipped normals, grazing views that Cycles' tilt corrects, a two-sided mesh, the eye within rounding of
+a triangle's plane, a mesh far from the origin."""
+
+import numpy as np
+import pytest
+
+from c3rc_reflections.addon.core.construction import CameraMesh, construct_cameras
+from c3rc_reflections.addon.core.valid_reflection import valid_reflection_normal
+from c3rc_reflections.addon.dev import shapes
+
+pytestmark = pytest.mark.gpu
+
+
+def _constructor():
+    from c3rc_reflections.addon.gpu.compute_forward import supported
+
+    if not supported():
+        pytest.skip("Blender 4.5 builds the cameras in numpy only (no compute path)")
+    from c3rc_reflections.addon.gpu.construct import GPUConstructor
+
+    return GPUConstructor()
+
+
+def _view(eye, target=(0.0, 0.0, 0.0), size=(256, 256)):
+    """A perspective view_proj (column vectors) from ``eye`` to ``target``."""
+    eye, target = np.asarray(eye, float), np.asarray(target, float)
+    f = target - eye
+    f /= np.linalg.norm(f)
+    up = np.array([0.0, 0.0, 1.0]) if abs(f[2]) < 0.99 else np.array([0.0, 1.0, 0.0])
+    s = np.cross(f, up)
+    s /= np.linalg.norm(s)
+    u = np.cross(s, f)
+    view = np.eye(4)
+    view[0, :3], view[1, :3], view[2, :3] = s, u, -f
+    view[:3, 3] = -view[:3, :3] @ eye
+    n, far, t = 0.05, 1e6, np.tan(np.radians(25))
+    proj = np.zeros((4, 4))
+    proj[0, 0] = 1 / (t * size[0] / size[1])
+    proj[1, 1] = 1 / t
+    proj[2, 2] = -(far + n) / (far - n)
+    proj[2, 3] = -2 * far * n / (far - n)
+    proj[3, 2] = -1
+    return proj @ view, size
+
+
+def _stiff_sphere(rng, offset=0.0):
+    """A bumpy sphere with stiff triangles: degenerate ones, zero and flipped normals, normals far from
+    the face's (grazing reflections that Cycles' tilt corrects)."""
+    v, f = shapes.uv_sphere(1.0, 48, 24)
+    v = np.asarray(v, float)
+    n = v / np.linalg.norm(v, axis=1, keepdims=True)
+    v = v * (1 + 0.02 * rng.normal(size=(len(v), 1)))
+    n = n + 0.6 * rng.normal(size=n.shape) * (rng.random((len(n), 1)) < 0.1)  # strongly bent normals
+    n[rng.choice(len(n), 20, replace=False)] = 0.0  # zero normals
+    flip = rng.choice(len(n), 20, replace=False)
+    n[flip] = -n[flip]  # normals against the face's
+    f = np.asarray(f, np.int64)
+    f = np.concatenate([f, [[0, 0, 1], [2, 2, 2]], f[:5, [0, 1, 1]]])  # degenerate triangles
+    return v + offset, f, n
+
+
+def _tilted(built, eye):
+    """(N, 3) the corners whose normal Cycles' tilt changed (as build_c3rcs fixes them first)."""
+    v = built.cams.v
+    fn = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+    fn /= np.linalg.norm(fn, axis=1, keepdims=True)
+    n = built.normals[built.faces[built.cams.tri]]
+    length = np.linalg.norm(n, axis=-1, keepdims=True)
+    n = np.where(length > 0, n / np.where(length > 0, length, 1), fn[:, None])
+    n = np.where((np.einsum("nij,nj->ni", n, fn) < 0)[..., None], -n, n)
+    to_eye = eye - v
+    to_eye /= np.linalg.norm(to_eye, axis=-1, keepdims=True)
+    t = valid_reflection_normal(np.repeat(fn, 3, 0), to_eye.reshape(-1, 3), n.reshape(-1, 3))
+    return np.any(t.reshape(n.shape) != n, axis=-1)
+
+
+def _compare(ref, gpu, eye):
+    assert np.array_equal(ref.cams.tri, gpu.cams.tri)
+    assert ref.cams.skipped == gpu.cams.skipped
+    assert np.array_equal(ref.faces[ref.cams.tri], gpu.faces[gpu.cams.tri])
+    assert np.array_equal(ref.cams.v, gpu.cams.v)
+    angle = np.linalg.norm(ref.cams.d - gpu.cams.d, axis=-1)
+    tilted = _tilted(ref, eye)
+    # float32 rays: the GPU's normalize is good to a few 1e-7 (llvmpipe: 3e-6 at worst); Cycles' tilt
+    # takes the square root of a difference, which can lose half the digits (sqrt(eps32) = 3.5e-4)
+    assert angle[~tilted].max(initial=0) < 1e-5, angle[~tilted].max()
+    assert angle[tilted].max(initial=0) < 5e-4, angle[tilted].max()
+    # the cubic's data is derived in float64 from v and d (c3rc._coefficients), as the reference's
+    assert np.array_equal(ref.cams.L, gpu.cams.L) and gpu.cams.coef_a.dtype == np.float64
+
+
+@pytest.mark.parametrize("offset", [0.0, 1e4])
+@pytest.mark.parametrize("eye", [(0.3, -4.0, 1.2), (1.5, 0.2, 0.4)])
+def test_gpu_cameras_are_the_reference_cameras(gpu_info, offset, eye):
+    rng = np.random.default_rng(3)
+    v, f, n = _stiff_sphere(rng, offset)
+    eye = np.asarray(eye) + offset
+    vp, size = _view(eye, (offset, offset, offset))
+    meshes = [CameraMesh(v, f, n)]
+    ref = construct_cameras(meshes, eye, vp, size, 0.5)
+    gpu = _constructor()(meshes, eye, vp, size, 0.5)
+    s = ref.cams.skipped
+    # the stiff cases occur (else the test tests less than it says)
+    assert s["degenerate"] == 7 and s["backfacing"] > 500 and s["tilted_normal"] > 0
+    assert s["zero_normal"] > 0 and s["flipped_normal"] > 0 and ref.cams.count > 50
+    _compare(ref, gpu, eye)
+
+
+def test_screen_tests_match_the_reference(gpu_info):
+    """Triangles off screen, behind the eye and under the footprint floor: the same verdicts."""
+    rng = np.random.default_rng(5)
+    v, f, n = _stiff_sphere(rng)
+    eye = np.array([0.2, -1.6, 0.3])  # close: part of the sphere off screen, part small
+    vp, size = _view(eye, (0.9, 0.0, 0.0), (96, 64))
+    meshes = [CameraMesh(v, f, n)]
+    ref = construct_cameras(meshes, eye, vp, size, 4.0)
+    gpu = _constructor()(meshes, eye, vp, size, 4.0)
+    assert ref.cams.skipped["off_screen"] > 100 and ref.cams.skipped["small_footprint"] > 10
+    _compare(ref, gpu, eye)
+
+
+def test_two_sided_triangles_turn_to_the_eye(gpu_info):
+    """An open hemisphere seen from inside and outside: every triangle mirrors on the eye's side."""
+    v, f = shapes.uv_sphere(1.0, 32, 16)
+    v = np.asarray(v, float)
+    f = np.asarray(f, np.int64)
+    f = f[v[f].mean(1)[:, 2] > 0]  # the upper half, open
+    n = v / np.linalg.norm(v, axis=1, keepdims=True)
+    constructor = _constructor()
+    for eye in ((0.2, -3.0, 2.5), (0.1, 0.2, 0.3)):
+        eye = np.asarray(eye)
+        vp, size = _view(eye, (0.0, 0.0, 0.5))
+        meshes = [CameraMesh(v, f, n, two_sided=True)]
+        ref = construct_cameras(meshes, eye, vp, size, 0.5)
+        gpu = constructor(meshes, eye, vp, size, 0.5)
+        assert ref.cams.skipped["backfacing"] == 0 and ref.cams.count > 50
+        _compare(ref, gpu, eye)
+
+
+def test_eye_within_rounding_of_a_plane_is_decided_in_float64(gpu_info):
+    """Large triangles whose plane passes within float32 rounding of the eye, on either side of it or
+    through it: float32 cannot tell the side, the float64 reference does."""
+    eye = np.array([0.0, -5.0, 0.0])
+    heights = [0.0, 1e-12, -1e-12, 1e-9, -1e-9, 1e-7, -1e-7]  # the eye's height above each plane
+    v, f, n = [], [], []
+    for k, h in enumerate(heights):
+        x = 3.0 * k - 9.0
+        quad = np.array([[x, 0.0, -h], [x + 2.0, 0.0, -h], [x + 2.0, 4.0, -h], [x, 4.0, -h]])
+        f += [[4 * k, 4 * k + 1, 4 * k + 2], [4 * k, 4 * k + 2, 4 * k + 3]]
+        v.append(quad)
+        n.append(np.tile([0.0, 0.0, 1.0], (4, 1)))
+    v, f, n = np.concatenate(v), np.asarray(f), np.concatenate(n)
+    vp, size = _view(eye, (0.0, 2.0, 0.0))
+    meshes = [CameraMesh(v, f, n)]
+    ref = construct_cameras(meshes, eye, vp, size, 0.0)
+    constructor = _constructor()
+    gpu = constructor(meshes, eye, vp, size, 0.0)
+    assert constructor.unsure >= 8  # the heights up to 1e-9: float32 cannot tell their side
+    assert ref.cams.skipped["eye_on_plane"] >= 2 and ref.cams.skipped["backfacing"] >= 2
+    assert ref.cams.count >= 2  # the planes just below the eye face it
+    _compare(ref, gpu, eye)
+
+
+def test_a_mesh_goes_to_the_gpu_once(gpu_info):
+    rng = np.random.default_rng(1)
+    v, f, n = _stiff_sphere(rng)
+    constructor = _constructor()
+    eye = np.array([0.3, -4.0, 1.2])
+    vp, size = _view(eye)
+    keyed = CameraMesh(v, f, n, key="sphere")
+    for k in range(3):  # the eye moves: the mesh stays
+        constructor([keyed], eye + 0.1 * k, vp, size, 0.5)
+    assert constructor.uploads == 1
+    constructor([CameraMesh(v, f, n)], eye, vp, size, 0.5)  # no key: known by its array
+    constructor([CameraMesh(v, f, n)], eye, vp, size, 0.5)
+    assert constructor.uploads == 2
+    moved = v + 1.0
+    out = constructor([CameraMesh(moved, f, n)], eye, vp, size, 0.5)  # another array: uploaded
+    assert constructor.uploads == 3
+    assert np.array_equal(out.cams.v, construct_cameras([CameraMesh(moved, f, n)], eye, vp, size, 0.5).cams.v)
