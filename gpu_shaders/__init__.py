@@ -213,8 +213,9 @@ SPECS: dict[str, ShaderSpec] = {
             ("VEC4", "screen"),
             ("INT", "n_tris"),
             ("INT", "two_sided"),
+            ("INT", "n_reach"),
         ),  # fmt: skip
-        samplers=("tris_tex",),
+        samplers=("tris_tex", "reach_tex"),
         images=(("RGBA32F", "FLOAT_2D", "rays_img", "WRITE"),),
         vertex_lib=("c3rc_valid.glsl",),
         defines=(

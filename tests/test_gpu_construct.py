@@ -181,3 +181,74 @@ def test_a_mesh_goes_to_the_gpu_once(gpu_info):
     out = constructor([CameraMesh(moved, f, n)], eye, vp, size, 0.5)  # another array: uploaded
     assert constructor.uploads == 3
     assert np.array_equal(out.cams.v, construct_cameras([CameraMesh(moved, f, n)], eye, vp, size, 0.5).cams.v)
+
+
+def _tube_inputs(segments=12, two_sided=False):
+    """A coarse smooth tube beside a box: tall triangles whose interpolated rays stray (core/refine.py)."""
+    import scenes_numpy as S
+
+    from c3rc_reflections.addon.core.frame import FrameInputs, Reflector
+    from c3rc_reflections.addon.core.views import look_at, perspective
+
+    v, f, n = shapes.tube(segments)
+    box = shapes.box((0.4, 0.4, 0.4))
+    src = S.source("box", *box, (0.85, 0.3, 0.1), 20000, S.translation(0.6, -1.0, 0.2))
+    return FrameInputs(
+        view_matrix=look_at((0.2, -4.5, 2.8), (0.0, 0.0, 0.5)),
+        projection_matrix=perspective(np.radians(35.0), 1.0, 0.05, 100.0),
+        viewport=(256, 256),
+        reflectors=[Reflector("Tube", v, f, n, two_sided=two_sided)],
+        sources=[src],
+    )
+
+
+def test_screening_bounds_the_reference_screening(gpu_info):
+    """The GPU's refinement screening is never below the float64 bound on the longest edge (so no
+    camera that should split escapes the CPU's full bound), and not much above it."""
+    from c3rc_reflections.addon.core import frame, refine
+
+    inp = _tube_inputs()
+    r = inp.reflectors[0]
+    meshes = [CameraMesh(r.vertices, r.faces, r.normals)]
+    vp, eye = inp.view_proj, inp.eye
+    ref = construct_cameras(meshes, eye, vp, inp.viewport, inp.min_footprint_px)
+    gpu = _constructor()(
+        meshes, eye, vp, inp.viewport, inp.min_footprint_px, reach_points=frame._reach_points(inp.sources)
+    )
+    cams = ref.cams
+    px, front = refine._screen(cams.v, vp, inp.viewport)
+    corner = refine.corner_normals(cams, ref.normals[ref.faces[cams.tri]])
+    want = refine._longest_edge_error(cams, corner, eye, px, front, frame._reach(cams, inp.sources))
+    want = np.where(refine._area_px(px) >= 4.0 * inp.min_footprint_px, want, 0.0)
+    assert np.count_nonzero(want > 0.25) >= 4  # the tube's cameras need the full bound
+    assert np.all(gpu.screening >= want), np.min(gpu.screening - want)
+    assert np.all(gpu.screening <= 1.01 * want + 1e-3)
+
+
+@pytest.mark.parametrize("two_sided", [False, True])
+def test_a_plan_built_on_the_gpu_is_the_reference_plan(gpu_info, two_sided):
+    """plan_frame with the GPU's cameras: the same cameras, refined ones included, the same planar and
+    multiple-projection cameras and the same candidate pairs as with numpy's."""
+    from c3rc_reflections.addon.core.frame import plan_frame
+
+    inp = _tube_inputs(two_sided=two_sided)
+    args = (inp.reflectors, inp.eye, inp.view_proj, inp.viewport, inp.sources)
+    ref = plan_frame(*args)
+    gpu = plan_frame(*args, constructor=_constructor())
+    assert (
+        ref.stats.refined_cameras > 0 and (ref.stats.multi_cameras > 0) == two_sided
+    )  # the inside is concave
+    assert ref.stats == replace_times(gpu.stats, ref.stats)
+    assert np.array_equal(ref.cams.tri, gpu.cams.tri)
+    assert np.allclose(ref.cams.v, gpu.cams.v, rtol=0, atol=1e-12)
+    assert np.array_equal(ref.planar, gpu.planar) and np.array_equal(ref.multi, gpu.multi)
+    for a, b in zip(ref.sources, gpu.sources, strict=True):
+        pairs = [set(zip(x.cam.tolist(), x.start.tolist(), strict=True)) for x in (a, b)]
+        assert pairs[0] == pairs[1] and len(pairs[0]) > 0
+
+
+def replace_times(stats, like):
+    """``stats`` with ``like``'s timings (the only fields two plans of one frame may differ in)."""
+    from dataclasses import replace
+
+    return replace(stats, times_ms=like.times_ms)

@@ -42,6 +42,10 @@ class Construction:
     normals: np.ndarray  # (V, 3) float64
     faces: np.ndarray  # (F, 3) into ``vertices``, wound as the cameras are (two-sided: to the eye)
     owner: np.ndarray  # (F,) which mesh each triangle is from
+    # (N,) per camera, a bound of core/refine.py's screening (its longest edge's error, px): the
+    # cameras under half the threshold need no refinement; None: refine screens them itself.
+    screening: np.ndarray | None = None
+    planar: np.ndarray | None = None  # (F,) core/planar.py's verdict per triangle; None: per camera
 
 
 #: ``f(meshes, eye, view_proj, viewport, min_px) -> Construction``.

@@ -356,31 +356,49 @@ def plan_frame(
             meshes.append(CameraMesh(r.vertices, r.faces, r.normals, r.two_sided, r.key))
         else:  # the copy is cached (reflector_lod): the GPU knows it by identity
             meshes.append(CameraMesh(*copy, two_sided=r.two_sided))
+    kwargs = {} if constructor is None or not sources else {"reach_points": _reach_points(sources)}
     built = (constructor or construct_cameras)(
-        meshes, np.asarray(eye, np.float64), vp, viewport, min_footprint_px
+        meshes, np.asarray(eye, np.float64), vp, viewport, min_footprint_px, **kwargs
     )
     cams, normals, faces, owner = built.cams, built.normals, built.faces, built.owner
+
+    def planar_of(c: C3RCSet) -> np.ndarray:
+        """Planar cameras (core/planar.py): the constructor's per triangle, or per camera."""
+        if built.planar is not None:
+            return built.planar[c.tri]
+        face = np.cross(c.v[:, 1] - c.v[:, 0], c.v[:, 2] - c.v[:, 0])
+        return planar_cameras(normals[faces[c.tri]], face)
+
     n_refined = 0
     if max_ray_error_px is not None and cams.count and sources:
         # Smaller cameras where the interpolated construction rays stray from the mirror's exact ones
         # (core/refine.py): a coarse smooth reflector's tall triangles. Planar cameras project exactly.
-        corner = normals[faces[cams.tri]]
-        face = np.cross(cams.v[:, 1] - cams.v[:, 0], cams.v[:, 2] - cams.v[:, 0])
+        fixed = planar_of(cams)
+        if built.screening is not None:  # the constructor screened them: the bound for the rest only
+            screened = (built.screening > 0.5 * max_ray_error_px) & ~fixed
+            some = np.flatnonzero(screened)
+            corner, reach = np.zeros((cams.count, 3, 3)), np.zeros(cams.count)
+            few = cams.subset(some)
+            corner[some] = corner_normals(few, normals[faces[few.tri]])
+            reach[some] = _reach(few, sources)
+        else:
+            screened = None
+            corner = corner_normals(cams, normals[faces[cams.tri]])
+            reach = _reach(cams, sources)
         cams, n_refined = refine_cameras(
             cams,
-            corner_normals(cams, corner),
+            corner,
             np.asarray(eye, np.float64),
             vp,
             viewport,
-            _reach(cams, sources),
+            reach,
             min_footprint_px=min_footprint_px,
-            fixed=planar_cameras(corner, face),
+            fixed=fixed,
             max_error_px=max_ray_error_px,
+            screened=screened,
         )
     cam_reflector = owner[cams.tri]
-    f = faces[cams.tri]
-    fn = np.cross(cams.v[:, 1] - cams.v[:, 0], cams.v[:, 2] - cams.v[:, 0])
-    planar = planar_cameras(normals[f], fn)
+    planar = planar_of(cams)
     multi = np.zeros(cams.count, bool)
     if multiple_projections and cams.count and sources:
         mp = multi_projection_intervals(cams)
@@ -485,14 +503,19 @@ def plan_frame(
     )
 
 
-def _reach(cams: C3RCSet, sources: list[Source]) -> np.ndarray:
-    """(N,) how far from each camera a source's world box reaches: the farthest a reflected point lies."""
+def _reach_points(sources: list[Source]) -> np.ndarray:
+    """(8 sources, 3) the corners of the sources' boxes, world: the farthest bounds a reflected point."""
     corners = []
     for src in sources:  # a handful of objects
         box = box_corners(src.tree.node_lo[0], src.tree.node_hi[0])
         m = np.asarray(src.matrix_world, np.float64)
         corners.append(box @ m[:3, :3].T + m[:3, 3])
-    c = np.concatenate(corners)  # (8 sources, 3)
+    return np.concatenate(corners)
+
+
+def _reach(cams: C3RCSet, sources: list[Source]) -> np.ndarray:
+    """(N,) how far from each camera a source's world box reaches: the farthest a reflected point lies."""
+    c = _reach_points(sources)
     centre = cams.v.mean(axis=1)
     radius = np.max(np.linalg.norm(cams.v - centre[:, None], axis=-1), axis=1)
     far = np.sqrt(np.max(((centre[:, None, :] - c[None]) ** 2).sum(-1), axis=1))

@@ -166,22 +166,28 @@ def refine_cameras(
     fixed: np.ndarray | None = None,
     max_error_px: float = MAX_ERROR_PX,
     max_levels: int = MAX_LEVELS,
+    screened: np.ndarray | None = None,
 ) -> tuple[C3RCSet, int]:
     """(the cameras with those over ``max_error_px`` split into four, up to ``max_levels`` times; how many
     of the given cameras were split). ``normals``: (N, 3, 3) from :func:`corner_normals`; ``reach``: (N,)
     world distance to the farthest diffuse object; ``fixed``: (N,) cameras never split (a planar one's
-    pinhole projection is exact, core/planar.py). The cameras that stay keep their order; the pieces
-    follow them, each with its camera's ``tri``, in the cameras' dtype."""
+    pinhole projection is exact, core/planar.py); ``screened``: (N,) the cameras whose screening bound
+    (below) is over half the threshold, found by the caller (gpu/construct.py), or None to screen here;
+    only their rows of ``normals`` and ``reach`` are read then. The cameras that stay keep their order;
+    the pieces follow them, each with its camera's ``tri``, in the cameras' dtype."""
     if cams.count == 0 or max_levels <= 0:
         return cams, 0
     eye = np.asarray(eye, np.float64)
     vp = np.asarray(view_proj, np.float64)
     normals = np.asarray(normals, np.float64)
     reach = np.asarray(reach, np.float64)
-    px, front = _screen(cams.v.astype(np.float64), vp, viewport)
-    # Screening: the longest edge's bound, at half the threshold (another edge may be worse).
-    screen = _longest_edge_error(cams, normals, eye, px, front, reach) > 0.5 * max_error_px
-    screen &= _area_px(px) >= 4.0 * min_footprint_px
+    if screened is None:
+        px, front = _screen(cams.v.astype(np.float64), vp, viewport)
+        # Screening: the longest edge's bound, at half the threshold (another edge may be worse).
+        screen = _longest_edge_error(cams, normals, eye, px, front, reach) > 0.5 * max_error_px
+        screen &= _area_px(px) >= 4.0 * min_footprint_px
+    else:
+        screen = np.asarray(screened, bool).copy()
     if fixed is not None:
         screen &= ~np.asarray(fixed, bool)
     cand = np.flatnonzero(screen)

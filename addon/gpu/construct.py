@@ -30,7 +30,8 @@ from ..core.construction import (
     concatenated,
 )
 from ..core.orient import face_eye
-from .targets import GPU_CLOCK, bind, read_texture_data
+from ..core.planar import planar_cameras
+from .targets import GPU_CLOCK, bind, read_texture_data, texture_rgba32f
 
 CODES = gpu_shaders.CONSTRUCT_CODES
 SHIFT = gpu_shaders.CONSTRUCT_TRI_SHIFT
@@ -54,8 +55,9 @@ class _GPUMesh:
     centre: np.ndarray  # (3,) float64
     corners: np.ndarray  # (F, 3, 3) float64, world
     tris: object  # GPUTexture, 6 texels a triangle
-    rays: object  # GPUTexture, 3 texels a triangle
+    rays: object  # GPUTexture, 4 texels a triangle
     n_tris: int
+    planar: np.ndarray  # (F, 2) bool: core/planar.py's verdict, as wound and turned (float64, once)
 
 
 def _matrix(m: np.ndarray) -> Matrix:
@@ -101,8 +103,11 @@ class GPUConstructor:
         height = rows.shape[0]
         buf = gpu.types.Buffer("FLOAT", rows.size, rows.ravel())
         tris = gpu.types.GPUTexture((6 * ROW, height), format="RGBA32F", data=buf)
-        rays = gpu.types.GPUTexture((3 * ROW, height), format="RGBA32F")
-        entry = _GPUMesh(mesh.vertices, centre, corners, tris, rays, len(corners))
+        rays = gpu.types.GPUTexture((4 * ROW, height), format="RGBA32F")
+        fn = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+        corner_n = np.asarray(mesh.normals, np.float64)[np.asarray(mesh.faces, np.int64)]
+        planar = np.stack([planar_cameras(corner_n, fn), planar_cameras(corner_n, -fn)], axis=1)
+        entry = _GPUMesh(mesh.vertices, centre, corners, tris, rays, len(corners), planar)
         self._meshes[key] = entry
         self.uploads += 1
         while len(self._meshes) > CACHE_ENTRIES:
@@ -110,21 +115,30 @@ class GPUConstructor:
         return entry
 
     def _rays(
-        self, entry: _GPUMesh, two_sided: bool, eye: np.ndarray, vp: np.ndarray, screen: tuple
+        self,
+        entry: _GPUMesh,
+        two_sided: bool,
+        eye: np.ndarray,
+        vp: np.ndarray,
+        screen: tuple,
+        reach: np.ndarray,
     ) -> np.ndarray:
-        """(F, 3, 4) the shader's output for one mesh: rays (xyz) and the verdicts (w)."""
+        """(F, 4, 4) the shader's output for one mesh: rays (xyz), the verdicts (w), the screening."""
         shift = np.eye(4)
         shift[:3, 3] = entry.centre
         shader = gpu_shaders.get("c3rc_construct")
+        rows = np.zeros((max(len(reach), 1), 4), np.float32)
+        rows[: len(reach), :3] = reach - entry.centre
+        reach_tex = texture_rgba32f(rows, len(rows))[0]
         bind(
             shader,
-            ints={"n_tris": entry.n_tris, "two_sided": int(two_sided)},
+            ints={"n_tris": entry.n_tris, "two_sided": int(two_sided), "n_reach": len(reach)},
             floats={
                 "view_proj": _matrix(vp @ shift),
                 "eye": (*(eye - entry.centre), 1.0),
                 "screen": screen,
             },
-            samplers={"tris_tex": entry.tris},
+            samplers={"tris_tex": entry.tris, "reach_tex": reach_tex},
             images={"rays_img": entry.rays},
         )
         local = gpu_shaders.SPECS["c3rc_construct"].local_size[0]
@@ -133,7 +147,7 @@ class GPUConstructor:
         with GPU_CLOCK:
             gpu.compute.dispatch(shader, gx, -(-groups // gx), 1)
         out = np.asarray(read_texture_data(entry.rays), np.float32)
-        return out.reshape(-1, 3, 4)[: entry.n_tris]
+        return out.reshape(-1, 4, 4)[: entry.n_tris]
 
     def __call__(
         self,
@@ -142,8 +156,14 @@ class GPUConstructor:
         view_proj: np.ndarray,
         viewport: tuple[int, int],
         min_px: float,
+        reach_points: np.ndarray | None = None,
     ) -> Construction:
+        """``construct_cameras``; with ``reach_points`` (world points whose farthest from a camera
+        bounds how far its reflected points lie), each camera's refinement screening too."""
         eye = np.asarray(eye, np.float64)
+        reach = (
+            np.zeros((0, 3)) if reach_points is None else np.asarray(reach_points, np.float64).reshape(-1, 3)
+        )
         vp = np.asarray(view_proj, np.float64)
         entries = [self._mesh(m) for m in meshes]
         ids = tuple(id(e) for e in entries)
@@ -154,7 +174,7 @@ class GPUConstructor:
         vertices, normals, faces, owner, corners = self._joined[1]
         screen = (float(viewport[0]), float(viewport[1]), float(min_px), 0.0)
         out = np.concatenate(
-            [self._rays(e, m.two_sided, eye, vp, screen) for e, m in zip(entries, meshes, strict=True)]
+            [self._rays(e, m.two_sided, eye, vp, screen, reach) for e, m in zip(entries, meshes, strict=True)]
         )
         code = np.rint(out[:, 0, 3]).astype(np.int64)
         turned = out[:, 2, 3] > 0.5
@@ -170,8 +190,9 @@ class GPUConstructor:
         tri = np.flatnonzero(code == CODES["KEEP"])
         v = corners[tri]
         v = np.where(turned[tri, None, None], v[:, [0, 2, 1]], v)
-        d = out[tri, :, :3].astype(np.float64)
+        d = out[tri, :3, :3].astype(np.float64)
         d /= np.linalg.norm(d, axis=-1, keepdims=True)
+        screening = out[tri, 3, 0].astype(np.float64)
         unsure = np.flatnonzero(code == CODES["UNSURE"])
         self.unsure = len(unsure)
         if len(unsure):
@@ -180,6 +201,8 @@ class GPUConstructor:
             two = np.repeat([m.two_sided for m in meshes], [len(m.faces) for m in meshes])[unsure]
             if two.any():
                 sub = np.where(two[:, None], face_eye(vertices, sub, eye), sub)
+                turned = turned.copy()
+                turned[unsure] = np.any(sub != faces[unsure], axis=1)
                 faces = faces.copy()
                 faces[unsure] = sub
             ref = build_screened(vertices, sub, normals, eye, vp, viewport, min_px)
@@ -189,6 +212,17 @@ class GPUConstructor:
             tri = np.concatenate([tri, unsure[ref.tri]])[order]
             v = np.concatenate([v, ref.v])[order]
             d = np.concatenate([d, ref.d])[order]
+            screening = np.concatenate([screening, np.full(ref.count, np.inf)])[order]  # not screened
         L, ca, cb, n0, n1, n2 = _coefficients(v, d)
         cams = C3RCSet(v, d, tri.astype(np.int64), L, ca, cb, n0, n1, n2, skipped)
-        return Construction(cams, vertices, normals, faces, owner)
+        planar = np.concatenate([e.planar for e in entries])
+        planar = np.where(turned, planar[:, 1], planar[:, 0])
+        return Construction(
+            cams,
+            vertices,
+            normals,
+            faces,
+            owner,
+            screening=screening if reach_points is not None else None,
+            planar=planar,
+        )
