@@ -252,3 +252,50 @@ def replace_times(stats, like):
     from dataclasses import replace
 
     return replace(stats, times_ms=like.times_ms)
+
+
+@pytest.mark.parametrize("offset", [0.0, 1e3])
+def test_folds_and_pixels_per_bary_bound_the_reference(gpu_info, offset):
+    """Per camera, the GPU's first fold is never after core/sweeping.py's (else a camera that may show
+    a point twice would solve for one root) and its pixels per barycentric unit never under
+    core/lod.py's (else the level of detail would draw a node coarser than its bound allows), both
+    against the float64 analysis of the same cameras, on a concave dish (folds at its focus) and a
+    bumpy sphere (none)."""
+    from c3rc_reflections.addon.core.lod import pixels_per_bary
+    from c3rc_reflections.addon.core.sweeping import first_fold
+
+    v, f = shapes.uv_sphere(1.0, 48, 24)
+    v, f = np.asarray(v, float), np.asarray(f, np.int64)
+    dish = f[v[f].mean(1)[:, 2] < -0.3]  # a spherical cap, seen from inside: a concave mirror
+    n = v / np.linalg.norm(v, axis=1, keepdims=True)
+    bumpy = _stiff_sphere(np.random.default_rng(2))
+    o = np.full(3, offset)
+    cases = [
+        (CameraMesh(v + o, dish, n, two_sided=True), np.array([0.3, -0.4, 0.6])),
+        (CameraMesh(bumpy[0] + o, bumpy[1], bumpy[2]), np.array([0.3, -4.0, 1.2])),
+    ]
+    constructor = _constructor()
+    folds = 0
+    for mesh, eye in cases:
+        vp, size = _view(eye + o, o - [0.0, 0.0, 0.5])
+        gpu = constructor([mesh], eye + o, vp, size, 0.5)
+        want_fold, want_ppb = first_fold(gpu.cams), pixels_per_bary(gpu.cams.v, vp, size)
+        finite = np.isfinite(want_fold)
+        assert np.all(np.isfinite(gpu.fold[finite]))
+        # Where float64 finds none, float32 may find one where a ray's side quadratic comes within its
+        # rounding of zero (near-parallel rays, the bumpy sphere's bent normals): a camera then solves
+        # for more roots than it needs, never fewer.
+        extra = np.count_nonzero(np.isfinite(gpu.fold) & ~finite)
+        assert extra <= (0.02 if mesh.two_sided else 0.2) * gpu.cams.count, extra
+        folds += int(finite.sum())
+        assert np.all(gpu.fold[finite] <= want_fold[finite])
+        # and not much before it where it matters, within 10 base lengths (beyond, near-parallel rays'
+        # folds, whose root the rounding moves far): the bound on the rounding over the slope there, a
+        # few percent, a quarter where a tiny triangle lies far from the mesh's centre (the bumpy
+        # sphere's poles: its corners' float32 rounding is large against its edges)
+        near = finite & (want_fold <= 10 * gpu.cams.L)
+        assert np.count_nonzero(near) > 20 or not mesh.two_sided
+        low = 0.9 if mesh.two_sided else 0.6
+        assert np.all(gpu.fold[near] >= low * want_fold[near]), np.min(gpu.fold[near] / want_fold[near])
+        assert np.all(gpu.ppb >= want_ppb) and np.all(gpu.ppb <= want_ppb * 1.001), np.max(want_ppb / gpu.ppb)
+    assert folds > 100  # the dish's cameras fold

@@ -46,6 +46,10 @@ class Construction:
     # cameras under half the threshold need no refinement; None: refine screens them itself.
     screening: np.ndarray | None = None
     planar: np.ndarray | None = None  # (F,) core/planar.py's verdict per triangle; None: per camera
+    # (N,) per camera, at most core/sweeping.py's first_fold (inf: no fold) and at least core/lod.py's
+    # pixels_per_bary; None: the frame computes them.
+    fold: np.ndarray | None = None
+    ppb: np.ndarray | None = None
 
 
 #: ``f(meshes, eye, view_proj, viewport, min_px) -> Construction``.

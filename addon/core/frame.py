@@ -21,7 +21,14 @@ import numpy as np
 
 from . import slabs
 from .c3rc import C3RCSet, make_c3rcs
-from .construction import NORMAL_FIXES, SKIP_KEYS, CameraMesh, Constructor, construct_cameras
+from .construction import (
+    NORMAL_FIXES,
+    SKIP_KEYS,
+    CameraMesh,
+    Construction,
+    Constructor,
+    construct_cameras,
+)
 from .contract import self_gap
 from .culling import CullResult, box_corners, cull, t_max_for_box, to_object_space
 from .facing import NodeCones, facing_away_test, node_cones
@@ -41,7 +48,7 @@ from .refine import MAX_ERROR_PX, corner_normals, refine_cameras
 from .reflector_lod import coarse_cameras_mesh
 from .slabs import filter_leaf_pairs
 from .stats import FrameStats
-from .sweeping import multi_projection_intervals
+from .sweeping import first_fold
 
 __all__ = [
     "Reflector",
@@ -399,13 +406,14 @@ def plan_frame(
         )
     cam_reflector = owner[cams.tri]
     planar = planar_of(cams)
+    folds = bool(multiple_projections and cams.count and sources)
+    fold, ppb = _per_camera(built, cams, n_refined, vp, viewport, folds, lod_px is not None and cams.count)
     multi = np.zeros(cams.count, bool)
-    if multiple_projections and cams.count and sources:
-        mp = multi_projection_intervals(cams)
+    if folds:
         # Only where a fold lies within the t-range the diffuse objects occupy: near-parallel cameras
         # fold far beyond every object (measured: 99.8 % of the flagged ones beyond 10 L). That
         # range is needed for the flagged cameras only (a few percent of them).
-        flagged = np.flatnonzero(mp.possible & ~planar)
+        flagged = np.flatnonzero(np.isfinite(fold) & ~planar)
         reach = np.zeros(len(flagged))
         for src in sources:  # a handful of objects
             if src.mirror or not len(flagged):
@@ -413,8 +421,7 @@ def plan_frame(
             v_obj, d_obj = to_object_space(cams.v[flagged], cams.d[flagged], src.matrix_world)
             lo, hi = src.tree.node_lo[0], src.tree.node_hi[0]
             reach = np.maximum(reach, t_max_for_box(v_obj, d_obj, lo, hi))
-        t_fold = np.where(np.isfinite(mp.t_lo[flagged]), mp.t_lo[flagged], np.inf)
-        multi[flagged] = np.any(t_fold <= reach[:, None], axis=1)
+        multi[flagged] = fold[flagged] <= reach
         stats_multi_far = int(len(flagged) - np.count_nonzero(multi))
     else:
         stats_multi_far = 0
@@ -425,7 +432,6 @@ def plan_frame(
     prefilter = 0
     slab_dropped = 0
     thinned = 0
-    ppb = pixels_per_bary(cams.v, vp, viewport) if lod_px is not None and cams.count else None
     for src in sources:  # a handful of objects per scene, not a per-point loop
         tree = src.tree
         empty = np.zeros(0, np.int64)
@@ -501,6 +507,33 @@ def plan_frame(
         construction_ms=1000 * (t1 - t0),
         culling_ms=1000 * (t2 - t1),
     )
+
+
+def _per_camera(
+    built: Construction,
+    cams: C3RCSet,
+    n_refined: int,
+    vp: np.ndarray,
+    viewport: tuple,
+    folds: bool,
+    lod: bool,
+) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(first_fold if ``folds``, pixels_per_bary if ``lod``, else None) of the frame's cameras: the
+    constructor's where it gave them, numpy's for the rest (the refined pieces, which follow the
+    cameras that stayed, in order)."""
+    if built.fold is None or built.ppb is None:
+        return (
+            first_fold(cams) if folds else None,
+            pixels_per_bary(cams.v, vp, viewport) if lod else None,
+        )
+    if n_refined == 0:
+        return built.fold if folds else None, built.ppb if lod else None
+    stayed = built.cams.count - n_refined
+    kept = np.isin(built.cams.tri, cams.tri[:stayed])  # a triangle's camera is unique before refinement
+    pieces = cams.subset(np.arange(stayed, cams.count))
+    fold = np.concatenate([built.fold[kept], first_fold(pieces)]) if folds else None
+    ppb = np.concatenate([built.ppb[kept], pixels_per_bary(pieces.v, vp, viewport)]) if lod else None
+    return fold, ppb
 
 
 def _reach_points(sources: list[Source]) -> np.ndarray:

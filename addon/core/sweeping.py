@@ -22,7 +22,7 @@ import numpy as np
 from .c3rc import C3RCSet
 from .cubic import solve_quadratic
 
-__all__ = ["MultiProjection", "ray_side_quadratics", "multi_projection_intervals"]
+__all__ = ["MultiProjection", "ray_side_quadratics", "multi_projection_intervals", "first_fold"]
 
 MAX_INTERVALS = 4  # 6 breakpoints give 7 segments, of which at most 4 alternate as marked runs
 
@@ -109,3 +109,10 @@ def multi_projection_intervals(cams: C3RCSet) -> MultiProjection:
     t_hi = np.where(used, np.take_along_axis(hi, eo, 1) * L, np.nan)
     count = np.count_nonzero(start, axis=1).astype(np.int64)
     return MultiProjection(count > 0, t_lo, t_hi, count)
+
+
+def first_fold(cams: C3RCSet) -> np.ndarray:
+    """(N,) the t (scene units) where each camera's first interval of possible multiple projections
+    starts; inf where it has none (what the frame's multiple-projection test needs)."""
+    mp = multi_projection_intervals(cams)
+    return np.where(mp.possible, mp.t_lo[:, 0], np.inf)

@@ -29,8 +29,10 @@ from ..core.construction import (
     build_screened,
     concatenated,
 )
+from ..core.lod import pixels_per_bary
 from ..core.orient import face_eye
 from ..core.planar import planar_cameras
+from ..core.sweeping import first_fold
 from .targets import GPU_CLOCK, bind, read_texture_data, texture_rgba32f
 
 CODES = gpu_shaders.CONSTRUCT_CODES
@@ -193,6 +195,8 @@ class GPUConstructor:
         d = out[tri, :3, :3].astype(np.float64)
         d /= np.linalg.norm(d, axis=-1, keepdims=True)
         screening = out[tri, 3, 0].astype(np.float64)
+        fold = np.where(out[tri, 3, 1] >= 0, out[tri, 3, 1].astype(np.float64), np.inf)
+        ppb = out[tri, 3, 2].astype(np.float64)
         unsure = np.flatnonzero(code == CODES["UNSURE"])
         self.unsure = len(unsure)
         if len(unsure):
@@ -213,6 +217,8 @@ class GPUConstructor:
             v = np.concatenate([v, ref.v])[order]
             d = np.concatenate([d, ref.d])[order]
             screening = np.concatenate([screening, np.full(ref.count, np.inf)])[order]  # not screened
+            fold = np.concatenate([fold, first_fold(ref)])[order]
+            ppb = np.concatenate([ppb, pixels_per_bary(ref.v, vp, viewport)])[order]
         L, ca, cb, n0, n1, n2 = _coefficients(v, d)
         cams = C3RCSet(v, d, tri.astype(np.int64), L, ca, cb, n0, n1, n2, skipped)
         planar = np.concatenate([e.planar for e in entries])
@@ -225,4 +231,6 @@ class GPUConstructor:
             owner,
             screening=screening if reach_points is not None else None,
             planar=planar,
+            fold=fold,
+            ppb=ppb,
         )
