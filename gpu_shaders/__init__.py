@@ -282,9 +282,11 @@ SPECS: dict[str, ShaderSpec] = {
     "mirror_gbuffer": ShaderSpec(
         "mirror_gbuffer.vert.glsl",
         "mirror_gbuffer.frag.glsl",
-        vertex_in=(("VEC3", "pos"), ("VEC3", "nrm")),
+        # elev: the triangle's bound from mirror_horizon (1: its second hits are always traced)
+        vertex_in=(("VEC3", "pos"), ("VEC3", "nrm"), ("FLOAT", "elev")),
         push=(("MAT4", "viewproj"), ("VEC4", "origin")),  # origin: world, w 1 for a two-sided mirror
         smooth=(("VEC3", "v_pos"), ("VEC3", "v_normal")),
+        flat=(("FLOAT", "v_elev"),),
         outputs=("out_position", "out_normal", "out_face"),
     ),
     "depth_only": ShaderSpec(
@@ -413,6 +415,17 @@ SPECS: dict[str, ShaderSpec] = {
         frame_block=True,
         contract=True,
         defines=(("MIN_KEPT", f"{MIN_KEPT}.0"),),  # c3rc_footprint.glsl's
+        local_size=(64, 1, 1),
+    ),
+    # How high above its plane each reflector triangle sees a mirror (gpu/horizon.py), once a geometry.
+    "mirror_horizon": ShaderSpec(
+        "mirror_horizon.comp.glsl",
+        # Not an INT first: on OpenGL that one read a sampler's unit (n_tris came as 2; bpy 5.3.1).
+        push=(("FLOAT", "t_min"), ("INT", "leaf_size"), ("INT", "n_leaves"), ("INT", "n_tris")),
+        samplers=("tris_tex", "bvh_nodes", "bvh_slots"),
+        images=(("RGBA32F", "FLOAT_2D", "bound_img", "WRITE"),),
+        vertex_lib=("mirror_bvh.glsl",),
+        defines=(("MIRROR_BVH_SHIFT", str(MIRROR_BVH_SHIFT)), ("TRI_SHIFT", str(CONSTRUCT_TRI_SHIFT))),
         local_size=(64, 1, 1),
     ),
     "forward_self": ShaderSpec(

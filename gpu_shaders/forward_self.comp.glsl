@@ -71,6 +71,12 @@ void main()
   vec3 ng = normalize(texelFetch(gbuf_face, px, 0).xyz);
   ng = dot(ng, view) > 0.0 ? -ng : ng;
   vec3 R = reflect(view, valid_reflection_normal(ng, -view, n));
+  // A ray leaving its triangle's front more steeply than any mirror rises above the triangle's
+  // plane meets none (addon/core/horizon.py): not traced. ng is the winding's normal here.
+  if (g.w < 1.5 && dot(R, ng) > texelFetch(gbuf_face, px, 0).w + 1.0e-5) {
+    imageAtomicAdd(counter_img, ivec2(2, 0), 1u);
+    return;
+  }
   float t2;
   vec2 uv2;
   int s2 = bvh_hit(B, R, t_min, -1, t2, uv2);

@@ -4,5 +4,6 @@ void main()
 {
   v_pos = pos - origin.xyz;
   v_normal = nrm;
+  v_elev = elev;
   gl_Position = viewproj * vec4(pos, 1.0);
 }

@@ -76,3 +76,24 @@ def cap_reflection_points(view_proj, viewport, radius, opening_deg, lo, hi):
     t = hit_box(p + 1e-9 * n, r, np.asarray(lo), np.asarray(hi))
     hit = mirror & np.isfinite(t)
     return np.where(hit[..., None], p + np.where(hit, t, 0)[..., None] * r, np.nan), mirror
+
+
+def highest_elevation(corners, targets, t_min, samples=6, seed=0):
+    """(T,) a sampled lower bound of the sine of the highest elevation above triangle T's plane (its
+    winding's side) at which a point of it sees a point of the triangles ``targets`` at least t_min
+    away: corners and a few random points of each, against the targets' vertices and random points."""
+    rng = np.random.default_rng(seed)
+    p, q = np.asarray(corners, float), np.asarray(targets, float)
+    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    on_t = np.einsum("fsk,fkj->fsj", rng.dirichlet([1, 1, 1], (len(p), samples)), p)
+    B = np.concatenate([p, on_t], axis=1)
+    on_q = np.einsum("fsk,fkj->fsj", rng.dirichlet([1, 1, 1], (len(q), samples)), q).reshape(-1, 3)
+    X = np.concatenate([q.reshape(-1, 3), on_q])
+    out = np.full(len(p), -1.0)
+    for a in range(0, len(p), 8):
+        d = X[None, None] - B[a : a + 8, :, None]
+        dist = np.linalg.norm(d, axis=-1)
+        sin = np.einsum("tbpj,tj->tbp", d, n[a : a + 8]) / np.maximum(dist, 1e-300)
+        out[a : a + 8] = np.where(dist >= t_min, sin, -1.0).max(axis=(1, 2))
+    return out

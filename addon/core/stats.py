@@ -51,6 +51,8 @@ class FrameStats:
     cull_path: str = ""  # "gpu" or "numpy": which backward phase planned it
     splat_records: int = 0  # compute path: root slots written (3 per candidate point)
     second_hits: int = 0  # compute path: pixels where a reflector's traced second hit met a reflector
+    # compute path: pixels whose reflected ray leaves too steeply to meet a mirror (core/horizon.py)
+    second_hits_skipped: int = 0
     points: int = 0  # sampled points of the sources drawn
     # reflectors whose cameras were built on a coarser copy (their triangles too small on screen)
     coarse_reflectors: int = 0

@@ -305,7 +305,8 @@ class ComputeForward:
         depth = self._image("depth", (w, h), "R32UI")
         cols = accum_layout(w, h, int(gpu.capabilities.max_texture_size_get()))
         accum = self._image("accum", (cols * w, ACC_CHANNELS // cols * h), "R32UI")
-        counter = self._image("counter", (2, 1), "R32UI")  # records; (1, 0): the second hits among them
+        # records; (1, 0): the second hits among them; (2, 0): the second-hit rays not traced
+        counter = self._image("counter", (3, 1), "R32UI")
         color = self._image("color", (w, h), "RGBA32F")
         position = self._image("position", (w, h), "RGBA32F")
         traced = {k: self._image(k, (w, h), "RGBA32F") for k in ("self_color", "self_pos")}
@@ -462,7 +463,8 @@ class ComputeForward:
                 gpu.compute.dispatch(resolve, -(-rw // 8), -(-rh // 8), 1)
         info = {"splat_records": records, "invocations": int(sum(totals))}
         if hits is not None:
-            info["second_hits"] = int(np.asarray(read_texture_data(counter), np.uint32).ravel()[1])
+            counts = np.asarray(read_texture_data(counter), np.uint32).ravel()
+            info["second_hits"], info["second_hits_skipped"] = int(counts[1]), int(counts[2])
         if PROFILE:
             sync(color)
             info["pass_ms"] = [

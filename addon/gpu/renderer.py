@@ -45,6 +45,7 @@ from .compute_forward import (
 )
 from .construct import GPUConstructor
 from .cull import CullLists, gpu_cull_source
+from .horizon import gpu_elevation_bounds
 from .targets import (
     CAMS_SHIFT,
     GPU_CLOCK,
@@ -122,6 +123,9 @@ FORWARD_PATHS = ("auto", "compute", "vertex")
 # With GPU culling, the cameras are built in compute too (gpu/construct.py); C3RC_GPU_CONSTRUCTION=0
 # builds them in numpy, to compare.
 GPU_CONSTRUCTION = os.environ.get("C3RC_GPU_CONSTRUCTION", "1") != "0"
+# Pass 1c skips the rays that leave too steeply to meet a mirror (core/horizon.py); C3RC_HORIZON=0
+# traces them all, to compare.
+HORIZON = os.environ.get("C3RC_HORIZON", "1") != "0"
 CULL_PATHS = ("auto", "gpu", "numpy")
 SPLAT_RADIUS_PX = (0.5, 12.0)  # compute path: splat radius clamp (a centre within 0.5 px of a pixel's)
 FOOTPRINT_SPACINGS = 2.5  # compute path: splat radius in sample spacings (see docs/BENCHMARKS.md)
@@ -192,13 +196,16 @@ class ReflectionRenderer:
         self._ubo: gpu.types.GPUUniformBuf | None = None
         self._batches: dict[tuple, gpu.types.GPUBatch] = {}  # reflector and occluder meshes by key
         self._batches_used: set[tuple] = set()
+        self._gbuffer_batches: dict[object, tuple] = {}  # mirror_gbuffer's, by reflector key
+        self._gbuffer_batches_used: set[object] = set()
         self.batch_builds = 0  # mesh batches built for keyed geometry (tests count them)
         self._env: tuple[object, gpu.types.GPUTexture] | None = None
         self._world_sh: tuple[object, np.ndarray] | None = None  # the world image's SH, by its key
         self._shadow: tuple[object, _Shadow] | None = None  # the sun's shadow map, by what it shows
         self._view_lut: tuple[np.ndarray, gpu.types.GPUTexture] | None = None  # the scene's view table
         self._brdf: gpu.types.GPUTexture | None = None  # the specular layer's albedo table
-        self._mirror_mesh: tuple | None = None  # (key, MirrorMesh, its two tables) for pass 1c
+        # (key, MirrorMesh, its two tables, the reflectors' elevation bounds) for pass 1c
+        self._mirror_mesh: tuple | None = None
         self._gbuffer: tuple | None = None  # pass 1c's reflector surface: (size, framebuffer, textures)
         self._lights: dict[str, tuple[bytes, gpu.types.GPUTexture]] = {}  # lamp tables, by space
 
@@ -252,6 +259,7 @@ class ReflectionRenderer:
         self._reflection_target = None
         self._ubo = None
         self._batches.clear()
+        self._gbuffer_batches.clear()
         self._env = None
         self._shadow = None
         self._view_lut = None
@@ -539,6 +547,7 @@ class ReflectionRenderer:
                 **stats,
                 "splat_records": info["splat_records"],
                 "second_hits": info.get("second_hits", 0),
+                "second_hits_skipped": info.get("second_hits_skipped", 0),
                 "probe_thinned": info.get("probe_thinned", 0),
                 "probe_representatives": info.get("probe_representatives", 0),
             },
@@ -567,27 +576,10 @@ class ReflectionRenderer:
         frame's relative coordinates, made again only when they or the frame's origin change, and
         their nearest surface per pixel (``surface``, from _reflector_surface); None without any
         (or with self-reflection off)."""
-        if not inputs.self_reflection or not SECOND_HITS:
+        tables = self._mirror_tables(inputs, setup.origin)
+        if tables is None or surface is None:
             return None
-        mirrors = seeing_themselves(inputs.reflectors, build=inputs.mirror_sources is None)
-        if not mirrors or surface is None:
-            return None
-        keys = tuple(r.key for r in mirrors)
-        key = (keys, tuple(np.asarray(setup.origin, np.float64).tolist()))
-        if self._mirror_mesh is None or self._mirror_mesh[0] != key or any(k is None for k in keys):
-            shifted = [
-                replace(r, vertices=np.asarray(r.vertices, np.float64) - setup.origin) for r in mirrors
-            ]
-            mesh = MirrorMesh.of(shifted)
-            nodes, slots = mesh.tables()
-            width = 1 << MIRROR_TABLE_SHIFT
-            self._mirror_mesh = (
-                key,
-                mesh,
-                texture_rgba32f(nodes, width)[0],
-                texture_rgba32f(slots, width)[0],
-            )
-        _, mesh, nodes_tex, slots_tex = self._mirror_mesh
+        mesh, nodes_tex, slots_tex, _ = tables
         view_proj = np.asarray(inputs.view_proj, np.float64) @ _translation(setup.origin)
         rect = screen_rect(mesh.bvh.lo[0], mesh.bvh.hi[0], view_proj, inputs.viewport)
         t_min = SECOND_HIT_T_MIN / self._depth_scale(inputs)
@@ -606,6 +598,67 @@ class ReflectionRenderer:
             normal,
             face,
         )
+
+    def _mirror_tables(self, inputs: FrameInputs, origin: np.ndarray) -> tuple | None:
+        """(MirrorMesh, its nodes' and slots' textures, per reflector its triangles' bounds on the
+        elevation at which they see a mirror) of the reflectors that can show in a reflector, in the
+        frame's relative coordinates; made again only when the reflectors or the origin change. None
+        without any, or where no second hit is traced (self-reflection off)."""
+        if not inputs.self_reflection or not SECOND_HITS:
+            return None
+        mirrors = seeing_themselves(inputs.reflectors, build=inputs.mirror_sources is None)
+        if not mirrors:
+            return None
+        keys = tuple(r.key for r in inputs.reflectors)
+        key = (tuple(r.key for r in mirrors), keys, tuple(np.asarray(origin, np.float64).tolist()), HORIZON)
+        if self._mirror_mesh is None or self._mirror_mesh[0] != key or any(k is None for k in keys):
+            shifted = [replace(r, vertices=np.asarray(r.vertices, np.float64) - origin) for r in mirrors]
+            mesh = MirrorMesh.of(shifted)
+            nodes, slots = mesh.tables()
+            width = 1 << MIRROR_TABLE_SHIFT
+            nodes_tex, slots_tex = texture_rgba32f(nodes, width)[0], texture_rgba32f(slots, width)[0]
+            # The trace skips hits nearer than SECOND_HIT_T_MIN of the scene's diagonal, which holds
+            # the reflectors': their own diagonal's share is never more.
+            allv = np.concatenate([np.asarray(r.vertices, np.float64) for r in inputs.reflectors])
+            t_min = SECOND_HIT_T_MIN * float(np.linalg.norm(np.ptp(allv, axis=0)))
+            bounds = [
+                None
+                if not HORIZON
+                else gpu_elevation_bounds(
+                    (np.asarray(r.vertices, np.float64) - origin)[np.asarray(r.faces, np.int64)],
+                    nodes_tex,
+                    slots_tex,
+                    mesh.bvh.leaf_size,
+                    mesh.bvh.n_leaves,
+                    t_min,
+                )
+                for r in inputs.reflectors
+            ]
+            self._mirror_mesh = (key, mesh, nodes_tex, slots_tex, bounds)
+        return self._mirror_mesh[1:]
+
+    def _gbuffer_batch(self, r: object, elev: np.ndarray | None) -> gpu.types.GPUBatch:
+        """The reflector's triangles for mirror_gbuffer, unindexed: each corner carries its triangle's
+        elevation bound (``elev``; None: 1, always traced). Kept while its key and bounds stay."""
+        hit = self._gbuffer_batches.get(r.key) if r.key is not None else None
+        if hit is not None and hit[0] is elev:
+            self._gbuffer_batches_used.add(r.key)
+            return hit[1]
+        f = np.asarray(r.faces, np.int64).ravel()
+        e = np.ones(len(f) // 3, np.float32) if elev is None else np.asarray(elev, np.float32)
+        batch = batch_for_shader(
+            gpu_shaders.get("mirror_gbuffer"),
+            "TRIS",
+            {
+                "pos": np.ascontiguousarray(np.asarray(r.vertices, np.float32)[f]),
+                "nrm": np.ascontiguousarray(np.asarray(r.normals, np.float32)[f]),
+                "elev": np.ascontiguousarray(np.repeat(e, 3)),
+            },
+        )
+        if r.key is not None:
+            self._gbuffer_batches[r.key] = (elev, batch)
+            self._gbuffer_batches_used.add(r.key)
+        return batch
 
     def _mirror_surface(
         self, inputs: FrameInputs, origin: np.ndarray
@@ -630,9 +683,10 @@ class ReflectionRenderer:
             gpu.state.blend_set("NONE")
             shader.bind()
             shader.uniform_float("viewproj", _mat(inputs.view_proj))
-            for r in inputs.reflectors:
+            tables = self._mirror_tables(inputs, origin)
+            for k, r in enumerate(inputs.reflectors):
                 shader.uniform_float("origin", (*origin, 1.0 if r.two_sided else 0.0))
-                batch = self._mesh_batch("mirror_gbuffer", r.key, r.vertices, r.faces, r.normals)
+                batch = self._gbuffer_batch(r, None if tables is None else tables[3][k])
                 with GPU_CLOCK:
                     batch.draw(shader)
         gpu.state.viewport_set(*viewport)
@@ -687,6 +741,9 @@ class ReflectionRenderer:
         for k in [k for k in self._batches if k not in self._batches_used]:
             del self._batches[k]
         self._batches_used = set()
+        for k in [k for k in self._gbuffer_batches if k not in self._gbuffer_batches_used]:
+            del self._gbuffer_batches[k]
+        self._gbuffer_batches_used = set()
 
     def _environment_texture(self, inputs: FrameInputs) -> gpu.types.GPUTexture | None:
         """The world image as a texture, uploaded again only when its key changes."""
@@ -969,6 +1026,7 @@ class ReflectionRenderer:
         s.thinned_points += gpu_stats.get("probe_thinned", 0)
         s.representatives += gpu_stats.get("probe_representatives", 0)
         s.second_hits = gpu_stats.get("second_hits", 0)
+        s.second_hits_skipped = gpu_stats.get("second_hits_skipped", 0)
         s.leave_out = {
             "reused_candidates": reused,
             "backfacing": s.skipped.get("backfacing", 0) > 0,
