@@ -14,6 +14,24 @@ vec3 corner(int i, int k)
   return texelFetch(tris_tex, ivec2((i & ((1 << TRI_SHIFT) - 1)) * 3 + k, i >> TRI_SHIFT), 0).xyz;
 }
 
+// The bound from node's box for the triangle at c (unit normal n, radius r): its support above the
+// plane over its least distance, -1 for an empty box or one wholly below the plane.
+float box_bound(int node, vec3 c, vec3 n, float r, float scale)
+{
+  vec3 lo = bvh_texel(bvh_nodes, 2 * node).xyz, hi = bvh_texel(bvh_nodes, 2 * node + 1).xyz;
+  if (lo.x > hi.x) {
+    return -1.0;  // empty
+  }
+  vec3 mid = 0.5 * (lo + hi), half_size = 0.5 * (hi - lo);
+  float slack = ROUND * (scale + length(mid) + length(half_size));
+  float height = dot(mid - c, n) + dot(half_size, abs(n)) + slack;
+  if (height <= 0.0) {
+    return -1.0;
+  }
+  float gap = length(max(max(lo - c, c - hi), vec3(0.0))) - slack;
+  return height / max(gap - r, t_min);
+}
+
 void main()
 {
   int i = int(gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x);
@@ -32,24 +50,19 @@ void main()
   float r = max(max(distance(p0, c), distance(p1, c)), distance(p2, c));
   float scale = length(c) + r;  // the coordinates' size: the rounding of a height or distance
   float best = -1.0;
+  // Branch and bound: each box waits with its bound, the higher child on top, so the highest parts
+  // (most often the triangle's own neighbourhood) come first and prune the rest.
   int stack[64];
+  float bounds[64];
   int top = 0;
-  stack[top++] = 0;
+  stack[0] = 0;
+  bounds[0] = box_bound(0, c, n, r, scale);
+  top = 1;
   int first_leaf = n_leaves - 1;
   while (top > 0) {
-    int node = stack[--top];
-    vec3 lo = bvh_texel(bvh_nodes, 2 * node).xyz, hi = bvh_texel(bvh_nodes, 2 * node + 1).xyz;
-    if (lo.x > hi.x) {
-      continue;  // empty
-    }
-    vec3 mid = 0.5 * (lo + hi), half_size = 0.5 * (hi - lo);
-    float slack = ROUND * (scale + length(mid) + length(half_size));
-    float height = dot(mid - c, n) + dot(half_size, abs(n)) + slack;
-    if (height <= 0.0) {
-      continue;  // wholly below the plane
-    }
-    float gap = length(max(max(lo - c, c - hi), vec3(0.0))) - slack;
-    float bound = height / max(gap - r, t_min);
+    top--;
+    int node = stack[top];
+    float bound = bounds[top];
     if (bound <= best) {
       continue;  // it cannot raise the bound
     }
@@ -62,19 +75,37 @@ void main()
           continue;  // an empty slot
         }
         vec3 q1 = bvh_texel(bvh_slots, 6 * s + 1).xyz, q2 = bvh_texel(bvh_slots, 6 * s + 2).xyz;
-        float h = max(max(dot(q0.xyz - c, n), dot(q1 - c, n)), dot(q2 - c, n)) + slack;
-        if (h <= 0.0) {
-          continue;
-        }
         vec3 qc = (q0.xyz + q1 + q2) / 3.0;
         float qr = max(max(distance(q0.xyz, qc), distance(q1, qc)), distance(q2, qc));
-        best = max(best, h / max(distance(qc, c) - qr - slack - r, t_min));
+        float slack = ROUND * (scale + length(qc) + qr);
+        float h = max(max(dot(q0.xyz - c, n), dot(q1 - c, n)), dot(q2 - c, n)) + slack;
+        if (h > 0.0) {
+          best = max(best, h / max(distance(qc, c) - qr - slack - r, t_min));
+        }
       }
     } else if (bound <= ACCEPT) {
       best = max(best, bound);
     } else if (top < 62) {
-      stack[top++] = 2 * node + 2;
-      stack[top++] = 2 * node + 1;
+      int a = 2 * node + 1, b = 2 * node + 2;
+      float ba = box_bound(a, c, n, r, scale), bb = box_bound(b, c, n, r, scale);
+      if (ba > bb) {  // b below, a on top
+        int t = a;
+        a = b;
+        b = t;
+        float u = ba;
+        ba = bb;
+        bb = u;
+      }
+      if (ba > best) {
+        stack[top] = a;
+        bounds[top] = ba;
+        top++;
+      }
+      if (bb > best) {
+        stack[top] = b;
+        bounds[top] = bb;
+        top++;
+      }
     } else {
       best = 1.0;  // deeper than the stack: traced
       break;
