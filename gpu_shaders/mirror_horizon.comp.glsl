@@ -59,7 +59,7 @@ void main()
   bounds[0] = box_bound(0, c, n, r, scale);
   top = 1;
   int first_leaf = n_leaves - 1;
-  while (top > 0) {
+  while (top > 0 && best < 1.0) {  // the bound is at most 1: once there, it is known
     top--;
     int node = stack[top];
     float bound = bounds[top];

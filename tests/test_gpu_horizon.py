@@ -70,15 +70,17 @@ def test_a_frame_with_the_skip_is_the_frame_without_it(gpu_info, monkeypatch):
     box = shapes.box((0.5, 0.5, 0.5))
     src = S.source("box", *box, (0.9, 0.4, 0.05), 20000, S.translation(1.6, -0.6, 0.3))
     inp = S.inputs((v, f, n), [(src, box)], eye=(0.4, -3.2, 2.2), target=(0.0, 0.0, 0.0), size=(192, 160))
+    inp.reflectors[0].key = "torus"  # the bounds are kept by key: made on the second frame that sees it
     out = {}
     for horizon in (False, True):
         monkeypatch.setattr(R, "HORIZON", horizon)
         r = R.ReflectionRenderer(forward_path="compute")
         try:
-            out[horizon] = r.render(inp)
+            out[horizon] = [r.render(inp) for _ in range(2)]
         finally:
             r.free()
-    on, off = out[True]["stats"], out[False]["stats"]
+    first, on, off = out[True][0]["stats"], out[True][1]["stats"], out[False][1]["stats"]
+    assert first.second_hits_skipped == 0  # one frame of a geometry: every ray traced
     assert off.second_hits > 100 and off.second_hits_skipped == 0
     assert on.second_hits == off.second_hits and on.second_hits_skipped > 2000
-    assert np.array_equal(out[True]["image"], out[False]["image"])
+    assert np.array_equal(out[True][1]["image"], out[False][1]["image"])

@@ -204,8 +204,10 @@ class ReflectionRenderer:
         self._shadow: tuple[object, _Shadow] | None = None  # the sun's shadow map, by what it shows
         self._view_lut: tuple[np.ndarray, gpu.types.GPUTexture] | None = None  # the scene's view table
         self._brdf: gpu.types.GPUTexture | None = None  # the specular layer's albedo table
-        # (key, MirrorMesh, its two tables, the reflectors' elevation bounds) for pass 1c
-        self._mirror_mesh: tuple | None = None
+        # [key, MirrorMesh, its two tables, the reflectors' elevation bounds or None, the frame it
+        # was made in] for pass 1c
+        self._mirror_mesh: list | None = None
+        self._frames = 0  # frames drawn (the elevation bounds wait for a second one)
         self._gbuffer: tuple | None = None  # pass 1c's reflector surface: (size, framebuffer, textures)
         self._lights: dict[str, tuple[bytes, gpu.types.GPUTexture]] = {}  # lamp tables, by space
 
@@ -617,14 +619,19 @@ class ReflectionRenderer:
             nodes, slots = mesh.tables()
             width = 1 << MIRROR_TABLE_SHIFT
             nodes_tex, slots_tex = texture_rgba32f(nodes, width)[0], texture_rgba32f(slots, width)[0]
+            self._mirror_mesh = [key, mesh, nodes_tex, slots_tex, None, self._frames]
+        entry = self._mirror_mesh
+        if entry[4] is None and HORIZON and entry[5] < self._frames:
+            # The bounds pay off over frames, not in one (the bench's teapot: 39 ms once, about 20 a
+            # frame saved): made on the second frame that sees these reflectors still, so a frame
+            # while one moves, or a single headless frame, traces every ray instead.
+            mesh, nodes_tex, slots_tex = entry[1:4]
             # The trace skips hits nearer than SECOND_HIT_T_MIN of the scene's diagonal, which holds
             # the reflectors': their own diagonal's share is never more.
             allv = np.concatenate([np.asarray(r.vertices, np.float64) for r in inputs.reflectors])
             t_min = SECOND_HIT_T_MIN * float(np.linalg.norm(np.ptp(allv, axis=0)))
-            bounds = [
-                None
-                if not HORIZON
-                else gpu_elevation_bounds(
+            entry[4] = [
+                gpu_elevation_bounds(
                     (np.asarray(r.vertices, np.float64) - origin)[np.asarray(r.faces, np.int64)],
                     nodes_tex,
                     slots_tex,
@@ -634,8 +641,8 @@ class ReflectionRenderer:
                 )
                 for r in inputs.reflectors
             ]
-            self._mirror_mesh = (key, mesh, nodes_tex, slots_tex, bounds)
-        return self._mirror_mesh[1:]
+        mesh, nodes_tex, slots_tex, bounds = entry[1:5]
+        return mesh, nodes_tex, slots_tex, bounds or [None] * len(inputs.reflectors)
 
     def _gbuffer_batch(self, r: object, elev: np.ndarray | None) -> gpu.types.GPUBatch:
         """The reflector's triangles for mirror_gbuffer, unindexed: each corner carries its triangle's
@@ -737,6 +744,7 @@ class ReflectionRenderer:
         return batch
 
     def _end_frame(self) -> None:
+        self._frames += 1
         # Batches no frame used since the last end are of moved, edited or deleted objects: let them go.
         for k in [k for k in self._batches if k not in self._batches_used]:
             del self._batches[k]
