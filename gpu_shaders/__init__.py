@@ -417,6 +417,15 @@ SPECS: dict[str, ShaderSpec] = {
         defines=(("MIN_KEPT", f"{MIN_KEPT}.0"),),  # c3rc_footprint.glsl's
         local_size=(64, 1, 1),
     ),
+    # A reflector's screen area and its share in too-small triangles (gpu/construct.py).
+    "c3rc_screen_share": ShaderSpec(
+        "c3rc_screen_share.comp.glsl",
+        push=(("MAT4", "view_proj"), ("VEC4", "screen"), ("INT", "n_tris")),
+        samplers=("tris_tex",),
+        images=(("RGBA32F", "FLOAT_2D", "share_img", "WRITE"),),
+        defines=(("TRI_SHIFT", str(CONSTRUCT_TRI_SHIFT)),),
+        local_size=(64, 1, 1),
+    ),
     # How high above its plane each reflector triangle sees a mirror (gpu/horizon.py), once a geometry.
     "mirror_horizon": ShaderSpec(
         "mirror_horizon.comp.glsl",

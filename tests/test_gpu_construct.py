@@ -4,6 +4,8 @@ left out and why, rays within float32 rounding; stiff cases: degenerate and sliv
 flipped normals, grazing views that Cycles' tilt corrects, a two-sided mesh, the eye within rounding of
 a triangle's plane, a mesh far from the origin."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -249,8 +251,6 @@ def test_a_plan_built_on_the_gpu_is_the_reference_plan(gpu_info, two_sided):
 
 def replace_times(stats, like):
     """``stats`` with ``like``'s timings (the only fields two plans of one frame may differ in)."""
-    from dataclasses import replace
-
     return replace(stats, times_ms=like.times_ms)
 
 
@@ -299,3 +299,36 @@ def test_folds_and_pixels_per_bary_bound_the_reference(gpu_info, offset):
         assert np.all(gpu.fold[near] >= low * want_fold[near]), np.min(gpu.fold[near] / want_fold[near])
         assert np.all(gpu.ppb >= want_ppb) and np.all(gpu.ppb <= want_ppb * 1.001), np.max(want_ppb / gpu.ppb)
     assert folds > 100  # the dish's cameras fold
+
+
+@pytest.mark.parametrize("size", [(64, 64), (512, 512)])
+def test_the_coarsening_test_sums_what_numpy_sums(gpu_info, size):
+    """A dense sphere seen small and large: the GPU's screen-area sums (all of it, and its share in
+    triangles under the footprint) are numpy's, so the plan coarsens the same reflectors."""
+    from c3rc_reflections.addon.core import reflector_lod
+    from c3rc_reflections.addon.core.frame import plan_frame
+
+    inp = _tube_inputs()
+    v, f = shapes.uv_sphere(0.6, 128, 64)
+    v = np.asarray(v, float) + [0.0, 0.0, 0.6]
+    sphere = CameraMesh(v, np.asarray(f, np.int64), (v - [0.0, 0.0, 0.6]) / 0.6, key="dense")
+    vp = inp.view_proj
+    areas = reflector_lod.screen_areas(sphere.vertices, sphere.faces, vp, size)
+    constructor = _constructor()
+    total, small = constructor.screen_share(sphere, vp, size, inp.min_footprint_px)
+    want_small = areas[areas < inp.min_footprint_px].sum()
+    assert total == pytest.approx(areas.sum(), rel=1e-4)
+    assert small == pytest.approx(want_small, rel=1e-3, abs=1e-3 * areas.sum())
+    coarse = reflector_lod.needs_coarsening(areas, inp.min_footprint_px)
+    assert coarse == (size == (64, 64))  # the small view needs the clustered copy, the large not
+    reflectors = [
+        replace(
+            inp.reflectors[0],
+            vertices=sphere.vertices,
+            faces=sphere.faces,
+            normals=sphere.normals,
+            key="dense",
+        )
+    ]
+    args = (reflectors, inp.eye, vp, size, inp.sources)
+    assert plan_frame(*args, constructor=constructor).stats.coarse_reflectors == int(coarse)

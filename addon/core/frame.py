@@ -356,11 +356,16 @@ def plan_frame(
     # The meshes the cameras are built on: each reflector's own, or a coarser copy where its triangles
     # are too small on screen to hold a camera (core/reflector_lod.py).
     meshes, coarse = [], 0
+    summed = getattr(constructor, "screen_share", None)  # the GPU's sums of the coarsening test
     for r in reflectors:  # a handful of reflectors
-        copy = coarse_cameras_mesh(r.key, r.vertices, r.faces, r.normals, eye, vp, viewport, min_footprint_px)
+        own = CameraMesh(r.vertices, r.faces, r.normals, r.two_sided, r.key)
+        share = summed(own, vp, viewport, min_footprint_px) if summed is not None else None
+        copy = coarse_cameras_mesh(
+            r.key, r.vertices, r.faces, r.normals, eye, vp, viewport, min_footprint_px, share
+        )
         coarse += copy is not None
         if copy is None:
-            meshes.append(CameraMesh(r.vertices, r.faces, r.normals, r.two_sided, r.key))
+            meshes.append(own)
         else:  # the copy is cached (reflector_lod): the GPU knows it by identity
             meshes.append(CameraMesh(*copy, two_sided=r.two_sided))
     kwargs = {} if constructor is None or not sources else {"reach_points": _reach_points(sources)}

@@ -93,11 +93,17 @@ def coarse_cameras_mesh(
     view_proj: np.ndarray,
     viewport: tuple,
     min_footprint_px: float,
+    share: tuple[float, float] | None = None,
 ) -> tuple | None:
     """The clustered copy to build this reflector's cameras on, or None when its own triangles do.
 
-    ``key``: equal keys promise equal geometry (None: the copy is not kept)."""
-    if not needs_coarsening(screen_areas(vertices, faces, view_proj, viewport), min_footprint_px):
+    ``key``: equal keys promise equal geometry (None: the copy is not kept). ``share``: (screen area,
+    of it in triangles under the footprint) if the caller summed them (the GPU), else summed here."""
+    if share is None:
+        coarse = needs_coarsening(screen_areas(vertices, faces, view_proj, viewport), min_footprint_px)
+    else:
+        coarse = min_footprint_px > 0.0 and share[0] > 0.0 and share[1] > SMALL_SHARE * share[0]
+    if not coarse:
         return None
     cell = cell_size(vertices, eye, view_proj, viewport)
     k = (key, cell)

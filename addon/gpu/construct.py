@@ -39,7 +39,8 @@ CODES = gpu_shaders.CONSTRUCT_CODES
 SHIFT = gpu_shaders.CONSTRUCT_TRI_SHIFT
 ROW = 1 << SHIFT
 MAX_GROUPS_X = 32768
-CACHE_ENTRIES = 8  # meshes kept on the GPU (a scene's reflectors and their coarse copies)
+SHARE_CHUNK = 64  # c3rc_screen_share's triangles an invocation (its CHUNK)
+CACHE_ENTRIES = 16  # meshes kept on the GPU (a scene's reflectors and their coarse copies)
 # Each code's count in skipped (KEEP and UNSURE have none: UNSURE is recounted by the reference).
 _SKIP_OF = {
     CODES[c]: k
@@ -115,6 +116,35 @@ class GPUConstructor:
         while len(self._meshes) > CACHE_ENTRIES:
             self._meshes.popitem(last=False)
         return entry
+
+    def screen_share(
+        self, mesh: CameraMesh, view_proj: np.ndarray, viewport: tuple[int, int], min_px: float
+    ) -> tuple[float, float]:
+        """(screen area, of it in triangles under ``min_px``) of ``mesh``, px^2, as
+        core/reflector_lod.py's screen_areas sums them (its coarsening test)."""
+        entry = self._mesh(mesh)
+        shift = np.eye(4)
+        shift[:3, 3] = entry.centre
+        chunks = -(-entry.n_tris // SHARE_CHUNK)
+        out = gpu.types.GPUTexture((ROW, max(1, -(-chunks // ROW))), format="RGBA32F")
+        shader = gpu_shaders.get("c3rc_screen_share")
+        bind(
+            shader,
+            ints={"n_tris": entry.n_tris},
+            floats={
+                "view_proj": _matrix(np.asarray(view_proj, np.float64) @ shift),
+                "screen": (float(viewport[0]), float(viewport[1]), float(min_px), 0.0),
+            },
+            samplers={"tris_tex": entry.tris},
+            images={"share_img": out},
+        )
+        groups = max(1, -(-chunks // gpu_shaders.SPECS["c3rc_screen_share"].local_size[0]))
+        gx = min(groups, MAX_GROUPS_X)
+        with GPU_CLOCK:
+            gpu.compute.dispatch(shader, gx, -(-groups // gx), 1)
+        sums = np.asarray(read_texture_data(out), np.float32).reshape(-1, 4)[:chunks, :2].astype(np.float64)
+        total, small = sums.sum(axis=0)
+        return float(total), float(small)
 
     def _rays(
         self,

@@ -197,6 +197,7 @@ class ReflectionRenderer:
         self._batches: dict[tuple, gpu.types.GPUBatch] = {}  # reflector and occluder meshes by key
         self._batches_used: set[tuple] = set()
         self._gbuffer_batches: dict[object, tuple] = {}  # mirror_gbuffer's, by reflector key
+        self._boxes: dict[object, np.ndarray] = {}  # the reflectors' bounding boxes, by key
         self._gbuffer_batches_used: set[object] = set()
         self.batch_builds = 0  # mesh batches built for keyed geometry (tests count them)
         self._env: tuple[object, gpu.types.GPUTexture] | None = None
@@ -352,9 +353,22 @@ class ReflectionRenderer:
     # -- GPU phase ----------------------------------------------------------------------------------
     def _depth_scale(self, inputs: FrameInputs) -> float:
         allp = np.concatenate(
-            [r.vertices for r in inputs.reflectors] + [_world_box(s) for s in inputs.sources]
+            [self._reflector_box(r) for r in inputs.reflectors] + [_world_box(s) for s in inputs.sources]
         )
         return 1.0 / max(float(np.linalg.norm(np.ptp(allp, axis=0))), 1e-9)
+
+    def _reflector_box(self, r: object) -> np.ndarray:
+        """(2, 3) the reflector's bounding box, kept by its key (a dense mirror's 200k vertices cost
+        9 ms a frame to span again)."""
+        hit = self._boxes.get(r.key) if r.key is not None else None
+        if hit is None:
+            v = np.asarray(r.vertices, np.float64)
+            hit = np.stack([v.min(axis=0), v.max(axis=0)]) if len(v) else np.zeros((2, 3))
+            if r.key is not None:
+                if len(self._boxes) > 64:
+                    self._boxes.clear()
+                self._boxes[r.key] = hit
+        return hit
 
     def _setup(self, inputs: FrameInputs, plan: FramePlan) -> _FrameSetup:
         """What both forward paths draw from: the camera table, the frame block and each source's share.
