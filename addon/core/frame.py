@@ -173,9 +173,12 @@ class Source:
         Without a known area, each leaf's points are taken to cover its box's two largest extents.
         """
         area = self.area
-        if area is None:
-            ext = np.sort(self.tree.node_hi[self.tree.leaves] - self.tree.node_lo[self.tree.leaves], axis=1)
-            area = float(np.sum(ext[:, 1] * ext[:, 2]))
+        if area is None:  # the estimate is kept: frames ask several times (about 1 ms each)
+            if "leaf_area" not in self.lod_cache:
+                leaves = self.tree.leaves
+                ext = np.sort(self.tree.node_hi[leaves] - self.tree.node_lo[leaves], axis=1)
+                self.lod_cache["leaf_area"] = float(np.sum(ext[:, 1] * ext[:, 2]))
+            area = self.lod_cache["leaf_area"]
         return float(np.sqrt(max(area, 1e-300) / max(len(self.positions), 1)))
 
 
