@@ -83,7 +83,7 @@ class GPUConstructor:
 
     def __init__(self) -> None:
         self._meshes: OrderedDict[object, _GPUMesh] = OrderedDict()
-        self._joined: tuple[tuple[int, ...], tuple] | None = None  # the last frame's concatenation
+        self._joined: tuple[tuple[_GPUMesh, ...], tuple] | None = None  # the last frame's concatenation
         self.uploads = 0  # meshes sent to the GPU (a test's count)
         self.unsure = 0  # the last frame's triangles float32 could not decide (the reference did)
 
@@ -198,11 +198,16 @@ class GPUConstructor:
         )
         vp = np.asarray(view_proj, np.float64)
         entries = [self._mesh(m) for m in meshes]
-        ids = tuple(id(e) for e in entries)
-        if self._joined is None or self._joined[0] != ids:
+        # The same entries, by identity (the tuple keeps them alive, so no new one takes an old id).
+        joined = self._joined
+        if (
+            joined is None
+            or len(joined[0]) != len(entries)
+            or any(a is not b for a, b in zip(joined[0], entries, strict=True))
+        ):
             vertices, normals, faces, owner = concatenated(meshes)
             corners = np.concatenate([e.corners for e in entries])
-            self._joined = (ids, (vertices, normals, faces, owner, corners))
+            self._joined = (tuple(entries), (vertices, normals, faces, owner, corners))
         vertices, normals, faces, owner, corners = self._joined[1]
         screen = (float(viewport[0]), float(viewport[1]), float(min_px), 0.0)
         out = np.concatenate(
