@@ -23,7 +23,15 @@ import numpy as np
 
 from ... import gpu_shaders
 from ..core.frame import Source, SourcePairs
-from .targets import GPU_CLOCK, PAIRS_SHIFT, bind, read_pixels, read_texture_data, texture_rgba32f
+from .targets import (
+    GPU_CLOCK,
+    PAIRS_SHIFT,
+    bind,
+    read_pixels,
+    read_texture_data,
+    texture_rgba32f,
+    work_groups,
+)
 
 PROFILE = bool(os.environ.get("C3RC_PROFILE_COMPUTE"))  # time each pass (syncs the GPU between them)
 RECORD_SHIFT = 12  # the splat record images are 2^12 wide
@@ -138,13 +146,6 @@ def accum_layout(width: int, height: int, limit: int) -> int:
             f"hold at most {limit} texels a side): make the viewport or --resolution smaller"
         )
     return fits[0]
-
-
-def _groups(n: int, shader: str) -> tuple[int, int]:
-    """Work groups (x, y) covering ``n`` invocations of a 1-D compute shader."""
-    g = max(1, -(-n // gpu_shaders.SPECS[shader].local_size[0]))
-    gx = min(g, MAX_GROUPS_X)
-    return gx, -(-g // gx)
 
 
 class ComputeForward:
@@ -267,7 +268,7 @@ class ComputeForward:
             images={"counts_img": out},
         )
         with GPU_CLOCK:
-            gpu.compute.dispatch(probe, *_groups(len(some), "forward_probe"), 1)
+            gpu.compute.dispatch(probe, *work_groups(len(some), "forward_probe"), 1)
         est = np.asarray(read_texture_data(out), np.float32).reshape(-1, 4)[: len(some)]
         drawn = pairs.count.copy()
         drawn[some] = np.clip(np.rint(est[:, 0]).astype(np.int64), 1, pairs.count[some])
@@ -362,7 +363,7 @@ class ComputeForward:
             )
             # The count read back also waits for pass 1a.
             with GPU_CLOCK:
-                gpu.compute.dispatch(project, *_groups(invocations, "forward_project"), 1)
+                gpu.compute.dispatch(project, *work_groups(invocations, "forward_project"), 1)
             found = int(np.asarray(read_texture_data(proj_counter), np.uint32).ravel()[0])
             if found > capacity:  # grow the images (run() draws again) before splatting any
                 return color, position, {"splat_records": found, "invocations": int(sum(totals))}
@@ -388,7 +389,7 @@ class ComputeForward:
                 images={"depth_img": depth, "counter_img": counter, **rec, **proj},
             )
             with GPU_CLOCK:
-                gpu.compute.dispatch(splats, *_groups(found, "forward_splats"), 1)
+                gpu.compute.dispatch(splats, *work_groups(found, "forward_splats"), 1)
         hits = frame.second_hits
         if hits is not None and hits.rect[2] > 0 and hits.rect[3] > 0:
             bind(
@@ -444,7 +445,7 @@ class ComputeForward:
         )
         if records:
             with GPU_CLOCK:
-                gpu.compute.dispatch(accumulate, *_groups(records, "forward_accumulate"), 1)
+                gpu.compute.dispatch(accumulate, *work_groups(records, "forward_accumulate"), 1)
         if PROFILE:
             sync(color)
             t_acc = time.perf_counter()

@@ -33,12 +33,11 @@ from ..core.lod import pixels_per_bary
 from ..core.orient import face_eye
 from ..core.planar import planar_cameras
 from ..core.sweeping import first_fold
-from .targets import GPU_CLOCK, bind, read_texture_data, texture_rgba32f
+from .targets import GPU_CLOCK, bind, read_texture_data, texture_rgba32f, work_groups
 
 CODES = gpu_shaders.CONSTRUCT_CODES
 SHIFT = gpu_shaders.CONSTRUCT_TRI_SHIFT
 ROW = 1 << SHIFT
-MAX_GROUPS_X = 32768
 SHARE_CHUNK = 64  # c3rc_screen_share's triangles an invocation (its CHUNK)
 CACHE_ENTRIES = 16  # meshes kept on the GPU (a scene's reflectors and their coarse copies)
 # Each code's count in skipped (KEEP and UNSURE have none: UNSURE is recounted by the reference).
@@ -138,10 +137,8 @@ class GPUConstructor:
             samplers={"tris_tex": entry.tris},
             images={"share_img": out},
         )
-        groups = max(1, -(-chunks // gpu_shaders.SPECS["c3rc_screen_share"].local_size[0]))
-        gx = min(groups, MAX_GROUPS_X)
         with GPU_CLOCK:
-            gpu.compute.dispatch(shader, gx, -(-groups // gx), 1)
+            gpu.compute.dispatch(shader, *work_groups(chunks, "c3rc_screen_share"), 1)
         sums = np.asarray(read_texture_data(out), np.float32).reshape(-1, 4)[:chunks, :2].astype(np.float64)
         total, small = sums.sum(axis=0)
         return float(total), float(small)
@@ -173,11 +170,8 @@ class GPUConstructor:
             samplers={"tris_tex": entry.tris, "reach_tex": reach_tex},
             images={"rays_img": entry.rays},
         )
-        local = gpu_shaders.SPECS["c3rc_construct"].local_size[0]
-        groups = max(1, -(-entry.n_tris // local))
-        gx = min(groups, MAX_GROUPS_X)
         with GPU_CLOCK:
-            gpu.compute.dispatch(shader, gx, -(-groups // gx), 1)
+            gpu.compute.dispatch(shader, *work_groups(entry.n_tris, "c3rc_construct"), 1)
         out = np.asarray(read_texture_data(entry.rays), np.float32)
         return out.reshape(-1, 4, 4)[: entry.n_tris]
 

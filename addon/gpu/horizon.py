@@ -8,10 +8,9 @@ import gpu
 import numpy as np
 
 from ... import gpu_shaders
-from .targets import GPU_CLOCK, bind, read_texture_data, texture_rgba32f
+from .targets import GPU_CLOCK, bind, read_texture_data, texture_rgba32f, work_groups
 
 ROW = 1 << gpu_shaders.CONSTRUCT_TRI_SHIFT
-MAX_GROUPS_X = 32768
 
 
 def gpu_elevation_bounds(
@@ -36,9 +35,7 @@ def gpu_elevation_bounds(
         samplers={"tris_tex": tris, "bvh_nodes": nodes_tex, "bvh_slots": slots_tex},
         images={"bound_img": out},
     )
-    groups = -(-n // gpu_shaders.SPECS["mirror_horizon"].local_size[0])
-    gx = min(groups, MAX_GROUPS_X)
     with GPU_CLOCK:
-        gpu.compute.dispatch(shader, gx, -(-groups // gx), 1)
+        gpu.compute.dispatch(shader, *work_groups(n, "mirror_horizon"), 1)
     data = np.asarray(read_texture_data(out), np.float32).reshape(-1, 4)[:n, 0]
     return data.astype(np.float64)

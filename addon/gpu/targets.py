@@ -9,6 +9,8 @@ from contextlib import contextmanager
 import gpu
 import numpy as np
 
+from ... import gpu_shaders
+
 MAX_TEXTURE = 16384  # llvmpipe's limit; long tables are laid out in 2-D rows of a fixed width
 # Tables are 2^shift texels wide (the shaders address them with shifts and masks, c3rc_tables.glsl).
 POINTS_SHIFT = 12
@@ -26,6 +28,16 @@ def texture_rgba32f(data: np.ndarray, width: int) -> tuple[gpu.types.GPUTexture,
     padded[: len(rows)] = rows
     buf = gpu.types.Buffer("FLOAT", padded.size, padded.ravel())
     return gpu.types.GPUTexture((width, height), format="RGBA32F", data=buf), padded.nbytes
+
+
+MAX_GROUPS_X = 32768  # work groups along x in one dispatch; the rest go along y
+
+
+def work_groups(n: int, shader: str) -> tuple[int, int]:
+    """Work groups (x, y) covering ``n`` invocations of the 1-D compute shader ``shader``."""
+    g = max(1, -(-n // gpu_shaders.SPECS[shader].local_size[0]))
+    gx = min(g, MAX_GROUPS_X)
+    return gx, -(-g // gx)
 
 
 def camera_texture(
