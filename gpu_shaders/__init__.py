@@ -56,6 +56,7 @@ CONSTRUCT_CODES = {
     "UNSURE": 6,
 }
 CONSTRUCT_TRI_SHIFT = 10  # 2^10 triangles a row of its tables
+SELF_LIST_SHIFT = 12  # forward_self's list of the pixels to trace (RGBA32F: x, y): 2^12 a row
 
 
 def culling_defines() -> dict[str, str]:
@@ -437,7 +438,8 @@ SPECS: dict[str, ShaderSpec] = {
         defines=(("MIRROR_BVH_SHIFT", str(MIRROR_BVH_SHIFT)), ("TRI_SHIFT", str(CONSTRUCT_TRI_SHIFT))),
         local_size=(64, 1, 1),
     ),
-    "forward_self": ShaderSpec(
+    # The mirror's second hits, in two dispatches of one file: the pixels to trace, then their traces.
+    "forward_self_select": ShaderSpec(
         "forward_self.comp.glsl",
         push=(
             ("MAT4", "inv_viewproj"),
@@ -445,6 +447,21 @@ SPECS: dict[str, ShaderSpec] = {
             ("INT", "rect_y"),
             ("INT", "rect_w"),
             ("INT", "rect_h"),
+        ),  # fmt: skip
+        samplers=("gbuf_position", "gbuf_normal", "gbuf_face"),
+        images=(
+            ("R32UI", "UINT_2D_ATOMIC", "counter_img", "RW"),
+            ("RGBA32F", "FLOAT_2D", "self_list", "WRITE"),
+        ),  # fmt: skip
+        vertex_lib=("c3rc_valid.glsl",),
+        frame_block=True,
+        defines=(("SELF_SELECT", "1"), ("SELF_LIST_SHIFT", str(SELF_LIST_SHIFT))),
+        local_size=(8, 8, 1),
+    ),
+    "forward_self": ShaderSpec(
+        "forward_self.comp.glsl",
+        push=(
+            ("MAT4", "inv_viewproj"),
             ("INT", "record_capacity"),
             ("INT", "record_shift"),
             ("INT", "leaf_size"),
@@ -460,6 +477,7 @@ SPECS: dict[str, ShaderSpec] = {
             "gbuf_position",
             "gbuf_normal",
             "gbuf_face",
+            "self_list",  # a sampler: the eight image units are taken
         ),
         images=(
             ("R32UI", "UINT_2D_ATOMIC", "depth_img", "RW"),
@@ -470,8 +488,8 @@ SPECS: dict[str, ShaderSpec] = {
         ),  # fmt: skip
         vertex_lib=("c3rc_lamps.glsl", "c3rc_environment.glsl", "mirror_bvh.glsl", "c3rc_valid.glsl"),
         frame_block=True,
-        defines=(("MIRROR_BVH_SHIFT", str(MIRROR_BVH_SHIFT)),),
-        local_size=(8, 8, 1),
+        defines=(("MIRROR_BVH_SHIFT", str(MIRROR_BVH_SHIFT)), ("SELF_LIST_SHIFT", str(SELF_LIST_SHIFT))),
+        local_size=(64, 1, 1),
     ),
     "forward_accumulate": ShaderSpec(
         "forward_accumulate.comp.glsl",

@@ -1,14 +1,77 @@
-// Compute forward phase, the mirror's second hits (addon/core/mirror_bvh.py): one invocation per
-// pixel of the reflectors' screen rectangle. Where the reflectors' nearest surface is (rasterised,
-// mirror_gbuffer), the ray reflected there (the smooth normal) meets a reflector again (traced through
-// the hierarchy; t_min skips the start's own neighbourhood): that hit is the mirror seen in
-// itself, exact where its own points would be spread thin (a focus of reflected rays). It enters the
-// push-back visibility like a one-pixel splat of the reflector's own points (kind 1), so a diffuse
-// point nearer along the reflected ray still hides it. All in the frame's relative coordinates.
+// Compute forward phase, the mirror's second hits (addon/core/mirror_bvh.py). Where the reflectors'
+// nearest surface is (rasterised, mirror_gbuffer), the ray reflected there (the smooth normal) meets a
+// reflector again (traced through the hierarchy; t_min skips the start's own neighbourhood): that hit
+// is the mirror seen in itself, exact where its own points would be spread thin (a focus of reflected
+// rays). It enters the push-back visibility like a one-pixel splat of the reflector's own points
+// (kind 1), so a diffuse point nearer along the reflected ray still hides it. All in the frame's
+// relative coordinates.
+//
+// Two dispatches of this file: SELF_SELECT, one invocation per pixel of the rectangle, lists the pixels
+// whose ray needs a trace (a reflector there, not skipped by the horizon bound); the trace, one
+// invocation per listed pixel, traces them. Why two: llvmpipe runs a work group's lanes in lockstep,
+// so a pixel with nothing to trace waited for its neighbours' traversals. On the bench's teapot a
+// quarter of the mirror's pixels are traced; listing them took the pass from 14.4 to 1.1 + 9.5 ms.
 
 #define SELF_RADIUS 0.7  // reaches its own pixel centre only
 #define SELF_TOLERANCE 0.01  // push-back depth (scene diagonals) within which the own points blend
 #define SELF_TOLERANCE_OTHER 0.002  // against a diffuse object's front surface
+
+// The pixel's second-hit ray: the reflectors' nearest surface B there (rasterised, mirror_gbuffer) and
+// the direction R reflected at it. False where there is none: no reflector, a one-sided one seen from
+// behind, or a ray the horizon bound proves misses every mirror (``skipped`` then).
+bool second_ray(ivec2 px, out vec3 B, out vec3 R, out bool skipped)
+{
+  skipped = false;
+  B = vec3(0.0);
+  R = vec3(0.0);
+  vec4 g = texelFetch(gbuf_position, px, 0);
+  if (g.w < 0.5) {
+    return false;
+  }
+  vec4 gn = texelFetch(gbuf_normal, px, 0);
+  B = g.xyz;
+  vec3 n = normalize(gn.xyz);
+  vec2 ndc = (vec2(px) + 0.5) / vec2(frame.width, frame.height) * 2.0 - 1.0;
+  vec4 a = inv_viewproj * vec4(ndc, -1.0, 1.0), b = inv_viewproj * vec4(ndc, 1.0, 1.0);
+  vec3 view = normalize(b.xyz / b.w - a.xyz / a.w);
+  if (g.w > 1.5) {  // seen from behind (its winding)
+    if (gn.w < 0.5) {
+      return false;  // a one-sided mirror seen from behind has no camera there: it reflects nothing
+    }
+    n = -n;
+  }
+  // The triangle's own normal, facing the viewer; the smooth one tilted as Cycles does where its
+  // mirror would point into the surface (core/valid_reflection.py).
+  vec4 face = texelFetch(gbuf_face, px, 0);
+  vec3 ng = normalize(face.xyz);
+  ng = dot(ng, view) > 0.0 ? -ng : ng;
+  R = reflect(view, valid_reflection_normal(ng, -view, n));
+  // A ray leaving its triangle's front more steeply than any mirror rises above the triangle's
+  // plane meets none (addon/core/horizon.py): not traced. ng is the winding's normal here.
+  skipped = g.w < 1.5 && dot(R, ng) > face.w + 1.0e-5;
+  return !skipped;
+}
+
+#ifdef SELF_SELECT
+void main()
+{
+  ivec2 local = ivec2(gl_GlobalInvocationID.xy);
+  if (local.x >= rect_w || local.y >= rect_h) {
+    return;
+  }
+  ivec2 px = ivec2(rect_x, rect_y) + local;
+  vec3 B, R;
+  bool skipped;
+  if (second_ray(px, B, R, skipped)) {
+    int slot = int(imageAtomicAdd(counter_img, ivec2(3, 0), 1u));
+    ivec2 at = ivec2(slot & ((1 << SELF_LIST_SHIFT) - 1), slot >> SELF_LIST_SHIFT);
+    imageStore(self_list, at, vec4(px, 0.0, 0.0));
+  }
+  else if (skipped) {
+    imageAtomicAdd(counter_img, ivec2(2, 0), 1u);
+  }
+}
+#else
 
 vec3 slot_tint(int slot)
 {
@@ -45,38 +108,15 @@ vec3 further_bounces(vec3 P, vec3 D, int s, vec2 uv)
 
 void main()
 {
-  ivec2 local = ivec2(gl_GlobalInvocationID.xy);
-  if (local.x >= rect_w || local.y >= rect_h) {
+  int i = int(gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x);
+  if (i >= int(imageLoad(counter_img, ivec2(3, 0)).x)) {  // the list's length (SELF_SELECT)
     return;
   }
-  ivec2 px = ivec2(rect_x, rect_y) + local;
-  vec4 g = texelFetch(gbuf_position, px, 0);  // the reflectors' nearest surface (mirror_gbuffer)
-  if (g.w < 0.5) {
-    return;
-  }
-  vec4 gn = texelFetch(gbuf_normal, px, 0);
-  vec3 B = g.xyz;
-  vec3 n = normalize(gn.xyz);
-  vec2 ndc = (vec2(px) + 0.5) / vec2(frame.width, frame.height) * 2.0 - 1.0;
-  vec4 a = inv_viewproj * vec4(ndc, -1.0, 1.0), b = inv_viewproj * vec4(ndc, 1.0, 1.0);
-  vec3 view = normalize(b.xyz / b.w - a.xyz / a.w);
-  if (g.w > 1.5) {  // seen from behind (its winding)
-    if (gn.w < 0.5) {
-      return;  // a one-sided mirror seen from behind has no camera there: it reflects nothing
-    }
-    n = -n;
-  }
-  // The triangle's own normal, facing the viewer; the smooth one tilted as Cycles does where its
-  // mirror would point into the surface (core/valid_reflection.py).
-  vec3 ng = normalize(texelFetch(gbuf_face, px, 0).xyz);
-  ng = dot(ng, view) > 0.0 ? -ng : ng;
-  vec3 R = reflect(view, valid_reflection_normal(ng, -view, n));
-  // A ray leaving its triangle's front more steeply than any mirror rises above the triangle's
-  // plane meets none (addon/core/horizon.py): not traced. ng is the winding's normal here.
-  if (g.w < 1.5 && dot(R, ng) > texelFetch(gbuf_face, px, 0).w + 1.0e-5) {
-    imageAtomicAdd(counter_img, ivec2(2, 0), 1u);
-    return;
-  }
+  ivec2 at = ivec2(i & ((1 << SELF_LIST_SHIFT) - 1), i >> SELF_LIST_SHIFT);
+  ivec2 px = ivec2(texelFetch(self_list, at, 0).xy);
+  vec3 B, R;
+  bool skipped;
+  second_ray(px, B, R, skipped);
   float t2;
   vec2 uv2;
   int s2 = bvh_hit(B, R, t_min, -1, t2, uv2);
@@ -102,3 +142,4 @@ void main()
   imageStore(self_color, px, vec4(shown, 1.0));
   imageStore(self_pos, px, vec4(P * frame.pos_scale + 0.5, 1.0));
 }
+#endif

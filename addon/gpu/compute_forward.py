@@ -130,8 +130,8 @@ class SourceWork:
 
 ACC_CHANNELS = 8  # the weighted sums of a pixel: weight, colour, position, the mirror's own weight
 # GPU memory of the images a frame holds per viewport pixel: the visibility image and the sums (R32UI),
-# the reflection, position and traced second-hit images (RGBA32F).
-PIXEL_BYTES = 4 + 4 * ACC_CHANNELS + 4 * 16
+# the reflection, position and traced second-hit images and the second hits' list of pixels (RGBA32F).
+PIXEL_BYTES = 4 + 4 * ACC_CHANNELS + 5 * 16
 
 
 def accum_layout(width: int, height: int, limit: int) -> int:
@@ -306,8 +306,9 @@ class ComputeForward:
         depth = self._image("depth", (w, h), "R32UI")
         cols = accum_layout(w, h, int(gpu.capabilities.max_texture_size_get()))
         accum = self._image("accum", (cols * w, ACC_CHANNELS // cols * h), "R32UI")
-        # records; (1, 0): the second hits among them; (2, 0): the second-hit rays not traced
-        counter = self._image("counter", (3, 1), "R32UI")
+        # records; (1, 0): the second hits among them; (2, 0): the second-hit rays not traced;
+        # (3, 0): the pixels whose rays are traced (forward_self's list)
+        counter = self._image("counter", (4, 1), "R32UI")
         color = self._image("color", (w, h), "RGBA32F")
         position = self._image("position", (w, h), "RGBA32F")
         traced = {k: self._image(k, (w, h), "RGBA32F") for k in ("self_color", "self_pos")}
@@ -392,40 +393,7 @@ class ComputeForward:
                 gpu.compute.dispatch(splats, *work_groups(found, "forward_splats"), 1)
         hits = frame.second_hits
         if hits is not None and hits.rect[2] > 0 and hits.rect[3] > 0:
-            bind(
-                gpu_shaders.get("forward_self"),
-                blocks={"frame": frame.ubo},
-                ints={
-                    "rect_x": hits.rect[0],
-                    "rect_y": hits.rect[1],
-                    "rect_w": hits.rect[2],
-                    "rect_h": hits.rect[3],
-                    "leaf_size": hits.leaf_size,
-                    "n_leaves": hits.n_leaves,
-                    "glossy_bounces": hits.glossy_bounces,
-                    **records_ints,
-                },
-                floats={"inv_viewproj": hits.inv_viewproj, "t_min": float(hits.t_min)},
-                samplers={
-                    "bvh_nodes": hits.nodes_tex,
-                    "bvh_slots": hits.slots_tex,
-                    "lights_tex": frame.lights_tex,
-                    "env_tex": frame.env_tex,
-                    "gbuf_position": hits.position_tex,
-                    "gbuf_normal": hits.normal_tex,
-                    "gbuf_face": hits.face_tex,
-                },
-                images={
-                    "depth_img": depth,
-                    "counter_img": counter,
-                    **rec,
-                    **traced,
-                },
-            )
-            with GPU_CLOCK:
-                gpu.compute.dispatch(
-                    gpu_shaders.get("forward_self"), -(-hits.rect[2] // 8), -(-hits.rect[3] // 8), 1
-                )
+            self._second_hits(frame, hits, depth, counter, rec, traced, records_ints)
         records = int(np.asarray(read_texture_data(counter), np.uint32).ravel()[0])  # also waits for pass 1
         t_splat = time.perf_counter()
         if records > capacity:
@@ -475,6 +443,61 @@ class ComputeForward:
             ]
             print("compute passes ms", [round(x) for x in info["pass_ms"]])
         return color, position, info
+
+    def _second_hits(
+        self,
+        frame: ComputeFrame,
+        hits: SecondHits,
+        depth: gpu.types.GPUTexture,
+        counter: gpu.types.GPUTexture,
+        rec: dict,
+        traced: dict,
+        records_ints: dict,
+    ) -> None:
+        """Pass 1c: list the rectangle's pixels whose reflected ray may meet a mirror, then trace them."""
+        rx, ry, rw, rh = hits.rect
+        row = 1 << gpu_shaders.SELF_LIST_SHIFT
+        pixels = rw * rh
+        listed = self._image("self_list", (row, -(-pixels // row)), "RGBA32F", grow=True)
+        gbuf = {
+            "gbuf_position": hits.position_tex,
+            "gbuf_normal": hits.normal_tex,
+            "gbuf_face": hits.face_tex,
+        }
+        select = bind(
+            gpu_shaders.get("forward_self_select"),
+            blocks={"frame": frame.ubo},
+            ints={"rect_x": rx, "rect_y": ry, "rect_w": rw, "rect_h": rh},
+            floats={"inv_viewproj": hits.inv_viewproj},
+            samplers=gbuf,
+            images={"counter_img": counter, "self_list": listed},
+        )
+        with GPU_CLOCK:
+            gpu.compute.dispatch(select, -(-rw // 8), -(-rh // 8), 1)
+        trace = bind(
+            gpu_shaders.get("forward_self"),
+            blocks={"frame": frame.ubo},
+            ints={
+                "leaf_size": hits.leaf_size,
+                "n_leaves": hits.n_leaves,
+                "glossy_bounces": hits.glossy_bounces,
+                **records_ints,
+            },
+            floats={"inv_viewproj": hits.inv_viewproj, "t_min": float(hits.t_min)},
+            samplers={
+                "bvh_nodes": hits.nodes_tex,
+                "bvh_slots": hits.slots_tex,
+                "lights_tex": frame.lights_tex,
+                "env_tex": frame.env_tex,
+                **gbuf,
+                "self_list": listed,
+            },
+            images={"depth_img": depth, "counter_img": counter, **rec, **traced},
+        )
+        # As many invocations as the rectangle has pixels (the list's length stays on the GPU): those
+        # past its end return at once.
+        with GPU_CLOCK:
+            gpu.compute.dispatch(trace, *work_groups(pixels, "forward_self"), 1)
 
 
 def sync(tex: gpu.types.GPUTexture) -> None:
