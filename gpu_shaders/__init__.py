@@ -56,7 +56,7 @@ CONSTRUCT_CODES = {
     "UNSURE": 6,
 }
 CONSTRUCT_TRI_SHIFT = 10  # 2^10 triangles a row of its tables
-SELF_LIST_SHIFT = 12  # forward_self's list of the pixels to trace (RGBA32F: x, y): 2^12 a row
+SELF_LIST_SHIFT = 12  # forward_self's lists of the pixels to trace and their rays: 2^12 a row
 
 
 def culling_defines() -> dict[str, str]:
@@ -452,6 +452,7 @@ SPECS: dict[str, ShaderSpec] = {
         images=(
             ("R32UI", "UINT_2D_ATOMIC", "counter_img", "RW"),
             ("RGBA32F", "FLOAT_2D", "self_list", "WRITE"),
+            ("RGBA32F", "FLOAT_2D", "self_ray", "WRITE"),
         ),  # fmt: skip
         vertex_lib=("c3rc_valid.glsl",),
         frame_block=True,
@@ -461,7 +462,7 @@ SPECS: dict[str, ShaderSpec] = {
     "forward_self": ShaderSpec(
         "forward_self.comp.glsl",
         push=(
-            ("MAT4", "inv_viewproj"),
+            ("MAT4", "to_bvh"),
             ("INT", "record_capacity"),
             ("INT", "record_shift"),
             ("INT", "leaf_size"),
@@ -474,10 +475,8 @@ SPECS: dict[str, ShaderSpec] = {
             "bvh_slots",
             "lights_tex",
             "env_tex",
-            "gbuf_position",
-            "gbuf_normal",
-            "gbuf_face",
-            "self_list",  # a sampler: the eight image units are taken
+            "self_list",  # samplers: the eight image units are taken
+            "self_ray",
         ),
         images=(
             ("R32UI", "UINT_2D_ATOMIC", "depth_img", "RW"),

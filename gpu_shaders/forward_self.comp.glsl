@@ -7,7 +7,7 @@
 // relative coordinates.
 //
 // Two dispatches of this file: SELF_SELECT, one invocation per pixel of the rectangle, lists the pixels
-// whose ray needs a trace (a reflector there, not skipped by the horizon bound); the trace, one
+// whose ray needs a trace (a reflector there, not skipped by the horizon bound) with the ray; the trace, one
 // invocation per listed pixel, traces them. Why two: llvmpipe runs a work group's lanes in lockstep,
 // so a pixel with nothing to trace waited for its neighbours' traversals. On the bench's teapot a
 // quarter of the mirror's pixels are traced; listing them took the pass from 14.4 to 1.1 + 9.5 ms.
@@ -16,6 +16,7 @@
 #define SELF_TOLERANCE 0.01  // push-back depth (scene diagonals) within which the own points blend
 #define SELF_TOLERANCE_OTHER 0.002  // against a diffuse object's front surface
 
+#ifdef SELF_SELECT
 // The pixel's second-hit ray: the reflectors' nearest surface B there (rasterised, mirror_gbuffer) and
 // the direction R reflected at it. False where there is none: no reflector, a one-sided one seen from
 // behind, or a ray the horizon bound proves misses every mirror (``skipped`` then).
@@ -52,7 +53,6 @@ bool second_ray(ivec2 px, out vec3 B, out vec3 R, out bool skipped)
   return !skipped;
 }
 
-#ifdef SELF_SELECT
 void main()
 {
   ivec2 local = ivec2(gl_GlobalInvocationID.xy);
@@ -65,13 +65,27 @@ void main()
   if (second_ray(px, B, R, skipped)) {
     int slot = int(imageAtomicAdd(counter_img, ivec2(3, 0), 1u));
     ivec2 at = ivec2(slot & ((1 << SELF_LIST_SHIFT) - 1), slot >> SELF_LIST_SHIFT);
-    imageStore(self_list, at, vec4(px, 0.0, 0.0));
+    imageStore(self_list, at, vec4(B, float(px.x)));
+    imageStore(self_ray, at, vec4(R, float(px.y)));
   }
   else if (skipped) {
     imageAtomicAdd(counter_img, ivec2(2, 0), 1u);
   }
 }
 #else
+
+// The hierarchy keeps its own coordinates through rigid moves: to_bvh (a rotation and a translation)
+// takes the frame's relative ones there. A rotation keeps distances along a ray, so t is the same.
+int trace(vec3 P, vec3 D, int skip, out float t, out vec2 uv)
+{
+  return bvh_hit((to_bvh * vec4(P, 1.0)).xyz, mat3(to_bvh) * D, t_min, skip, t, uv);
+}
+
+// The smooth normal at a hit, in the frame's relative coordinates.
+vec3 hit_normal(int slot, vec2 uv)
+{
+  return transpose(mat3(to_bvh)) * bvh_normal(slot, uv);  // a rotation's inverse
+}
 
 vec3 slot_tint(int slot)
 {
@@ -88,12 +102,12 @@ vec3 further_bounces(vec3 P, vec3 D, int s, vec2 uv)
 {
   vec3 weight = vec3(1.0);
   for (int hit = 2; hit <= glossy_bounces + 1; hit++) {  // hit: the mirror hits so far, this one included
-    vec3 n = bvh_normal(s, uv);
+    vec3 n = hit_normal(s, uv);
     vec3 tint = slot_tint(s);
     vec3 R = reflect(D, n);  // as c3rc_mirror_point reflects
     float t;
     vec2 uv_next;
-    int next = bvh_hit(P, R, t_min, s, t, uv_next);
+    int next = trace(P, R, s, t, uv_next);
     if (next < 0) {
       return weight * c3rc_mirror_point(tint, n, D, P, frame.env_color, frame.n_lights);
     }
@@ -112,14 +126,13 @@ void main()
   if (i >= int(imageLoad(counter_img, ivec2(3, 0)).x)) {  // the list's length (SELF_SELECT)
     return;
   }
-  ivec2 at = ivec2(i & ((1 << SELF_LIST_SHIFT) - 1), i >> SELF_LIST_SHIFT);
-  ivec2 px = ivec2(texelFetch(self_list, at, 0).xy);
-  vec3 B, R;
-  bool skipped;
-  second_ray(px, B, R, skipped);
+  ivec2 item = ivec2(i & ((1 << SELF_LIST_SHIFT) - 1), i >> SELF_LIST_SHIFT);
+  vec4 start = texelFetch(self_list, item, 0), dir = texelFetch(self_ray, item, 0);
+  ivec2 px = ivec2(int(start.w), int(dir.w));
+  vec3 B = start.xyz, R = dir.xyz;
   float t2;
   vec2 uv2;
-  int s2 = bvh_hit(B, R, t_min, -1, t2, uv2);
+  int s2 = trace(B, R, -1, t2, uv2);
   if (s2 < 0) {
     return;
   }

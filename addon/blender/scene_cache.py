@@ -318,6 +318,17 @@ def world_key(mesh: MeshData) -> tuple:
     return (mesh.name, mesh.geometry_key, np.asarray(mesh.matrix_world, np.float64).tobytes())
 
 
+def shape_key(mesh: MeshData) -> tuple:
+    """Equal for meshes equal up to a rigid motion: the object's geometry and its matrix' linear part up
+    to a rotation (L^T L, to 6 digits: Blender keeps matrices in float32, so a rotation alone moves
+    L^T L by about 1e-7; one that falls the other side of a rounding step only costs a rebuild)."""
+    lin = np.asarray(mesh.matrix_world, np.float64)[:3, :3]
+    gram = lin.T @ lin
+    scale = max(float(np.abs(gram).max()), 1e-300)
+    shape = (np.round(gram / scale, 6) + 0.0).tobytes()  # + 0.0: -0.0 and 0.0 alike
+    return (mesh.name, mesh.geometry_key, shape, f"{scale:.6g}", bool(np.linalg.det(lin) < 0))
+
+
 def reflector_of(mesh: MeshData) -> Reflector:
     """World-space reflector with its metallic tint (the base colour of a metal)."""
     tint = tuple(float(c) for c in mesh.base_color[:3]) + (1.0,)
@@ -334,6 +345,8 @@ def reflector_of(mesh: MeshData) -> Reflector:
         mesh.two_sided,
         metallic=float(np.clip(mesh.metallic, 0.0, 1.0)),
         ior=float(mesh.ior),
+        shape_key=shape_key(mesh),
+        pose=np.asarray(mesh.matrix_world, np.float64),
     )
 
 

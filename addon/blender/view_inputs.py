@@ -157,7 +157,10 @@ def build_inputs(
         move[:3, 3], back[:3, 3] = -offset, offset
         view = view @ back
         moved = offset.tobytes()  # the GPU batches of moved geometry are new ones
-        reflectors = [replace(r, vertices=r.vertices - offset, key=(r.key, moved)) for r in reflectors]
+        reflectors = [
+            replace(r, vertices=r.vertices - offset, key=(r.key, moved), pose=_moved(move, r.pose))
+            for r in reflectors
+        ]
         sources = [replace(src, matrix_world=move @ src.matrix_world) for src in sources]
         occluders = [Occluder(o.vertices - offset, o.faces, (o.key, moved)) for o in occluders]
         lights = [replace(li, position=li.position - offset) for li in lights]
@@ -288,6 +291,10 @@ def instanced_sources(
         label = f"{obj.name} (instance {k} in {parent.name if parent is not None else '?'})"
         found.append((obj, np.array(inst.matrix_world, np.float64), label))
     return found
+
+
+def _moved(move: np.ndarray, pose: np.ndarray | None) -> np.ndarray | None:
+    return None if pose is None else move @ pose
 
 
 def check_eye_outside(eye: np.ndarray, reflectors: list[MeshData], camera: str) -> None:

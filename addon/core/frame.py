@@ -59,6 +59,7 @@ __all__ = [
     "FramePlan",
     "plan_frame",
     "sample_valid_ratio",
+    "shape_of",
 ]
 
 
@@ -78,6 +79,20 @@ class Reflector:
     # dielectric of index ``ior`` over a diffuse layer of the tint; in between, a mix.
     metallic: float = 1.0
     ior: float = 1.5
+    # Equal shape keys promise the same mesh up to a rigid motion: two reflectors with one shape key
+    # have vertices and normals related by ``pose_b @ inv(pose_a)`` (rotation and translation), so
+    # what only the shape decides (convexity, the mirrors' hierarchy) is kept through such moves.
+    # None: ``key`` alone (vertices equal, pose unused).
+    shape_key: object = None
+    pose: np.ndarray | None = None  # (4, 4) where the shape is placed (its object's world matrix)
+
+
+def shape_of(r: Reflector) -> tuple[object, np.ndarray]:
+    """(what stays through r's rigid moves, its placement): its shape key and pose, or else its key and
+    the identity (equal keys: the same vertices). The key is None where neither is known."""
+    if r.shape_key is not None and r.pose is not None:
+        return (r.shape_key, r.two_sided), np.asarray(r.pose, np.float64)
+    return (None if r.key is None else (r.key, r.two_sided)), np.eye(4)
 
 
 @dataclass

@@ -18,7 +18,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from .frame import Reflector, Source
+from .frame import Reflector, Source, shape_of
 from .kdtree import build_kdtree
 from .sampling import sample_mesh
 
@@ -130,6 +130,12 @@ def _geometry_key(r: Reflector) -> object:
     return hash((r.name, np.asarray(r.vertices).tobytes(), np.asarray(r.faces).tobytes(), r.tint))
 
 
+def _needs_key(reflectors: list[Reflector]) -> tuple:
+    """The key of ``needs_mirror_points``' answer: the reflectors' shapes where known, since
+    convexity stays through a rigid move (else their geometry)."""
+    return ("needs", tuple(shape_of(r)[0] or _geometry_key(r) for r in reflectors))
+
+
 CACHE_ENTRIES = 8  # reflector geometries whose points are kept (each at most MIRROR_MAX_POINTS)
 _cache: OrderedDict = OrderedDict()
 
@@ -156,7 +162,7 @@ def mirror_sources(
     if spacing is None or not reflectors:
         return []
     geo = tuple(_geometry_key(r) for r in reflectors)
-    needs = _cached(("needs", geo), (lambda: needs_mirror_points(reflectors)) if build else None)
+    needs = _cached(_needs_key(reflectors), (lambda: needs_mirror_points(reflectors)) if build else None)
     if needs is None:
         return None
     out = []
@@ -171,10 +177,9 @@ def mirror_sources(
 
 def seeing_themselves(reflectors: list[Reflector], build: bool = True) -> list[Reflector] | None:
     """The reflectors that can show in a reflector (another one exists, or it is not convex); the
-    convexity test is cached by geometry, as the points are. With ``build`` False, None while it
+    convexity test is cached by shape (geometry up to a rigid move). With ``build`` False, None while it
     is not cached yet."""
-    geo = tuple(_geometry_key(r) for r in reflectors)
-    needs = _cached(("needs", geo), (lambda: needs_mirror_points(reflectors)) if build else None)
+    needs = _cached(_needs_key(reflectors), (lambda: needs_mirror_points(reflectors)) if build else None)
     if needs is None:
         return None
     return [r for r, need in zip(reflectors, needs, strict=True) if need]

@@ -100,9 +100,10 @@ class ComputeFrame:
 
 @dataclass
 class SecondHits:
-    """The reflectors that can see themselves, for pass 1c: their hierarchy's tables (relative
-    coordinates), the screen rectangle they cover, clip to relative coordinates, the nearest
-    second hit's distance and their rasterised nearest surface."""
+    """The reflectors that can see themselves, for pass 1c: their hierarchy's tables (in its own
+    coordinates, kept through rigid moves: ``to_bvh`` maps the frame's relative ones there), the
+    screen rectangle they cover, clip to relative coordinates, the nearest second hit's distance and
+    their rasterised nearest surface."""
 
     nodes_tex: gpu.types.GPUTexture
     slots_tex: gpu.types.GPUTexture
@@ -110,6 +111,7 @@ class SecondHits:
     n_leaves: int
     rect: tuple[int, int, int, int]  # x, y, width, height in pixels
     inv_viewproj: object  # mathutils.Matrix
+    to_bvh: object  # mathutils.Matrix, rigid: the frame's relative coordinates to the hierarchy's
     t_min: float
     glossy_bounces: int  # Cycles' limit: the scatters a path may make (FrameInputs)
     position_tex: gpu.types.GPUTexture  # the reflectors' nearest surface (mirror_gbuffer)
@@ -130,8 +132,8 @@ class SourceWork:
 
 ACC_CHANNELS = 8  # the weighted sums of a pixel: weight, colour, position, the mirror's own weight
 # GPU memory of the images a frame holds per viewport pixel: the visibility image and the sums (R32UI),
-# the reflection, position and traced second-hit images and the second hits' list of pixels (RGBA32F).
-PIXEL_BYTES = 4 + 4 * ACC_CHANNELS + 5 * 16
+# the reflection, position and traced second-hit images and the second hits' two lists (RGBA32F).
+PIXEL_BYTES = 4 + 4 * ACC_CHANNELS + 6 * 16
 
 
 def accum_layout(width: int, height: int, limit: int) -> int:
@@ -458,19 +460,20 @@ class ComputeForward:
         rx, ry, rw, rh = hits.rect
         row = 1 << gpu_shaders.SELF_LIST_SHIFT
         pixels = rw * rh
-        listed = self._image("self_list", (row, -(-pixels // row)), "RGBA32F", grow=True)
-        gbuf = {
-            "gbuf_position": hits.position_tex,
-            "gbuf_normal": hits.normal_tex,
-            "gbuf_face": hits.face_tex,
-        }
+        size = (row, -(-pixels // row))
+        # Per listed pixel: where its ray starts and x; its direction and y (relative coordinates).
+        lists = {k: self._image(k, size, "RGBA32F", grow=True) for k in ("self_list", "self_ray")}
         select = bind(
             gpu_shaders.get("forward_self_select"),
             blocks={"frame": frame.ubo},
             ints={"rect_x": rx, "rect_y": ry, "rect_w": rw, "rect_h": rh},
             floats={"inv_viewproj": hits.inv_viewproj},
-            samplers=gbuf,
-            images={"counter_img": counter, "self_list": listed},
+            samplers={
+                "gbuf_position": hits.position_tex,
+                "gbuf_normal": hits.normal_tex,
+                "gbuf_face": hits.face_tex,
+            },
+            images={"counter_img": counter, **lists},
         )
         with GPU_CLOCK:
             gpu.compute.dispatch(select, -(-rw // 8), -(-rh // 8), 1)
@@ -483,14 +486,13 @@ class ComputeForward:
                 "glossy_bounces": hits.glossy_bounces,
                 **records_ints,
             },
-            floats={"inv_viewproj": hits.inv_viewproj, "t_min": float(hits.t_min)},
+            floats={"to_bvh": hits.to_bvh, "t_min": float(hits.t_min)},
             samplers={
                 "bvh_nodes": hits.nodes_tex,
                 "bvh_slots": hits.slots_tex,
                 "lights_tex": frame.lights_tex,
                 "env_tex": frame.env_tex,
-                **gbuf,
-                "self_list": listed,
+                **lists,  # samplers here: the eight image units are taken
             },
             images={"depth_img": depth, "counter_img": counter, **rec, **traced},
         )

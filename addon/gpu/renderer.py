@@ -24,7 +24,16 @@ from ..core import view_lut
 from ..core.budget import GPU_BYTES_PER_POINT, BudgetError
 from ..core.color import linear_to_srgb
 from ..core.culling import box_corners
-from ..core.frame import FrameInputs, FramePlan, Occluder, Source, SourcePairs, plan_frame, sample_valid_ratio
+from ..core.frame import (
+    FrameInputs,
+    FramePlan,
+    Occluder,
+    Source,
+    SourcePairs,
+    plan_frame,
+    sample_valid_ratio,
+    shape_of,
+)
 from ..core.irradiance import irradiance_coefficients, radiance_sh, uniform_sh
 from ..core.lights import pack_lights
 from ..core.mirror_bvh import TABLE_SHIFT as MIRROR_TABLE_SHIFT
@@ -588,16 +597,15 @@ class ReflectionRenderer:
     def _second_hits(
         self, inputs: FrameInputs, plan: FramePlan, setup: _FrameSetup, surface: tuple | None
     ) -> SecondHits | None:
-        """Pass 1c's inputs: the reflectors that can show in a reflector as one hierarchy in the
-        frame's relative coordinates, made again only when they or the frame's origin change, and
-        their nearest surface per pixel (``surface``, from _reflector_surface); None without any
-        (or with self-reflection off)."""
+        """Pass 1c's inputs: the reflectors that can show in a reflector as one hierarchy (kept
+        through their rigid moves, _mirror_tables) and their nearest surface per pixel (``surface``,
+        from _reflector_surface); None without any (or with self-reflection off)."""
         tables = self._mirror_tables(inputs, setup.origin)
         if tables is None or surface is None:
             return None
-        mesh, nodes_tex, slots_tex, _ = tables
+        mesh, nodes_tex, slots_tex, _, to_bvh = tables
         view_proj = np.asarray(inputs.view_proj, np.float64) @ _translation(setup.origin)
-        rect = screen_rect(mesh.bvh.lo[0], mesh.bvh.hi[0], view_proj, inputs.viewport)
+        rect = screen_rect(mesh.bvh.lo[0], mesh.bvh.hi[0], view_proj @ np.linalg.inv(to_bvh), inputs.viewport)
         t_min = SECOND_HIT_T_MIN / self._depth_scale(inputs)
         # Every reflector is one of them (another exists, or the one is not convex): the surface is theirs.
         position, normal, face = surface
@@ -608,6 +616,7 @@ class ReflectionRenderer:
             mesh.bvh.n_leaves,
             rect,
             _mat(np.linalg.inv(view_proj)),
+            _mat(to_bvh),
             t_min,
             int(inputs.glossy_bounces),
             position,
@@ -617,28 +626,39 @@ class ReflectionRenderer:
 
     def _mirror_tables(self, inputs: FrameInputs, origin: np.ndarray) -> tuple | None:
         """(MirrorMesh, its nodes' and slots' textures, per reflector its triangles' bounds on the
-        elevation at which they see a mirror) of the reflectors that can show in a reflector, in the
-        frame's relative coordinates; made again only when the reflectors or the origin change. None
-        without any, or where no second hit is traced (self-reflection off)."""
+        elevation at which they see a mirror, the map from the frame's relative coordinates to the
+        hierarchy's) of the reflectors that can show in a reflector. Made again only when a
+        reflector's shape or their placement relative to each other changes: a rigid move of them
+        all (one mirror moving, the frame's origin moving with it) changes the map alone. None without
+        any, or where no second hit is traced (self-reflection off)."""
         if not inputs.self_reflection or not SECOND_HITS:
             return None
         mirrors = seeing_themselves(inputs.reflectors, build=inputs.mirror_sources is None)
         if not mirrors:
             return None
-        keys = tuple(r.key for r in inputs.reflectors)
-        key = (tuple(r.key for r in mirrors), keys, tuple(np.asarray(origin, np.float64).tolist()), HORIZON)
-        if self._mirror_mesh is None or self._mirror_mesh[0] != key or any(k is None for k in keys):
+        shapes = [shape_of(r) for r in inputs.reflectors]
+        first = shapes[0][1]
+        key = (
+            tuple((k, r.tint) for (k, _), r in zip(shapes, inputs.reflectors, strict=True)),
+            tuple(any(r is m for m in mirrors) for r in inputs.reflectors),
+            _relative_poses([p for _, p in shapes]),
+            HORIZON,
+        )
+        if self._mirror_mesh is None or self._mirror_mesh[0] != key or any(k is None for k, _ in shapes):
             shifted = [replace(r, vertices=np.asarray(r.vertices, np.float64) - origin) for r in mirrors]
             mesh = MirrorMesh.of(shifted)
             nodes, slots = mesh.tables()
             width = 1 << MIRROR_TABLE_SHIFT
             nodes_tex, slots_tex = texture_rgba32f(nodes, width)[0], texture_rgba32f(slots, width)[0]
-            self._mirror_mesh = [key, mesh, nodes_tex, slots_tex, None, self._frames]
+            # Built in the relative coordinates of this frame and this placement of the first reflector.
+            self._mirror_mesh = [key, mesh, nodes_tex, slots_tex, None, self._frames, first, origin.copy()]
         entry = self._mirror_mesh
+        # relative now -> world now -> (the first reflector's move undone) world then -> relative then
+        to_bvh = _translation(-entry[7]) @ entry[6] @ np.linalg.inv(first) @ _translation(origin)
         if entry[4] is None and HORIZON and entry[5] < self._frames:
             # The bounds pay off over frames, not in one (the bench's teapot: 39 ms once, about 20 a
-            # frame saved): made on the second frame that sees these reflectors still, so a frame
-            # while one moves, or a single headless frame, traces every ray instead.
+            # frame saved): made on the second frame that sees these reflectors' shapes, so a single
+            # headless frame traces every ray instead.
             mesh, nodes_tex, slots_tex = entry[1:4]
             # The trace skips hits nearer than SECOND_HIT_T_MIN of the scene's diagonal, which holds
             # the reflectors': their own diagonal's share is never more.
@@ -646,7 +666,7 @@ class ReflectionRenderer:
             t_min = SECOND_HIT_T_MIN * float(np.linalg.norm(np.ptp(allv, axis=0)))
             entry[4] = [
                 gpu_elevation_bounds(
-                    (np.asarray(r.vertices, np.float64) - origin)[np.asarray(r.faces, np.int64)],
+                    _apply(to_bvh, np.asarray(r.vertices, np.float64) - origin)[np.asarray(r.faces)],
                     nodes_tex,
                     slots_tex,
                     mesh.bvh.leaf_size,
@@ -656,7 +676,7 @@ class ReflectionRenderer:
                 for r in inputs.reflectors
             ]
         mesh, nodes_tex, slots_tex, bounds = entry[1:5]
-        return mesh, nodes_tex, slots_tex, bounds or [None] * len(inputs.reflectors)
+        return mesh, nodes_tex, slots_tex, bounds or [None] * len(inputs.reflectors), to_bvh
 
     def _gbuffer_batch(self, r: object, elev: np.ndarray | None) -> gpu.types.GPUBatch:
         """The reflector's triangles for mirror_gbuffer, unindexed: each corner carries its triangle's
@@ -1090,6 +1110,24 @@ def _translation(offset: np.ndarray) -> np.ndarray:
     m = np.eye(4)
     m[:3, 3] = offset
     return m
+
+
+def _apply(m: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(N, 3) ``points`` mapped by the affine 4 x 4 ``m``."""
+    return points @ m[:3, :3].T + m[:3, 3]
+
+
+# The reflectors' placements relative to each other are compared to 1e-6 (scene units): Blender keeps
+# matrices in float32, so reflectors moving together change them by about 1e-7.
+POSE_DIGITS = 6
+
+
+def _relative_poses(poses: list[np.ndarray]) -> bytes:
+    """Each placement relative to the first's, rounded (a rounding that changes between two frames
+    only costs a rebuild): equal while the reflectors move together rigidly."""
+    inv = np.linalg.inv(poses[0])
+    # + 0.0: a rounding to -0.0 must compare equal to 0.0 (their bytes differ)
+    return (np.round(np.stack([p @ inv for p in poses])[:, :3], POSE_DIGITS) + 0.0).tobytes()
 
 
 def _reflector_occluders(inputs: FrameInputs) -> list[Occluder]:

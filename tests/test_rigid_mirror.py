@@ -1,0 +1,112 @@
+"""A reflector's rigid move keeps what only its shape decides: its shape key stays through rotations and
+translations of its object (not through a change of its scale), and the renderer keeps the mirrors'
+hierarchy and horizon bounds through the move, mapping the frame's coordinates to the hierarchy's.
+The moved frame is the frame a fresh renderer draws."""
+
+from dataclasses import replace
+
+import bpy
+import numpy as np
+import pytest
+import scenes_numpy as S
+from blend_helpers import make_mesh
+from mathutils import Euler, Vector
+
+from c3rc_reflections.addon.blender import scene_data
+from c3rc_reflections.addon.blender.scene_cache import reflector_of
+from c3rc_reflections.addon.dev import shapes
+
+
+def _reflector(obj):
+    return reflector_of(scene_data.read_mesh(obj, bpy.context.evaluated_depsgraph_get()))
+
+
+def test_the_shape_key_stays_through_rigid_moves_only(blank_file):
+    v, f = shapes.torus(segments=24, sides=12)
+    obj = make_mesh("Torus", v, f)
+    obj.scale = (1.0, 2.0, 1.0)
+    bpy.context.view_layer.update()
+    before = _reflector(obj)
+    obj.location = Vector((3.0, -1.0, 0.5))
+    obj.rotation_euler = Euler((0.3, -0.7, 1.9))
+    bpy.context.view_layer.update()
+    moved = _reflector(obj)
+    assert moved.key != before.key  # its world vertices changed
+    assert moved.shape_key == before.shape_key
+    assert np.allclose(moved.pose, np.array(obj.matrix_world), atol=1e-12)
+    # what the pose promises: the vertices are the first ones moved by pose_b @ inv(pose_a)
+    t = moved.pose @ np.linalg.inv(before.pose)
+    assert np.allclose(before.vertices @ t[:3, :3].T + t[:3, 3], moved.vertices, atol=1e-9)
+    assert np.allclose(t[:3, :3].T @ t[:3, :3], np.eye(3), atol=1e-6)  # a rotation (float32 matrices)
+    obj.scale = (1.0, 2.5, 1.0)  # not a rigid move: a new shape
+    bpy.context.view_layer.update()
+    assert _reflector(obj).shape_key != before.shape_key
+
+
+def _torus():
+    v, f = shapes.torus(segments=32, sides=16)
+    v = np.asarray(v, float)
+    ring = v.copy()
+    ring[:, 2] = 0.0
+    ring /= np.maximum(np.linalg.norm(ring, axis=1, keepdims=True), 1e-12)  # the tube's axis
+    n = v - ring
+    return v, np.asarray(f, np.int64), n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+def _pose(angle, shift):
+    c, s = np.cos(angle), np.sin(angle)
+    m = np.eye(4)
+    m[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    m[:3, 3] = shift
+    return m
+
+
+def _placed(reflector, v, n, pose, key):
+    return replace(
+        reflector,
+        vertices=v @ pose[:3, :3].T + pose[:3, 3],
+        normals=n @ pose[:3, :3].T,
+        key=key,
+        shape_key="torus",
+        pose=pose,
+    )
+
+
+@pytest.mark.gpu
+def test_a_rigid_move_keeps_the_hierarchy_and_draws_as_a_fresh_renderer(gpu_info):
+    from c3rc_reflections.addon.gpu.compute_forward import supported
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    if not supported():
+        pytest.skip("Blender 4.5 has no compute path (pass 1c runs there only)")
+    v, f, n = _torus()
+    box = shapes.box((0.5, 0.5, 0.5))
+    src = S.source("box", *box, (0.9, 0.4, 0.05), 20000, S.translation(1.6, -0.6, 0.3))
+    inp = S.inputs((v, f, n), [(src, box)], eye=(0.4, -3.2, 2.2), target=(0.0, 0.0, 0.0), size=(192, 160))
+    base = inp.reflectors[0]
+    moved_pose = _pose(0.4, (0.15, -0.1, 0.05))
+    kept = ReflectionRenderer(forward_path="compute")
+    fresh = ReflectionRenderer(forward_path="compute")
+    try:
+        inp.reflectors = [_placed(base, v, n, np.eye(4), "at rest")]
+        for _ in range(2):  # the bounds are made on the second frame of a shape
+            kept.render(inp)
+        hierarchy = kept._mirror_mesh[1]
+        inp.reflectors = [_placed(base, v, n, moved_pose, "moved")]
+        moved = kept.render(inp)
+        assert kept._mirror_mesh[1] is hierarchy  # kept through the move, not built again
+        assert moved["stats"].second_hits_skipped > 1000  # and its bounds with it
+        # A renderer that never saw it at rest: the hierarchy built where it now is.
+        inp.reflectors = [replace(inp.reflectors[0], shape_key=None, pose=None)]
+        for _ in range(2):
+            again = fresh.render(inp)
+    finally:
+        kept.free()
+        fresh.free()
+    a, b = moved["stats"], again["stats"]
+    assert b.second_hits > 100
+    assert abs(a.second_hits - b.second_hits) <= 0.01 * b.second_hits
+    assert abs(a.second_hits_skipped - b.second_hits_skipped) <= 0.01 * b.second_hits_skipped
+    # float32 rounds the moved rays differently: a few edge pixels may differ, not the picture
+    differ = np.abs(moved["image"] - again["image"]).max(axis=-1) > 2e-3
+    assert differ.mean() < 0.002, differ.mean()
