@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from c3rc_reflections.addon.core.construction import CameraMesh, construct_cameras
+from c3rc_reflections.addon.core.planar import planar_cameras
 from c3rc_reflections.addon.core.valid_reflection import valid_reflection_normal
 from c3rc_reflections.addon.dev import shapes
 
@@ -183,6 +184,50 @@ def test_a_mesh_goes_to_the_gpu_once(gpu_info):
     out = constructor([CameraMesh(moved, f, n)], eye, vp, size, 0.5)  # another array: uploaded
     assert constructor.uploads == 3
     assert np.array_equal(out.cams.v, construct_cameras([CameraMesh(moved, f, n)], eye, vp, size, 0.5).cams.v)
+
+
+def _rigid(angle, axis, shift):
+    """A rotation by ``angle`` about unit ``axis`` and a translation, 4 x 4."""
+    k = np.asarray(axis, float) / np.linalg.norm(axis)
+    cross = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    m = np.eye(4)
+    m[:3, :3] = np.eye(3) + np.sin(angle) * cross + (1 - np.cos(angle)) * cross @ cross
+    m[:3, 3] = shift
+    return m
+
+
+@pytest.mark.parametrize("two_sided", [False, True])
+def test_a_rigidly_moved_shape_stays_on_the_gpu_and_builds_the_reference_cameras(gpu_info, two_sided):
+    """A shape key keeps the mesh through rotations and translations: the frame maps the eye and
+    the view into the upload's coordinates and the rays back; the cameras are the reference's for
+    the moved mesh."""
+    rng = np.random.default_rng(2)
+    v, f, n = _stiff_sphere(rng)
+    constructor = _constructor()
+    eye = np.array([0.3, -4.0, 1.2])
+    vp, size = _view(eye)
+    for k, pose in enumerate(
+        [
+            np.eye(4),
+            _rigid(0.7, (1.0, 2.0, 0.5), (0.3, -0.2, 0.1)),
+            _rigid(-2.1, (0.0, 1.0, 1.0), (5e3, 0.0, 0.0)),
+        ]
+    ):
+        moved = v @ pose[:3, :3].T + pose[:3, 3]
+        mesh = CameraMesh(
+            moved, f, n @ pose[:3, :3].T, two_sided, key=("at", k), shape_key="sphere", pose=pose
+        )
+        e = eye + pose[:3, 3]
+        vp, size = _view(e, pose[:3, 3])
+        ref = construct_cameras([replace(mesh, shape_key=None)], e, vp, size, 0.5)
+        gpu = constructor([mesh], e, vp, size, 0.5)
+        assert constructor.uploads == 1  # the first pose's copy serves the others
+        assert ref.cams.count > 50 and ref.cams.skipped["tilted_normal"] > 0
+        _compare(ref, gpu, e)
+        # the planar verdicts, made once for the first pose, are those of the moved cameras
+        face = np.cross(ref.cams.v[:, 1] - ref.cams.v[:, 0], ref.cams.v[:, 2] - ref.cams.v[:, 0])
+        corner_n = ref.normals[ref.faces[ref.cams.tri]]
+        assert np.array_equal(gpu.planar[gpu.cams.tri], planar_cameras(corner_n, face))
 
 
 def _tube_inputs(segments=12, two_sided=False):

@@ -31,6 +31,9 @@ class CameraMesh:
     normals: np.ndarray  # (V, 3)
     two_sided: bool = False  # each triangle turns to the eye's side (core/orient.py)
     key: object = None  # equal keys promise equal arrays (the GPU keeps the mesh); None: compared by identity
+    # As Reflector's: equal shape keys promise the same mesh moved by pose_b @ inv(pose_a) (rigid).
+    shape_key: object = None
+    pose: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

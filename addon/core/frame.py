@@ -376,7 +376,7 @@ def plan_frame(
     meshes, coarse = [], 0
     summed = getattr(constructor, "screen_share", None)  # the GPU's sums of the coarsening test
     for r in reflectors:  # a handful of reflectors
-        own = CameraMesh(r.vertices, r.faces, r.normals, r.two_sided, r.key)
+        own = CameraMesh(r.vertices, r.faces, r.normals, r.two_sided, r.key, r.shape_key, r.pose)
         share = summed(own, vp, viewport, min_footprint_px) if summed is not None else None
         copy = coarse_cameras_mesh(
             r.key, r.vertices, r.faces, r.normals, eye, vp, viewport, min_footprint_px, share

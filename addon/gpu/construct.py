@@ -3,11 +3,12 @@ dispatch a reflector mesh (c3rc_construct.comp.glsl), one invocation a triangle.
 
 Each mesh goes to the GPU once (its corners relative to its centre, so float32 keeps its accuracy far
 from the origin; the degenerate test, which does not depend on the eye, decided in float64); a frame
-uploads the eye and the view. The construction rays come back per triangle with each triangle's verdict,
-and the CPU gathers the kept ones into a ``C3RCSet``: the base vertices from the float64 mesh, the rays
-renormalised in float64. A triangle whose eye side float32 cannot tell (the eye within rounding of its
-plane) is decided by the float64 reference, so every verdict but the screen tests' (whose thresholds are
-heuristics) is the reference's.
+uploads the eye and the view. A mesh with a shape key stays there through its rigid moves: the frame
+maps the eye and the view into the coordinates it was uploaded in, and its rays back. The construction
+rays come back per triangle with each triangle's verdict, and the CPU gathers the kept ones into a
+``C3RCSet``: the base vertices from the float64 mesh, the rays renormalised in float64. A triangle whose
+eye side float32 cannot tell (the eye within rounding of its plane) is decided by the float64
+reference, so every verdict but the screen tests' (whose thresholds are heuristics) is the reference's.
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ class _GPUMesh:
 
     vertices: np.ndarray  # the caller's array (identity: the cache's check when there is no key)
     centre: np.ndarray  # (3,) float64
-    corners: np.ndarray  # (F, 3, 3) float64, world
+    pose: np.ndarray  # (4, 4) the mesh's pose when uploaded (the identity without a shape key)
     tris: object  # GPUTexture, 6 texels a triangle
     rays: object  # GPUTexture, 4 texels a triangle
     n_tris: int
@@ -64,6 +65,13 @@ class _GPUMesh:
 
 def _matrix(m: np.ndarray) -> Matrix:
     return Matrix(np.asarray(m, np.float64).tolist())
+
+
+def _model(entry: _GPUMesh, moved: np.ndarray) -> np.ndarray:
+    """Upload coordinates relative to the mesh's centre -> the mesh's coordinates now."""
+    shift = np.eye(4)
+    shift[:3, 3] = entry.centre
+    return moved @ shift
 
 
 def _tri_rows(mesh: CameraMesh, centre: np.ndarray, corners: np.ndarray) -> np.ndarray:
@@ -90,40 +98,43 @@ class GPUConstructor:
         self._meshes.clear()
         self._joined = None
 
-    def _mesh(self, mesh: CameraMesh) -> _GPUMesh:
-        key = ("key", mesh.key) if mesh.key is not None else ("id", id(mesh.vertices))
+    def _mesh(self, mesh: CameraMesh) -> tuple[_GPUMesh, np.ndarray]:
+        """The mesh's GPU copy and the rigid map from the coordinates it was uploaded in to the
+        mesh's now (the identity unless it moved since)."""
+        shaped = mesh.shape_key is not None and mesh.pose is not None
+        if shaped:
+            key = ("shape", mesh.shape_key, mesh.two_sided)
+        else:
+            key = ("key", mesh.key) if mesh.key is not None else ("id", id(mesh.vertices))
         hit = self._meshes.get(key)
         same = hit is not None and hit.n_tris == len(mesh.faces)
-        if same and (mesh.key is not None or hit.vertices is mesh.vertices):
+        if same and (key[0] != "id" or hit.vertices is mesh.vertices):
             self._meshes.move_to_end(key)
-            return hit
+            return hit, (np.asarray(mesh.pose, np.float64) @ np.linalg.inv(hit.pose) if shaped else np.eye(4))
         vertices = np.asarray(mesh.vertices, np.float64)
         corners = vertices[np.asarray(mesh.faces, np.int64)]
         lo, hi = (vertices.min(0), vertices.max(0)) if len(vertices) else (np.zeros(3), np.zeros(3))
         centre = 0.5 * (lo + hi)
         rows = _tri_rows(mesh, centre, corners)
-        height = rows.shape[0]
-        buf = gpu.types.Buffer("FLOAT", rows.size, rows.ravel())
-        tris = gpu.types.GPUTexture((6 * ROW, height), format="RGBA32F", data=buf)
-        rays = gpu.types.GPUTexture((4 * ROW, height), format="RGBA32F")
+        tris = texture_rgba32f(rows.reshape(-1, 4), 6 * ROW)[0]
+        rays = gpu.types.GPUTexture((4 * ROW, rows.shape[0]), format="RGBA32F")
         fn = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
         corner_n = np.asarray(mesh.normals, np.float64)[np.asarray(mesh.faces, np.int64)]
         planar = np.stack([planar_cameras(corner_n, fn), planar_cameras(corner_n, -fn)], axis=1)
-        entry = _GPUMesh(mesh.vertices, centre, corners, tris, rays, len(corners), planar)
+        pose = np.asarray(mesh.pose, np.float64) if shaped else np.eye(4)
+        entry = _GPUMesh(mesh.vertices, centre, pose, tris, rays, len(corners), planar)
         self._meshes[key] = entry
         self.uploads += 1
         while len(self._meshes) > CACHE_ENTRIES:
             self._meshes.popitem(last=False)
-        return entry
+        return entry, np.eye(4)
 
     def screen_share(
         self, mesh: CameraMesh, view_proj: np.ndarray, viewport: tuple[int, int], min_px: float
     ) -> tuple[float, float]:
         """(screen area, of it in triangles under ``min_px``) of ``mesh``, px^2, as
         core/reflector_lod.py's screen_areas sums them (its coarsening test)."""
-        entry = self._mesh(mesh)
-        shift = np.eye(4)
-        shift[:3, 3] = entry.centre
+        entry, moved = self._mesh(mesh)
         chunks = -(-entry.n_tris // SHARE_CHUNK)
         out = gpu.types.GPUTexture((ROW, max(1, -(-chunks // ROW))), format="RGBA32F")
         shader = gpu_shaders.get("c3rc_screen_share")
@@ -131,7 +142,7 @@ class GPUConstructor:
             shader,
             ints={"n_tris": entry.n_tris},
             floats={
-                "view_proj": _matrix(np.asarray(view_proj, np.float64) @ shift),
+                "view_proj": _matrix(np.asarray(view_proj, np.float64) @ _model(entry, moved)),
                 "screen": (float(viewport[0]), float(viewport[1]), float(min_px), 0.0),
             },
             samplers={"tris_tex": entry.tris},
@@ -146,25 +157,27 @@ class GPUConstructor:
     def _rays(
         self,
         entry: _GPUMesh,
+        moved: np.ndarray,
         two_sided: bool,
         eye: np.ndarray,
         vp: np.ndarray,
         screen: tuple,
         reach: np.ndarray,
     ) -> np.ndarray:
-        """(F, 4, 4) the shader's output for one mesh: rays (xyz), the verdicts (w), the screening."""
-        shift = np.eye(4)
-        shift[:3, 3] = entry.centre
+        """(F, 4, 4) the shader's output for one mesh: rays (xyz, in the mesh's coordinates now), the
+        verdicts (w), the screening."""
+        model = _model(entry, moved)
+        local = np.linalg.inv(model)  # the mesh's coordinates now -> its upload's, relative to its centre
         shader = gpu_shaders.get("c3rc_construct")
         rows = np.zeros((max(len(reach), 1), 4), np.float32)
-        rows[: len(reach), :3] = reach - entry.centre
+        rows[: len(reach), :3] = reach @ local[:3, :3].T + local[:3, 3]
         reach_tex = texture_rgba32f(rows, len(rows))[0]
         bind(
             shader,
             ints={"n_tris": entry.n_tris, "two_sided": int(two_sided), "n_reach": len(reach)},
             floats={
-                "view_proj": _matrix(vp @ shift),
-                "eye": (*(eye - entry.centre), 1.0),
+                "view_proj": _matrix(vp @ model),
+                "eye": (*(local[:3, :3] @ eye + local[:3, 3]), 1.0),
                 "screen": screen,
             },
             samplers={"tris_tex": entry.tris, "reach_tex": reach_tex},
@@ -172,8 +185,11 @@ class GPUConstructor:
         )
         with GPU_CLOCK:
             gpu.compute.dispatch(shader, *work_groups(entry.n_tris, "c3rc_construct"), 1)
-        out = np.asarray(read_texture_data(entry.rays), np.float32)
-        return out.reshape(-1, 4, 4)[: entry.n_tris]
+        out = np.asarray(read_texture_data(entry.rays), np.float32).reshape(-1, 4, 4)[: entry.n_tris]
+        if not np.array_equal(moved, np.eye(4)):  # the rays turned with the mesh (distances stay)
+            out = out.copy()
+            out[:, :3, :3] = out[:, :3, :3] @ moved[:3, :3].T.astype(np.float32)
+        return out
 
     def __call__(
         self,
@@ -191,21 +207,26 @@ class GPUConstructor:
             np.zeros((0, 3)) if reach_points is None else np.asarray(reach_points, np.float64).reshape(-1, 3)
         )
         vp = np.asarray(view_proj, np.float64)
-        entries = [self._mesh(m) for m in meshes]
-        # The same entries, by identity (the tuple keeps them alive, so no new one takes an old id).
+        placed = [self._mesh(m) for m in meshes]
+        entries = [e for e, _ in placed]
+        # The same entries and vertex arrays, by identity (the tuple keeps them alive, so no new one
+        # takes an old id): a moved mesh's arrays are new ones.
+        ids = tuple((e, m.vertices) for e, m in zip(entries, meshes, strict=True))
         joined = self._joined
         if (
             joined is None
-            or len(joined[0]) != len(entries)
-            or any(a is not b for a, b in zip(joined[0], entries, strict=True))
+            or len(joined[0]) != len(ids)
+            or any(a[0] is not b[0] or a[1] is not b[1] for a, b in zip(joined[0], ids, strict=True))
         ):
             vertices, normals, faces, owner = concatenated(meshes)
-            corners = np.concatenate([e.corners for e in entries])
-            self._joined = (tuple(entries), (vertices, normals, faces, owner, corners))
+            self._joined = (ids, (vertices, normals, faces, owner, vertices[faces]))
         vertices, normals, faces, owner, corners = self._joined[1]
         screen = (float(viewport[0]), float(viewport[1]), float(min_px), 0.0)
         out = np.concatenate(
-            [self._rays(e, m.two_sided, eye, vp, screen, reach) for e, m in zip(entries, meshes, strict=True)]
+            [
+                self._rays(e, moved, m.two_sided, eye, vp, screen, reach)
+                for (e, moved), m in zip(placed, meshes, strict=True)
+            ]
         )
         code = np.rint(out[:, 0, 3]).astype(np.int64)
         turned = out[:, 2, 3] > 0.5
