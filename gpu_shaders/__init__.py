@@ -276,7 +276,14 @@ SPECS: dict[str, ShaderSpec] = {
         "shadow_depth.vert.glsl",
         "shadow_depth.frag.glsl",
         vertex_in=(("VEC3", "pos"),),
-        push=(("MAT4", "viewproj"), ("VEC4", "lamp")),
+        # viewproj: the occluder's coordinates to the tile; model_*: their rows to world (128 bytes)
+        push=(
+            ("MAT4", "viewproj"),
+            ("VEC4", "lamp"),
+            ("VEC4", "model_x"),
+            ("VEC4", "model_y"),
+            ("VEC4", "model_z"),
+        ),
         smooth=(("VEC3", "v_world"),),
     ),
     # The reflectors' nearest surface for the compute path's second hits (three targets).

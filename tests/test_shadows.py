@@ -122,3 +122,40 @@ def test_each_lamp_gets_its_tiles_and_each_tile_holds_the_scene():
     assert len(shadows.lamp_tiles(narrow, 0, pts)) == 1
     table = shadows.shadow_table(tiles, 5)
     assert table[3, 0, :2].tolist() == [0, 1] and table[0, 0, :2].tolist() == [2, 6] and table[2, 0, 1] == 0
+
+
+def _turned(angle, at):
+    c, s = np.cos(angle), np.sin(angle)
+    m = np.eye(4)
+    m[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    m[:3, 3] = at
+    return m
+
+
+@pytest.mark.gpu
+def test_an_occluder_moves_by_its_matrix_alone(path_renderer):
+    """The box as an occluder in its own coordinates with its matrix: moved (turned and shifted, with
+    its points), its GPU copy stays and the frame is the frame of its world-space vertices; the point
+    lamp's shadow tiles move with it."""
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    centre = 0.5 * (BOX_LO + BOX_HI)
+    bv, bf = shapes.box(tuple(BOX_HI - BOX_LO))  # about its own centre
+    inp = _scene("point")
+    world = []
+    for k, pose in enumerate([_turned(0.0, centre), _turned(0.5, centre + [0.3, -0.2, 0.0])]):
+        inp.sources[1].matrix_world = pose
+        inp.occluders[1] = Occluder(bv, bf, "box", pose)
+        out = path_renderer.render(inp)
+        if k == 0:
+            builds = path_renderer.batch_builds
+        fresh = ReflectionRenderer(forward_path=path_renderer.forward_path)
+        try:
+            placed = bv @ pose[:3, :3].T + pose[:3, 3]
+            inp.occluders[1] = Occluder(placed, bf)  # world-space vertices, no key: uploaded anew
+            world.append(fresh.render(inp)["image"])
+        finally:
+            fresh.free()
+        assert np.abs(out["image"] - world[-1]).max() < 2e-3
+    assert path_renderer.batch_builds == builds  # the move uploaded no mesh
+    assert np.abs(world[0] - world[1]).max() > 0.2  # and it moved what the frame shows

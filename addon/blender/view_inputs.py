@@ -23,7 +23,6 @@ from .scene_cache import (
     auto_density,
     point_count,
     reflector_of,
-    world_key,
 )
 from .scene_data import MeshData, SceneDataError, is_reflector, read_mesh, scene_roles, uses_nodes
 from .view_transform import ViewTableJob, cached_lut, scene_lut
@@ -147,7 +146,10 @@ def build_inputs(
     if settings is not None and settings.background == "COLOR":  # the panel's own colour, no HDRI
         background, env, env_key = tuple(float(c) for c in settings.background_color), None, None
     lights, _left_out = scene_lights(scene, view_layer)
-    occluders = [Occluder(m.world_vertices(), m.faces, world_key(m)) for m in refl + shown]
+    # In object space with their matrices: nothing per frame until a mesh changes.
+    occluders = [
+        Occluder(m.vertices, m.faces, (m.name, m.geometry_key), m.matrix_world) for m in refl + shown
+    ]
     reflectors = [reflector_of(m) for m in refl]
     view = np.asarray(view_matrix, np.float64)
     offset = None
@@ -162,7 +164,7 @@ def build_inputs(
             for r in reflectors
         ]
         sources = [replace(src, matrix_world=move @ src.matrix_world) for src in sources]
-        occluders = [Occluder(o.vertices - offset, o.faces, (o.key, moved)) for o in occluders]
+        occluders = [replace(o, matrix=move @ o.to_world()) for o in occluders]
         lights = [replace(li, position=li.position - offset) for li in lights]
     self_reflection = bool(getattr(settings, "self_reflection", True)) if settings else True
     mirror = None  # headless: the renderer samples the reflectors' own points when it needs them

@@ -97,11 +97,21 @@ def shape_of(r: Reflector) -> tuple[object, np.ndarray]:
 
 @dataclass
 class Occluder:
-    """A world-space mesh that hides what is behind it (depth only)."""
+    """A mesh that hides what is behind it (depth only), in its own coordinates with its matrix: a
+    move changes the matrix alone, so its GPU copy stays."""
 
     vertices: np.ndarray  # (V, 3)
     faces: np.ndarray  # (F, 3) int
-    key: object = None  # as Reflector.key; None: uploaded every frame
+    key: object = None  # as Reflector.key, for its own vertices; None: uploaded every frame
+    matrix: np.ndarray | None = None  # (4, 4) its coordinates to world; None: they are world
+
+    def to_world(self) -> np.ndarray:
+        """(4, 4) float64: its coordinates to world."""
+        return np.eye(4) if self.matrix is None else np.asarray(self.matrix, np.float64)
+
+    def world_vertices(self) -> np.ndarray:
+        m = self.to_world()
+        return np.asarray(self.vertices, np.float64) @ m[:3, :3].T + m[:3, 3]
 
 
 @dataclass

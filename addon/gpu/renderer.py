@@ -812,13 +812,12 @@ class ReflectionRenderer:
             return _Shadow()
         occluders = inputs.occluders or _reflector_occluders(inputs)
         keys = tuple(o.key for o in occluders)
-        key = (pack_lights(lights).tobytes(), origin.tobytes(), keys)
+        placed = tuple(o.to_world().tobytes() for o in occluders)
+        key = (pack_lights(lights).tobytes(), origin.tobytes(), keys, placed)
         if self._shadow is not None and self._shadow[0] == key and None not in keys:
             return self._shadow[1]
         # What receives shadows (every source's box) lies inside the tiles too.
-        pts = [np.asarray(o.vertices, np.float64) for o in occluders] + [
-            _world_box(s) for s in self.frame_sources(inputs)
-        ]
+        pts = [o.world_vertices() for o in occluders] + [_world_box(s) for s in self.frame_sources(inputs)]
         tiles, left = shadow_tiles(lights, np.concatenate(pts) - origin)
         if not tiles:
             return _Shadow(left_out=left)
@@ -835,11 +834,14 @@ class ReflectionRenderer:
             shader.bind()
             for k, tile in enumerate(tiles):  # at most MAX_TILES
                 gpu.state.viewport_set(k * TILE_PX, 0, TILE_PX, TILE_PX)
-                shader.uniform_float("viewproj", _mat(tile.matrix @ shift))
                 # The lamp in world space: distances are taken to the shifted-back lamp position.
                 lamp = (*(tile.position + origin), 1.0) if tile.kind == PERSPECTIVE else (0.0, 0.0, 0.0, 0.0)
                 shader.uniform_float("lamp", lamp)
                 for o in occluders:
+                    m = o.to_world()
+                    shader.uniform_float("viewproj", _mat(tile.matrix @ shift @ m))
+                    for axis, name in enumerate(("model_x", "model_y", "model_z")):  # its world position
+                        shader.uniform_float(name, tuple(m[axis]))
                     batch = self._mesh_batch("shadow_depth", o.key, o.vertices, o.faces, None)
                     with GPU_CLOCK:
                         batch.draw(shader)
@@ -929,9 +931,10 @@ class ReflectionRenderer:
             gpu.state.depth_mask_set(True)
             gpu.state.color_mask_set(color, color, color, color)
             shader.bind()
-            shader.uniform_float("viewproj", _mat(inputs.view_proj))
+            view_proj = np.asarray(inputs.view_proj, np.float64)
             shader.uniform_float("color", (1.0, 1.0, 1.0, 1.0))
             for m in meshes:
+                shader.uniform_float("viewproj", _mat(view_proj @ m.to_world()))
                 batch = self._mesh_batch("depth_only", m.key, m.vertices, m.faces, None)
                 with GPU_CLOCK:
                     batch.draw(shader)
