@@ -65,3 +65,33 @@ def test_a_200k_triangle_sphere_at_128px_reflects_the_box_as_a_coarse_one_does(p
     assert b.sum() > 100
     assert abs(int(a.sum()) - int(b.sum())) <= 0.1 * b.sum(), (a.sum(), b.sum())
     assert (a & b).sum() >= 0.8 * b.sum()  # the same pixels, not only as many
+
+
+def test_a_shape_is_clustered_once_and_moved_with_its_pose(monkeypatch):
+    """A dense mirror with a shape key, turned about its centre: its clustered copy is the first
+    pose's turned (not clustered again), under the same key, and a frame plans on it."""
+    from dataclasses import replace
+
+    calls = []
+    original = RL.cluster
+    monkeypatch.setattr(RL, "cluster", lambda *a: calls.append(1) or original(*a))
+    monkeypatch.setattr(RL, "_cache", type(RL._cache)())
+    inp = _inputs(448)
+    base = inp.reflectors[0]
+    c, s = np.cos(0.3), np.sin(0.3)
+    turn = np.eye(4)
+    turn[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]  # about the sphere's centre, the origin
+    copies, plans = [], []
+    for k, pose in enumerate((np.eye(4), turn)):
+        v, n = base.vertices @ pose[:3, :3].T, base.normals @ pose[:3, :3].T
+        args = (v, base.faces, n, inp.eye, inp.view_proj, inp.viewport, inp.min_footprint_px)
+        copies.append(RL.coarse_cameras_mesh("sphere", *args, pose=pose))
+        r = replace(base, vertices=v, normals=n, key=("sphere", k), shape_key="sphere", pose=pose)
+        plans.append(plan_frame([r], inp.eye, inp.view_proj, inp.viewport, inp.sources))
+    (v0, f0, n0, k0), (v1, f1, n1, k1) = copies
+    assert len(calls) == 2  # once for the copies' shape key, once for the plans' (shape, two_sided)
+    assert k0 == k1 and f0 is f1
+    assert np.allclose(v1, v0 @ turn[:3, :3].T, atol=1e-12) and np.allclose(
+        n1, n0 @ turn[:3, :3].T, atol=1e-12
+    )
+    assert all(p.stats.coarse_reflectors == 1 and p.stats.cameras > 50 for p in plans)

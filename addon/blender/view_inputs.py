@@ -302,7 +302,13 @@ def _moved(move: np.ndarray, pose: np.ndarray | None) -> np.ndarray | None:
 def check_eye_outside(eye: np.ndarray, reflectors: list[MeshData], camera: str) -> None:
     """SceneDataError when the eye is inside a closed reflector (its mirror side faces away from it)."""
     for m in reflectors:
-        if m.closed and not m.two_sided and abs(winding_number(m.world_vertices(), m.faces, eye)) > 0.5:
+        if not m.closed or m.two_sided:
+            continue
+        world = m.world_vertices()
+        # Outside its box the eye is outside it: no winding number to sum (most frames).
+        if np.any(eye < world.min(axis=0)) or np.any(eye > world.max(axis=0)):
+            continue
+        if abs(winding_number(world, m.faces, eye)) > 0.5:
             raise SceneDataError(
                 f"the camera '{camera}' is inside the closed reflector '{m.name}', which mirrors outwards "
                 "only: move the camera outside it, or pass --reflectors without it"

@@ -388,14 +388,19 @@ def plan_frame(
     for r in reflectors:  # a handful of reflectors
         own = CameraMesh(r.vertices, r.faces, r.normals, r.two_sided, r.key, r.shape_key, r.pose)
         share = summed(own, vp, viewport, min_footprint_px) if summed is not None else None
+        shaped = r.shape_key is not None and r.pose is not None
         copy = coarse_cameras_mesh(
-            r.key, r.vertices, r.faces, r.normals, eye, vp, viewport, min_footprint_px, share
-        )
+            (r.shape_key, r.two_sided) if shaped else r.key,
+            r.vertices, r.faces, r.normals, eye, vp, viewport, min_footprint_px, share,
+            pose=r.pose if shaped else None,
+        )  # fmt: skip
         coarse += copy is not None
         if copy is None:
             meshes.append(own)
+        elif shaped:  # the copy moves with its shape: the GPU keeps it through rigid moves
+            meshes.append(CameraMesh(*copy[:3], r.two_sided, shape_key=("coarse", copy[3]), pose=r.pose))
         else:  # the copy is cached (reflector_lod): the GPU knows it by identity
-            meshes.append(CameraMesh(*copy, two_sided=r.two_sided))
+            meshes.append(CameraMesh(*copy[:3], two_sided=r.two_sided))
     kwargs = {} if constructor is None or not sources else {"reach_points": _reach_points(sources)}
     built = (constructor or construct_cameras)(
         meshes, np.asarray(eye, np.float64), vp, viewport, min_footprint_px, **kwargs

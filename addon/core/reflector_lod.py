@@ -94,11 +94,16 @@ def coarse_cameras_mesh(
     viewport: tuple,
     min_footprint_px: float,
     share: tuple[float, float] | None = None,
+    pose: np.ndarray | None = None,
 ) -> tuple | None:
-    """The clustered copy to build this reflector's cameras on, or None when its own triangles do.
+    """The clustered copy to build this reflector's cameras on, (vertices, faces, normals, its key),
+    or None when its own triangles do.
 
-    ``key``: equal keys promise equal geometry (None: the copy is not kept). ``share``: (screen area,
-    of it in triangles under the footprint) if the caller summed them (the GPU), else summed here."""
+    ``key``: equal keys promise equal geometry (None: the copy is not kept). With ``pose``, ``key``
+    is a shape key (Reflector.shape_key): the copy is clustered once in the first pose's coordinates
+    and moved rigidly to the others (its key then stands for it up to that motion, as the shape's).
+    ``share``: (screen area, of it in triangles under the footprint) if the caller summed them (the
+    GPU), else summed here."""
     if share is None:
         coarse = needs_coarsening(screen_areas(vertices, faces, view_proj, viewport), min_footprint_px)
     else:
@@ -107,14 +112,19 @@ def coarse_cameras_mesh(
         return None
     cell = cell_size(vertices, eye, view_proj, viewport)
     k = (key, cell)
+    now = None if pose is None else np.asarray(pose, np.float64)
     if key is not None and k in _cache:
         _cache.move_to_end(k)
-        return _cache[k]
+        (pos, f, nrm), then = _cache[k]
+        if now is None or np.array_equal(now, then):
+            return pos, f, nrm, k
+        t = now @ np.linalg.inv(then)  # rigid: the shape's promise
+        return pos @ t[:3, :3].T + t[:3, 3], f, nrm @ t[:3, :3].T, k
     mesh = cluster(vertices, faces, normals, cell)
     if len(mesh[1]) == 0:
         return None
     if key is not None:
-        _cache[k] = mesh
+        _cache[k] = (mesh, now)
         while len(_cache) > CACHE_ENTRIES:
             _cache.popitem(last=False)
-    return mesh
+    return (*mesh, None if key is None else k)
