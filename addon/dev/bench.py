@@ -262,6 +262,84 @@ def bench_render(data_dir: str | None, sizes: tuple[int, ...], repeats: int, cyc
     return rows
 
 
+MOVES = ("camera", "mirror", "diffuse object")  # what moves between the frames of bench_moves
+
+
+def _turn_about(centre: np.ndarray, angle: float) -> np.ndarray:
+    """(4, 4) a turn by ``angle`` about the y axis through ``centre``."""
+    c, s = np.cos(angle), np.sin(angle)
+    m = np.eye(4)
+    m[:3, :3] = [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]
+    m[:3, 3] = np.asarray(centre) - m[:3, :3] @ np.asarray(centre)
+    return m
+
+
+def bench_moves(data_dir: str | None, repeats: int) -> list[dict]:
+    """Frames of the 37k-point teapot + bunny while one thing moves a little each frame: the camera
+    (orbiting), the mirror (turning about its centre) or the diffuse object (sliding), on the default
+    paths, the bunny also an occluder. What each frame uploads: mesh batches built, reflector meshes
+    sent to the construction, mirror hierarchies built (a rigid move should upload a matrix only)."""
+    from dataclasses import replace
+
+    from ..core.frame import Occluder
+    from ..gpu.renderer import ReflectionRenderer
+
+    scene = bench_core.bench_scene(data_dir, points=37_000)
+    inputs, _ = _frame_inputs(scene, scene["points"])
+    inputs.lod_px = DEFAULT_LOD_PX
+    base, bunny = inputs.reflectors[0], inputs.sources[0]
+    bv, bf = scene["diffuse"]
+    centre = 0.5 * (base.vertices.min(0) + base.vertices.max(0))
+    view = np.asarray(inputs.view_matrix, np.float64)
+    rows = []
+    for what in MOVES:
+        r = ReflectionRenderer(budget_mb=2048)
+        times, cpu, gpu_ms, uploads = [], [], [], 0
+        hierarchy = stats = None
+        for k in range(repeats + 2):  # two frames to warm up (shaders; the horizon bounds), then timed
+            step = 0.01 * k
+            turn = _turn_about(centre, step if what == "mirror" else 0.0)
+            mirror = replace(
+                base,
+                vertices=base.vertices @ turn[:3, :3].T + turn[:3, 3],
+                normals=base.normals @ turn[:3, :3].T,
+                key=(base.key, k if what == "mirror" else 0),
+                shape_key=base.key,
+                pose=turn,
+            )
+            slide = np.eye(4)
+            slide[0, 3] = step if what == "diffuse object" else 0.0
+            inputs.reflectors = [mirror]
+            bunny.matrix_world = slide  # the same source: its points stay on the GPU
+            inputs.occluders = [
+                Occluder(bv, bf, "bunny", slide),
+                Occluder(mirror.vertices, mirror.faces, mirror.key),
+            ]
+            orbit = _turn_about(centre, step if what == "camera" else 0.0)  # the camera about the mirror
+            inputs.view_matrix = view @ np.linalg.inv(orbit)
+            before = r.batch_builds + r._constructor.uploads
+            stats = r.render(inputs)["stats"]
+            built = r._mirror_mesh[1] if r._mirror_mesh is not None else None
+            if k >= 2:
+                times.append(stats.times_ms["total"])
+                cpu.append(stats.cpu_ms)
+                gpu_ms.append(stats.gpu_ms)
+                uploads += r.batch_builds + r._constructor.uploads - before + (built is not hierarchy)
+            hierarchy = built
+        r.free()
+        rows.append(
+            {
+                "moving": what,
+                "total_ms": round(_median(times), 1),
+                "cpu_ms": round(_median(cpu), 1),
+                "gpu_ms": round(_median(gpu_ms), 1),
+                "uploads_per_frame": round(uploads / repeats, 2),
+                "second_hits_skipped": stats.second_hits_skipped,
+            }
+        )
+    return rows
+
+
 def _paths() -> list[str]:
     from ..gpu.compute_forward import supported
 
@@ -473,6 +551,30 @@ def markdown(result: dict) -> str:
             "smaller than a camera needs on screen; `core/reflector_lod.py`).",
             "",
         ]
+        if result.get("moves"):
+            out += [
+                "## Frames while something moves (teapot + bunny, 37k points)",
+                "",
+                _table(
+                    result["moves"],
+                    [
+                        ("moving", "moving"),
+                        ("total ms", "total_ms"),
+                        ("CPU ms", "cpu_ms"),
+                        ("GPU ms", "gpu_ms"),
+                        ("uploads a frame", "uploads_per_frame"),
+                        ("second-hit rays skipped", "second_hits_skipped"),
+                    ],
+                ),  # fmt: skip
+                "Each frame moves one thing a little: the camera orbits the mirror, the mirror turns",
+                "about its centre (a rigid move: its shape key stays) or the bunny slides (its matrix",
+                "changes). The bunny is an occluder too. `uploads a frame`: mesh batches built (keyed",
+                "geometry), reflector meshes sent to the construction and mirror hierarchies built. A",
+                "turning mirror still uploads its world-space surface for the composite and as an",
+                "occluder (two batches); what its shape decides (construction mesh, hierarchy, horizon",
+                "bounds, convexity) stays.",
+                "",
+            ]
         if result.get("point_scaling"):
             out += [
                 "## Scaling with points (teapot reflector, level of detail)",
@@ -569,6 +671,8 @@ def main(args: argparse.Namespace) -> int:
         print("reflector scaling ...", flush=True)
         segs = (16, 32) if args.quick else (16, 32, 64, 128, 256, 448)  # 448: 200k triangles
         result["reflector_scaling"] = bench_reflector_scaling(data, segs, args.repeats)
+        print("moves ...", flush=True)
+        result["moves"] = bench_moves(data, args.repeats)
         if not args.quick:
             print("point scaling ...", flush=True)
             result["point_scaling"] = bench_point_scaling(data, (1_000_000, 2_000_000), args.repeats)
