@@ -146,10 +146,8 @@ def build_inputs(
     if settings is not None and settings.background == "COLOR":  # the panel's own colour, no HDRI
         background, env, env_key = tuple(float(c) for c in settings.background_color), None, None
     lights, _left_out = scene_lights(scene, view_layer)
-    # In object space with their matrices: nothing per frame until a mesh changes.
-    occluders = [
-        Occluder(m.vertices, m.faces, (m.name, m.geometry_key), m.matrix_world) for m in refl + shown
-    ]
+    # The diffuse meshes in object space with their matrices: nothing per frame until a mesh changes.
+    occluders = [Occluder(m.vertices, m.faces, (m.name, m.geometry_key), m.matrix_world) for m in shown]
     reflectors = [reflector_of(m) for m in refl]
     view = np.asarray(view_matrix, np.float64)
     offset = None
@@ -166,6 +164,9 @@ def build_inputs(
         sources = [replace(src, matrix_world=move @ src.matrix_world) for src in sources]
         occluders = [replace(o, matrix=move @ o.to_world()) for o in occluders]
         lights = [replace(li, position=li.position - offset) for li in lights]
+    # The reflectors as the reflectors' own world-space arrays: the position AOV's mask draws them
+    # again over these depths and must meet them exactly (the same vertices, the same batch).
+    occluders = [Occluder(r.vertices, r.faces, r.key) for r in reflectors] + occluders
     self_reflection = bool(getattr(settings, "self_reflection", True)) if settings else True
     mirror = None  # headless: the renderer samples the reflectors' own points when it needs them
     if self_reflection and defer is not None:  # the viewport: never inside the draw callback
