@@ -110,3 +110,52 @@ def test_a_rigid_move_keeps_the_hierarchy_and_draws_as_a_fresh_renderer(gpu_info
     # float32 rounds the moved rays differently: a few edge pixels may differ, not the picture
     differ = np.abs(moved["image"] - again["image"]).max(axis=-1) > 2e-3
     assert differ.mean() < 0.002, differ.mean()
+
+
+@pytest.mark.gpu
+def test_a_rigid_move_keeps_the_mirrors_own_points(gpu_info, monkeypatch):
+    """The vertex path draws the mirror's own points: a turned and shifted torus keeps them (sampled
+    once, on the GPU once, moved by the source's matrix) and draws as a fresh renderer does."""
+    from c3rc_reflections.addon.core import mirror_points
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    sampled = []
+    original = mirror_points.mirror_source
+    monkeypatch.setattr(
+        mirror_points, "mirror_source", lambda *a, **k: sampled.append(1) or original(*a, **k)
+    )
+    monkeypatch.setattr(mirror_points, "_cache", type(mirror_points._cache)())
+    v, f, n = _torus()
+    box = shapes.box((0.5, 0.5, 0.5))
+    src = S.source("box", *box, (0.9, 0.4, 0.05), 20000, S.translation(1.6, -0.6, 0.3))
+    inp = S.inputs((v, f, n), [(src, box)], eye=(0.4, -3.2, 2.2), target=(0.0, 0.0, 0.0), size=(192, 160))
+    base = inp.reflectors[0]
+    moved_pose = _pose(0.4, (0.15, -0.1, 0.05))
+    kept = ReflectionRenderer(forward_path="vertex")
+    fresh = ReflectionRenderer(forward_path="vertex")
+    try:
+        inp.reflectors = [_placed(base, v, n, np.eye(4), "at rest")]
+        kept.render(inp)
+        uploads = kept.uploads
+        inp.reflectors = [_placed(base, v, n, moved_pose, "moved")]
+        moved = kept.render(inp, aov=True)
+        assert len(sampled) == 1 and kept.uploads == uploads  # not sampled, not uploaded again
+        assert moved["stats"].mirror_points > 0
+        # A renderer (and a cache) that never saw it at rest: its points sampled where it now is.
+        monkeypatch.setattr(mirror_points, "_cache", type(mirror_points._cache)())
+        inp.reflectors = [replace(inp.reflectors[0], shape_key=None, pose=None)]
+        again = fresh.render(inp, aov=True)
+        assert len(sampled) == 2
+    finally:
+        kept.free()
+        fresh.free()
+    # the same samples (one seed, the same triangles and areas), moved: the same picture
+    differ = np.abs(moved["image"] - again["image"]).max(axis=-1) > 2e-3
+    assert differ.mean() < 0.002, differ.mean()
+    assert (
+        abs(moved["stats"].mirror_points - again["stats"].mirror_points)
+        <= 0.01 * again["stats"].mirror_points
+    )
+    # where the torus shows its own points: the same pixels
+    a, b = moved["self_reflection"], again["self_reflection"]
+    assert b.sum() > 100 and (a & b).sum() >= 0.99 * max(a.sum(), b.sum())

@@ -14,6 +14,7 @@ spacing (a few entries), so a new frame or a new renderer reuses them.
 from __future__ import annotations
 
 from collections import OrderedDict
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -116,7 +117,7 @@ def mirror_source(
         positions=pts.positions[tree.order],
         colors=pts.colors[tree.order],
         normals=pts.normals[tree.order],
-        key=("mirror points", _geometry_key(reflector), count, seed),
+        key=("mirror points", _shape_key(reflector), count, seed),
         area=area,
         mirror=2 if reflector.two_sided else 1,
         reflector=reflector.name,
@@ -128,6 +129,12 @@ def _geometry_key(r: Reflector) -> object:
     if r.key is not None:
         return r.key
     return hash((r.name, np.asarray(r.vertices).tobytes(), np.asarray(r.faces).tobytes(), r.tint))
+
+
+def _shape_key(r: Reflector) -> object:
+    """Equal for reflectors equal up to a rigid move (their shape and tint), else their geometry's."""
+    shape = shape_of(r)[0]
+    return _geometry_key(r) if shape is None else (shape, tuple(r.tint))
 
 
 def _needs_key(reflectors: list[Reflector]) -> tuple:
@@ -161,16 +168,22 @@ def mirror_sources(
     spacing = mirror_spacing(sources)
     if spacing is None or not reflectors:
         return []
-    geo = tuple(_geometry_key(r) for r in reflectors)
     needs = _cached(_needs_key(reflectors), (lambda: needs_mirror_points(reflectors)) if build else None)
     if needs is None:
         return None
     out = []
-    for r, g, need in zip(reflectors, geo, needs, strict=True):
+    for r, need in zip(reflectors, needs, strict=True):
         if need:
-            src = _cached(("points", g, spacing), (lambda r=r: mirror_source(r, spacing)) if build else None)
-            if src is None:
+            # Sampled once per shape, in the pose it was first seen in: a rigid move since is the
+            # source's matrix (its points and kd-tree stay, on the GPU too: the same Source.key).
+            pose = shape_of(r)[1]
+            made = (lambda r=r, pose=pose: (mirror_source(r, spacing), pose)) if build else None
+            hit = _cached(("points", _shape_key(r), spacing), made)
+            if hit is None:
                 return None
+            src, then = hit
+            if not np.array_equal(pose, then):
+                src = replace(src, matrix_world=pose @ np.linalg.inv(then) @ src.matrix_world)
             out.append(src)
     return out
 
