@@ -2,8 +2,14 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import bpy
 import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def make_mesh(name, verts, faces, location=(0, 0, 0), color=None, metallic=None, roughness=None):
@@ -33,3 +39,14 @@ def material(name, color, metallic, roughness):
     if color is not None:
         mat.diffuse_color = (*color, 1.0)
     return mat
+
+
+def build_example(name: str, out_dir: Path) -> Path:
+    """examples/scenes.py's ``name`` written to ``out_dir`` (in a fresh Blender process, as `make demo`
+    builds them); its .blend path."""
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "scenes.py"), "--out", str(out_dir), name],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    return Path(out_dir) / f"{name}.blend"

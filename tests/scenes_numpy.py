@@ -30,6 +30,35 @@ def translation(x, y, z):
     return m
 
 
+def turned(angle, shift=(0.0, 0.0, 0.0)):
+    """A turn by ``angle`` about the z axis, then ``shift``: a rigid 4 x 4."""
+    c, s = np.cos(angle), np.sin(angle)
+    m = np.eye(4)
+    m[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    m[:3, 3] = shift
+    return m
+
+
+def torus_reflector(offset=0.0):
+    """shapes.torus (32 x 16) with its exact smooth normals, shifted by ``offset``."""
+    v, f = shapes.torus(segments=32, sides=16)
+    c = np.asarray(v, float)
+    ring = c.copy()
+    ring[:, 2] = 0.0
+    ring /= np.maximum(np.linalg.norm(ring, axis=1, keepdims=True), 1e-12)  # the tube's axis
+    n = c - ring
+    return c + offset, np.asarray(f, np.int64), n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+def torus_beside_a_box():
+    """A chrome torus beside a box: its inner wall sees itself, its outer wall does not."""
+    box = shapes.box((0.5, 0.5, 0.5))
+    src = source("box", *box, (0.9, 0.4, 0.05), 20000, translation(1.6, -0.6, 0.3))
+    return inputs(
+        torus_reflector(), [(src, box)], eye=(0.4, -3.2, 2.2), target=(0.0, 0.0, 0.0), size=(192, 160)
+    )
+
+
 def inputs(reflector, sources, eye, target, size=(256, 256), fov_deg=40.0, **kw):
     verts, faces, normals = reflector
     occ = [Occluder(verts, faces)] + [

@@ -10,7 +10,6 @@ import scenes_numpy as S
 from c3rc_reflections.addon.core.frame import Reflector
 from c3rc_reflections.addon.core.horizon import elevation_bounds
 from c3rc_reflections.addon.core.mirror_bvh import TABLE_SHIFT, MirrorMesh
-from c3rc_reflections.addon.dev import shapes
 
 pytestmark = pytest.mark.gpu
 
@@ -22,24 +21,13 @@ def _needs_compute():
         pytest.skip("Blender 4.5 has no compute path (pass 1c runs there only)")
 
 
-def _torus(offset=0.0):
-    v, f = shapes.torus(segments=32, sides=16)
-    v = np.asarray(v, float) + offset
-    c = np.asarray(v, float) - offset
-    ring = c.copy()
-    ring[:, 2] = 0.0
-    ring *= 1.0 / np.maximum(np.linalg.norm(ring, axis=1, keepdims=True), 1e-12)  # the tube's axis
-    n = c - ring
-    return v, np.asarray(f, np.int64), n / np.linalg.norm(n, axis=1, keepdims=True)
-
-
 @pytest.mark.parametrize("offset", [0.0, 1e3])
 def test_gpu_bounds_are_never_below_what_the_mirror_shows(gpu_info, offset):
     _needs_compute()
     from c3rc_reflections.addon.gpu.horizon import gpu_elevation_bounds
     from c3rc_reflections.addon.gpu.targets import texture_rgba32f
 
-    v, f, n = _torus(offset)
+    v, f, n = S.torus_reflector(offset)
     mesh = MirrorMesh.of([Reflector("T", v - offset, f, n)])  # the frame's relative coordinates
     nodes, slots = mesh.tables()
     width = 1 << TABLE_SHIFT
@@ -66,10 +54,7 @@ def test_a_frame_with_the_skip_is_the_frame_without_it(gpu_info, monkeypatch):
     _needs_compute()
     from c3rc_reflections.addon.gpu import renderer as R
 
-    v, f, n = _torus()
-    box = shapes.box((0.5, 0.5, 0.5))
-    src = S.source("box", *box, (0.9, 0.4, 0.05), 20000, S.translation(1.6, -0.6, 0.3))
-    inp = S.inputs((v, f, n), [(src, box)], eye=(0.4, -3.2, 2.2), target=(0.0, 0.0, 0.0), size=(192, 160))
+    inp = S.torus_beside_a_box()
     inp.reflectors[0].key = "torus"  # the bounds are kept by key: made on the second frame that sees it
     out = {}
     for horizon in (False, True):

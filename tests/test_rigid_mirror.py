@@ -43,24 +43,6 @@ def test_the_shape_key_stays_through_rigid_moves_only(blank_file):
     assert _reflector(obj).shape_key != before.shape_key
 
 
-def _torus():
-    v, f = shapes.torus(segments=32, sides=16)
-    v = np.asarray(v, float)
-    ring = v.copy()
-    ring[:, 2] = 0.0
-    ring /= np.maximum(np.linalg.norm(ring, axis=1, keepdims=True), 1e-12)  # the tube's axis
-    n = v - ring
-    return v, np.asarray(f, np.int64), n / np.linalg.norm(n, axis=1, keepdims=True)
-
-
-def _pose(angle, shift):
-    c, s = np.cos(angle), np.sin(angle)
-    m = np.eye(4)
-    m[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
-    m[:3, 3] = shift
-    return m
-
-
 def _placed(reflector, v, n, pose, key):
     return replace(
         reflector,
@@ -79,12 +61,10 @@ def test_a_rigid_move_keeps_the_hierarchy_and_draws_as_a_fresh_renderer(gpu_info
 
     if not supported():
         pytest.skip("Blender 4.5 has no compute path (pass 1c runs there only)")
-    v, f, n = _torus()
-    box = shapes.box((0.5, 0.5, 0.5))
-    src = S.source("box", *box, (0.9, 0.4, 0.05), 20000, S.translation(1.6, -0.6, 0.3))
-    inp = S.inputs((v, f, n), [(src, box)], eye=(0.4, -3.2, 2.2), target=(0.0, 0.0, 0.0), size=(192, 160))
+    inp = S.torus_beside_a_box()
     base = inp.reflectors[0]
-    moved_pose = _pose(0.4, (0.15, -0.1, 0.05))
+    v, n = base.vertices, base.normals
+    moved_pose = S.turned(0.4, (0.15, -0.1, 0.05))
     kept = ReflectionRenderer(forward_path="compute")
     fresh = ReflectionRenderer(forward_path="compute")
     try:
@@ -125,12 +105,10 @@ def test_a_rigid_move_keeps_the_mirrors_own_points(gpu_info, monkeypatch):
         mirror_points, "mirror_source", lambda *a, **k: sampled.append(1) or original(*a, **k)
     )
     monkeypatch.setattr(mirror_points, "_cache", type(mirror_points._cache)())
-    v, f, n = _torus()
-    box = shapes.box((0.5, 0.5, 0.5))
-    src = S.source("box", *box, (0.9, 0.4, 0.05), 20000, S.translation(1.6, -0.6, 0.3))
-    inp = S.inputs((v, f, n), [(src, box)], eye=(0.4, -3.2, 2.2), target=(0.0, 0.0, 0.0), size=(192, 160))
+    inp = S.torus_beside_a_box()
     base = inp.reflectors[0]
-    moved_pose = _pose(0.4, (0.15, -0.1, 0.05))
+    v, n = base.vertices, base.normals
+    moved_pose = S.turned(0.4, (0.15, -0.1, 0.05))
     kept = ReflectionRenderer(forward_path="vertex")
     fresh = ReflectionRenderer(forward_path="vertex")
     try:

@@ -3,12 +3,12 @@ meshes in object space with their matrices, the reflectors as the reflectors' ow
 A frame with them is the frame with every occluder's world-space copy: the same image and the same
 position AOV (whose mask draws the reflectors again over the occluders' depths)."""
 
-import subprocess
-import sys
 from dataclasses import replace
 
+import bpy
 import numpy as np
 import pytest
+from blend_helpers import build_example
 
 pytestmark = pytest.mark.gpu
 
@@ -20,17 +20,10 @@ def test_scene_occluders_draw_as_their_world_space_copies(gpu_info, tmp_path):
     from c3rc_reflections.addon.core.frame import Occluder
     from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
     from c3rc_reflections.addon.ui import properties
-    from conftest import ROOT
 
-    done = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / "scenes.py"), "--out", str(tmp_path), "chrome_torus"],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert done.returncode == 0, done.stderr[-2000:]
-    import bpy
-
+    blend = build_example("chrome_torus", tmp_path)
     with properties.registered():
-        open_scene(str(tmp_path / "chrome_torus.blend"))
+        open_scene(str(blend))
         scene = bpy.context.scene
         size = parse_resolution("160x120", scene)
         inputs = frame_inputs_for_camera(scene, scene_camera(None), size, None, None, SceneCache())

@@ -159,24 +159,19 @@ def test_the_torus_shows_its_inner_wall_where_cycles_does(blank_file, gpu_info, 
     torus again, C3RC shows the torus' own points, and the rod through its hole does not show through
     them (the mirror's points and a diffuse object's do not blend: measured 19 % of those pixels
     before, against 0.5 % now)."""
-    import subprocess
-    import sys
     from pathlib import Path
+
+    from blend_helpers import build_example
 
     from c3rc_reflections.addon.cli.render import open_scene, render_scene
     from c3rc_reflections.addon.dev.compare import passes
     from c3rc_reflections.addon.dev.compare.pipeline import resolve_view
     from c3rc_reflections.addon.dev.compare.scene_state import edits
     from c3rc_reflections.addon.ui import properties
-    from conftest import ROOT
 
-    done = subprocess.run(
-        [sys.executable, str(ROOT / "examples" / "scenes.py"), "--out", str(tmp_path), "chrome_torus"],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert done.returncode == 0, done.stderr[-2000:]
+    blend = build_example("chrome_torus", tmp_path)
     with properties.registered():
-        open_scene(str(tmp_path / "chrome_torus.blend"))
+        open_scene(str(blend))
         view = resolve_view(None, None, None, None)
         with edits() as log:
             passes.common_settings(log, view)

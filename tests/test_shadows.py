@@ -124,14 +124,6 @@ def test_each_lamp_gets_its_tiles_and_each_tile_holds_the_scene():
     assert table[3, 0, :2].tolist() == [0, 1] and table[0, 0, :2].tolist() == [2, 6] and table[2, 0, 1] == 0
 
 
-def _turned(angle, at):
-    c, s = np.cos(angle), np.sin(angle)
-    m = np.eye(4)
-    m[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
-    m[:3, 3] = at
-    return m
-
-
 @pytest.mark.gpu
 def test_an_occluder_moves_by_its_matrix_alone(path_renderer):
     """The box as an occluder in its own coordinates with its matrix: moved (turned and shifted, with
@@ -143,7 +135,7 @@ def test_an_occluder_moves_by_its_matrix_alone(path_renderer):
     bv, bf = shapes.box(tuple(BOX_HI - BOX_LO))  # about its own centre
     inp = _scene("point")
     world = []
-    for k, pose in enumerate([_turned(0.0, centre), _turned(0.5, centre + [0.3, -0.2, 0.0])]):
+    for k, pose in enumerate([S.turned(0.0, centre), S.turned(0.5, centre + [0.3, -0.2, 0.0])]):
         inp.sources[1].matrix_world = pose
         inp.occluders[1] = Occluder(bv, bf, "box", pose)
         out = path_renderer.render(inp)
