@@ -188,7 +188,8 @@ class GPUConstructor:
         out = np.asarray(read_texture_data(entry.rays), np.float32).reshape(-1, 4, 4)[: entry.n_tris]
         if not np.array_equal(moved, np.eye(4)):  # the rays turned with the mesh (distances stay)
             out = out.copy()
-            out[:, :3, :3] = out[:, :3, :3] @ moved[:3, :3].T.astype(np.float32)
+            rays = out[:, :3, :3].reshape(-1, 3) @ moved[:3, :3].T.astype(np.float32)  # one product
+            out[:, :3, :3] = rays.reshape(-1, 3, 3)
         return out
 
     def __call__(
