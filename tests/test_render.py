@@ -173,6 +173,22 @@ def test_rigid_moves_reuse_the_uploaded_points(renderer):
     assert out["stats"].leave_out["reused_candidates"] is False  # but the frame was planned anew
 
 
+def test_a_forgotten_plan_is_made_again_with_nothing_uploaded(renderer):
+    """What ``c3rc bench`` and ``c3rc compare`` time as a camera move: the frame plans again (its
+    construction and culling run), the GPU keeps what it holds, and the image is the same."""
+    inp = sphere_scene()
+    inp.reflectors[0].key = ("R", 1)
+    first = renderer.render(inp)
+    assert renderer.render(inp)["stats"].leave_out["reused_candidates"]
+    uploads, builds = renderer.uploads, renderer.batch_builds
+    renderer.forget_plan()
+    again = renderer.render(inp)
+    assert again["stats"].leave_out["reused_candidates"] is False
+    assert again["stats"].times_ms["culling"] > 0.0
+    assert (renderer.uploads, renderer.batch_builds) == (uploads, builds)
+    assert np.array_equal(again["image"], first["image"])
+
+
 def test_keyed_meshes_and_the_environment_upload_once(renderer):
     env = np.ones((8, 16, 4), np.float32)
     inp = sphere_scene(environment=env)

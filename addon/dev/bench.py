@@ -127,7 +127,7 @@ def _render_times(renderer: object, inputs: object, repeats: int) -> dict:
     renderer.render(inputs)  # warm-up: shader JIT and uploads
     runs = []
     for _ in range(repeats):
-        renderer._plan_key = None  # a moved camera: no candidate reuse
+        renderer.forget_plan()  # a moved camera: no candidate reuse
         runs.append(renderer.render(inputs)["stats"].to_dict())
     times = {k: round(_median([r["times_ms"][k] for r in runs]), 1) for k in runs[0]["times_ms"]}
     split = {k: _median([r[k] for r in runs]) for k in ("cpu_ms", "gpu_ms")}

@@ -286,6 +286,11 @@ class ReflectionRenderer:
         self._plan = self._plan_key = None
         self._plan_sources = []
 
+    def forget_plan(self) -> None:
+        """Plan the next frame again, as after a camera move: construction and culling run, while what
+        the GPU holds (point clouds, kd-tree tables, batches, images) stays, as in the viewport."""
+        self._plan = self._plan_key = None
+
     def pixel_bytes(self) -> int:
         """GPU memory the forward phase holds per viewport pixel besides the render targets: the
         compute path's images and the reflectors' G-buffer (its three RGBA32F targets and depth)."""

@@ -62,8 +62,9 @@ METHOD_NOTES = [
     "seed). Its geometric error comes from the position-coded pass at N spp, point-sampled like the "
     "reference: a perfect-mirror path is deterministic, so Cycles' geometry is exact at any N and its 1 spp "
     "frame is the time to beat for < 1 px.",
-    "- C3RC time: a re-planned frame with the sampled points and kd-trees cached; cold adds sampling and "
-    "the kd-tree build. Environment only: the C3RC compositor without sources.",
+    "- C3RC time: a camera-move frame as the viewport pays it (re-planned: construction and culling run "
+    "again; the sampled points, kd-trees and GPU uploads kept); cold is the first frame: sampling, the "
+    "kd-tree build and a fresh renderer's uploads. Environment only: the C3RC compositor without sources.",
     "- Tessellation rows are scored against a reference re-rendered with the same tessellated reflector.",
 ]
 

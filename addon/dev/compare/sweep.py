@@ -3,11 +3,11 @@ reference: C3RC (density, leaf size, splat size, reflector tessellation), enviro
 with ray tracing and a sphere light probe, and Cycles at 1, 2, 4, ... samples.
 
 Times are wall seconds per frame on this machine:
-- C3RC ``frame_s`` (the better of two): ``render_scene`` with the sampled points and kd-trees cached
-  (as in the viewport, where they survive camera moves) but the frame re-planned: C3RC construction,
-  culling, projection, splatting, compositing and the scene backdrop, with a GPU sync. ``cold_s`` adds
-  sampling and the kd-tree build (the first frame after a geometry edit). Shader compilation is
-  excluded (warmed once).
+- C3RC ``frame_s`` (the better of two): a camera-move frame as the viewport pays it. ``render_scene``
+  with the sampled points and kd-trees cached and the renderer kept (its GPU uploads survive camera
+  moves) but the frame re-planned: C3RC construction, culling, projection, splatting, compositing and
+  the scene backdrop, with a GPU sync. ``cold_s`` is the first frame: sampling, the kd-tree build and
+  a fresh renderer's uploads (as after a geometry edit). Shader compilation is excluded (warmed once).
 - Cycles and EEVEE: ``bpy.ops.render.render`` wall time, scene sync included. EEVEE's first frame
   compiles shaders; ``frame_s`` is a second frame, ``cold_s`` the first.
 - Environment map only: building the frame inputs and compositing the reflectors with no sources.
@@ -105,12 +105,15 @@ def c3rc_frame(ctx: Context) -> tuple[dict, float, float]:
     from ...gpu.renderer import ReflectionRenderer
 
     cache = SceneCache()
+    renderer = ReflectionRenderer()
     t0 = time.perf_counter()
-    render_scene(**ctx.render_args, renderer=ReflectionRenderer(), cache=cache)
+    render_scene(**ctx.render_args, renderer=renderer, cache=cache)
     cold_s = time.perf_counter() - t0
     frame_s = math.inf
     for _ in range(2):  # the better of two: the machine is shared
-        renderer = ReflectionRenderer()  # a fresh plan: the frame pays construction and culling again
+        # A camera move, as the viewport pays it: construction and culling again; the points, trees,
+        # batches and images stay on the GPU (a fresh renderer uploads them: that is cold_s).
+        renderer.forget_plan()
         t0 = time.perf_counter()
         timed = render_scene(**ctx.render_args, renderer=renderer, cache=cache)
         if time.perf_counter() - t0 < frame_s:
