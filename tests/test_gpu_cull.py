@@ -31,6 +31,32 @@ def plans(gpu_info):
     return out
 
 
+@pytest.fixture(scope="module")
+def faced(gpu_info):
+    """The same frame with the bunny's normals and its back faces culled, as in a Blender scene: a plan
+    per culling path, and the GPU's without the normal cones (what it kept before they culled it)."""
+    from c3rc_reflections.addon.core import frame
+    from c3rc_reflections.addon.gpu.compute_forward import supported
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    if not supported():
+        pytest.skip("Blender 4.5 culls in numpy only (its compute images store one channel)")
+    scene = bench_core.bench_scene(None, points=8000)
+    inputs, _ = bench._frame_inputs(scene, scene["points"], normals=scene["normals"])
+    inputs.lod_px = bench.DEFAULT_LOD_PX
+    assert inputs.cull_backfacing_points
+    out = {}
+    for path in ("numpy", "gpu"):
+        r = ReflectionRenderer(cull_path=path, forward_path="vertex")
+        out[path] = (r.plan(inputs)[0], r.frame_sources(inputs))
+    with pytest.MonkeyPatch.context() as mp:
+        cones = frame.Source.node_cones
+        mp.setattr(frame.Source, "node_cones", lambda s, cull_backfacing=False: cones(s, s.mirror == 1))
+        r = ReflectionRenderer(cull_path="gpu", forward_path="vertex")
+        out["gpu, no cones"] = (r.plan(inputs)[0], r.frame_sources(inputs))
+    return out
+
+
 def _covered(pairs, tree, n_cams):
     """(cameras, points) bool: the points each camera's candidates hold, leaves and representatives
     (a thinned leaf's whole range: what culling kept, before the forward phase thins it)."""
@@ -117,6 +143,30 @@ def test_gpu_culling_of_the_mirrors_own_points_loses_nothing_that_shows(plans):
     assert not np.any(shows & ~cov)
 
 
+@pytest.mark.parametrize("path", ["numpy", "gpu"])
+def test_culling_back_faces_loses_no_projection_that_shows(faced, path):
+    # Where back faces are culled, the forward phase draws a diffuse point through a camera only at a
+    # valid projection whose point faces its base point: every such one stays a candidate.
+    plan, sources = faced[path]
+    src = sources[0]
+    assert not src.mirror and src.normals is not None
+    rng = np.random.default_rng(5)
+    seeing = np.unique(faced["gpu, no cones"][0].sources[0].cam)
+    cams = np.unique(np.r_[rng.choice(plan.cams.count, 300, replace=False), rng.choice(seeing, 300)])
+    pts = np.sort(rng.choice(src.tree.n_points, 1500, replace=False))
+    world = src.positions[pts] @ src.matrix_world[:3, :3].T + src.matrix_world[:3, 3]
+    r = project_all(plan.cams.subset(cams), world)
+    n = np.asarray(src.normals)[pts] @ src.matrix_world[:3, :3].T
+    front = np.sum(n[None, :, None, :] * (world[None, :, None, :] - r.position), axis=-1) <= 0.0
+    shows = (r.valid & front).any(axis=2)
+    assert shows.sum() > 300
+    cov = _covered(plan.sources[0], src.tree, plan.cams.count)[cams][:, pts]
+    assert not np.any(shows & ~cov)
+    # ... and the pairs whose every point faces away are gone: a good share of the bunny's.
+    before = faced["gpu, no cones"][0].sources[0]
+    assert plan.sources[0].n_candidate_points <= 0.9 * before.n_candidate_points
+
+
 def test_gpu_culling_renders_the_same_frame(plans, gpu_info):
     from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
 
@@ -170,3 +220,38 @@ def _compute():
     from c3rc_reflections.addon.gpu.compute_forward import supported
 
     return supported()
+
+
+@pytest.mark.parametrize("forward_path", ["compute", "vertex"])
+def test_culling_back_faces_draws_the_same_frame_from_fewer_candidates(gpu_info, monkeypatch, forward_path):
+    """A box and a sphere mirror with the box's back faces culled (a Blender scene's default): the
+    normal cones drop the pairs whose every point faces away, about half of them, and the frame is
+    the same, bit for bit, as each of those projections was dropped one by one before."""
+    import scenes_numpy as S
+
+    from c3rc_reflections.addon.core import frame
+    from c3rc_reflections.addon.dev import shapes
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    if forward_path == "compute" and not _compute():
+        pytest.skip("Blender 4.5 has no compute forward phase")
+    bv, bf = shapes.box((0.5, 0.4, 0.6))
+    box = S.source("box", bv, bf, (0.8, 0.3, 0.1), 20000, S.translation(1.3, -0.6, 0.3))
+    inp = S.inputs(S.sphere_reflector(1.0, 64, 32), [(box, (bv, bf))], eye=(0.0, -4.0, 0.8),
+                   target=(0.3, 0.0, 0.0), size=(192, 192), background=(0.2, 0.4, 0.9),
+                   cull_backfacing_points=True)  # fmt: skip
+    cones = frame.Source.node_cones
+    out = {}
+    for on in (True, False):
+        if not on:  # as before: cones for a mirror's own points only
+            monkeypatch.setattr(frame.Source, "node_cones", lambda s, cull_backfacing=False: cones(s, False))
+        box.lod_cache.clear()
+        r = ReflectionRenderer(forward_path=forward_path)
+        out[on] = r.render(inp, aov=True)
+        r.free()
+    faced, before = out[True]["stats"], out[False]["stats"]
+    assert faced.candidate_points < 0.7 * before.candidate_points
+    shown = np.isfinite(out[False]["position"][..., 0])
+    assert shown.sum() > 200  # the box shows in the sphere
+    assert np.array_equal(np.isfinite(out[True]["position"][..., 0]), shown)
+    assert np.array_equal(out[True]["image"], out[False]["image"])

@@ -345,9 +345,11 @@ def test_level_of_detail_keeps_the_reflection_accurate(gpu_info, path):
         out = r.render(inp, aov=True)
         scores[lod], stats[lod] = alhazen_scores(out, inp), out["stats"]
     full, lod = scores[None], scores[1.0]
-    assert stats[None].representatives == 0 and stats[1.0].representatives > 1000
-    assert stats[1.0].candidate_points < 0.8 * stats[None].candidate_points
-    assert stats[1.0].represented_points > 100_000
+    # The box's far faces are culled whole by the normal cones (core/facing.py: its points are
+    # one-sided), so here the level of detail represents only its near faces' minified nodes.
+    assert stats[None].representatives == 0 and stats[1.0].representatives > 300
+    assert stats[1.0].candidate_points < 0.97 * stats[None].candidate_points
+    assert stats[1.0].represented_points > 5000
     assert abs(lod[0] - full[0]) <= 0.1, (lod, full)  # median geometric error, px
     assert lod[1] <= full[1] + 0.2, (lod, full)  # p95
     assert lod[2] <= full[2] + 0.01, (lod, full)
@@ -358,6 +360,13 @@ def test_level_of_detail_keeps_the_reflection_accurate(gpu_info, path):
         # at their points' size and drawn whole by both cameras of a shared edge; 0.6 % / 0.5 % with
         # the box's edge nodes represented by their means, inside the box (lod.NORMAL_AGREEMENT 0.7).
         assert lod[2] <= 0.005 and lod[3] <= 0.005, lod
+    # Two-sided points (no cones): with the far faces, the level of detail draws far fewer points.
+    two = {
+        k: r.render(dense_sphere_scene(lod_px=k, thin_px=None, cull_backfacing_points=False))["stats"]
+        for k in (None, 1.0)
+    }
+    assert two[1.0].representatives > 1000 and two[1.0].represented_points > 100_000
+    assert two[1.0].candidate_points < 0.8 * two[None].candidate_points
     r.free()
 
 

@@ -151,16 +151,21 @@ class Source:
             self.lod_cache["splats"] = build_node_splats(self.tree, self.positions, self.normals, self.colors)
         return self.lod_cache["splats"]
 
-    def node_cones(self) -> NodeCones | None:
+    def node_cones(self, cull_backfacing: bool = False) -> NodeCones | None:
         """The kd-tree nodes' normal cones (``core/facing.py``) where the shaders drop the points'
-        back faces, else None. Only for a one-sided mirror's own points, whose matrix is a
-        similarity (a shear would turn its normals, which the shaders transform by the matrix)."""
+        back faces, else None: a one-sided mirror's own points, and a diffuse object's where the
+        frame culls back-facing points (``cull_backfacing``: FrameInputs.cull_backfacing_points).
+        Only under a similarity (a shear would turn the normals, which the shaders transform by the
+        matrix); the matrix is checked on every call, the cones are built once."""
+        one_sided = self.mirror == 1 or (self.mirror == 0 and cull_backfacing)
+        if not one_sided or self.normals is None or not len(self.positions):
+            return None
+        m = np.asarray(self.matrix_world, np.float64)[:3, :3]
+        g = m.T @ m
+        if not np.allclose(g, g[0, 0] * np.eye(3), rtol=1e-9, atol=1e-12 * abs(g[0, 0])):
+            return None
         if "cones" not in self.lod_cache:
-            m = np.asarray(self.matrix_world, np.float64)[:3, :3]
-            g = m.T @ m
-            similar = np.allclose(g, g[0, 0] * np.eye(3), rtol=1e-9, atol=1e-12 * abs(g[0, 0]))
-            ok = self.mirror == 1 and self.normals is not None and similar and len(self.positions)
-            self.lod_cache["cones"] = node_cones(self.tree, self.positions, self.normals) if ok else None
+            self.lod_cache["cones"] = node_cones(self.tree, self.positions, self.normals)
         return self.lod_cache["cones"]
 
     def drawable(self) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray, np.ndarray]:
@@ -359,6 +364,7 @@ def plan_frame(
     constructor: Constructor | None = None,
     max_ray_error_px: float | None = MAX_ERROR_PX,
     thin_px: float | None = None,
+    cull_backfacing: bool = False,
 ) -> FramePlan:
     """Build the cameras and candidate pairs for one frame.
 
@@ -373,6 +379,9 @@ def plan_frame(
     with its signature (``gpu/construct.py``).
     max_ray_error_px: cameras whose rays may stray from the exact reflection by more than this many
     pixels split (``core/refine.py``); None keeps one camera per triangle (the paper's).
+    cull_backfacing: the forward phase drops a diffuse point facing away from its base point
+    (FrameInputs.cull_backfacing_points), so the culling drops the (camera, node) pairs whose every
+    point it would drop (normal cones, ``core/facing.py``), as it does for a mirror's own points.
     """
     culler = culler or cull_source
     if lod_px is not None and not (np.isfinite(lod_px) and lod_px >= 0):
@@ -486,7 +495,7 @@ def plan_frame(
                 # crack of holes once its own points lay closer than half an edge).
                 gap = self_gap(cams.L, src.world_spacing)
                 v_obj = v_obj + np.asarray(gap, v_obj.dtype)[:, None, None] * d_obj
-            res = culler(src, v_obj, d_obj, v_base, ppb, lod_px)
+            res = culler(src, v_obj, d_obj, v_base, ppb, lod_px, cull_backfacing=cull_backfacing)
             slab_dropped += res.stats.get("slab_dropped", 0)
             prefilter += res.stats["prefilter_pairs"]
             n_rep, n_represented = res.stats["representatives"], res.stats["represented_points"]
@@ -604,12 +613,14 @@ def cull_source(
     v_base: np.ndarray,
     ppb: np.ndarray | None,
     lod_px: float | None,
+    cull_backfacing: bool = False,
 ) -> CullResult:
     """The backward phase for one source, in numpy: its kd-tree against the cameras (v, d) in its
     object space (v may start along the rays: a mirror's own points skip its own surface), with the
-    normal cones' test against the base triangles ``v_base`` where the source has cones, and the level
-    of detail where ``ppb`` (pixels per barycentric unit, per camera) is given."""
-    cones = src.node_cones()
+    normal cones' test against the base triangles ``v_base`` where the source has cones (see
+    Source.node_cones and ``cull_backfacing``), and the level of detail where ``ppb`` (pixels per
+    barycentric unit, per camera) is given."""
+    cones = src.node_cones(cull_backfacing)
     # Nodes whose every point faces away from the camera's base show nothing through it; a
     # reflector's own points (valid only beyond the self gap, t > 0) also where they face every ray.
     away = None if cones is None else facing_away_test(cones, v_base, d=d if src.mirror else None)

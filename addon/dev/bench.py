@@ -102,7 +102,11 @@ def bench_projection(scene: dict, pairs: int = 200_000, repeats: int = 3) -> lis
     return rows
 
 
-def _frame_inputs(scene: dict, points: np.ndarray, reflector: tuple | None = None) -> object:
+def _frame_inputs(
+    scene: dict, points: np.ndarray, reflector: tuple | None = None, normals: np.ndarray | None = None
+) -> object:
+    """The bench's frame; with the points' ``normals`` (N, 3) their back faces are culled, as in a
+    Blender scene (view_inputs)."""
     from ..core.frame import FrameInputs, Reflector, Source
 
     tv, tf = reflector or scene["reflector"]
@@ -111,7 +115,8 @@ def _frame_inputs(scene: dict, points: np.ndarray, reflector: tuple | None = Non
     tree = build_kdtree(points.astype(np.float32))
     kd_ms = 1000 * (time.perf_counter() - t0)
     colors = np.tile(np.float32([0.8, 0.7, 0.6, 1.0]), (len(points), 1))
-    src = Source("bunny", tree, np.eye(4), points.astype(np.float32)[tree.order], colors)
+    nrm = None if normals is None else np.asarray(normals, np.float32)[tree.order]
+    src = Source("bunny", tree, np.eye(4), points.astype(np.float32)[tree.order], colors, nrm)
     lo, hi = scene["reflector"][0].min(0), scene["reflector"][0].max(0)
     view = look_at(scene["eye"], 0.5 * (lo + hi), (0.0, 1.0, 0.0))
     proj = perspective(FOV, RESOLUTION[0] / RESOLUTION[1], 0.05, 100.0)
@@ -119,6 +124,7 @@ def _frame_inputs(scene: dict, points: np.ndarray, reflector: tuple | None = Non
     # clustered copy, GPU batches) is kept between frames, so a frame costs what the viewport pays.
     key = ("bench reflector", hash((np.asarray(tv).tobytes(), np.asarray(tf).tobytes())))
     inputs = FrameInputs(view, proj, RESOLUTION, [Reflector("teapot", tv, tf, tn, key=key)], [src])
+    inputs.cull_backfacing_points = normals is not None
     return inputs, kd_ms
 
 

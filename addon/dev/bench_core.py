@@ -147,7 +147,8 @@ def _reflector_cameras(verts: np.ndarray, faces: np.ndarray, eye: np.ndarray):
 def bench_scene(data_dir: str | None = DEFAULT_DATA_DIR, points: int = 37_000, seed: int = 1) -> dict:
     """The teapot + bunny scene: welded teapot reflector, bunny scaled to a third of the teapot's size
     beside it, and an eye in front. Returns a dict of arrays (reflector and placed diffuse meshes, sampled
-    points, eye) and labels (procedural stand-ins if absent). The teapot is y-up, as in the OBJ file."""
+    points and their normals, eye) and labels (procedural stand-ins if absent). The teapot is y-up, as in
+    the OBJ file."""
     teapot = _load(data_dir, "teapot.obj")
     bunny = _load(data_dir, "stanford-bunny.obj")
     labels = []
@@ -171,13 +172,15 @@ def bench_scene(data_dir: str | None = DEFAULT_DATA_DIR, points: int = 37_000, s
     # Bunny on the ground (y = teapot bottom), in front of and to the left of the teapot.
     place = np.array([t_lo[0] * 0.5, t_lo[1], t_hi[2] + 0.6 * (t_hi[2] - t_lo[2]) * 0.5])
     bv = (bv - [0.5 * (b_lo[0] + b_hi[0]), b_lo[1], 0.5 * (b_lo[2] + b_hi[2])]) * scale + place
-    pts = sample_mesh(bv, bf, count=int(points), seed=seed).positions.astype(np.float64)
+    sampled = sample_mesh(bv, bf, count=int(points), seed=seed)
+    pts = sampled.positions.astype(np.float64)
     centre = 0.5 * (t_lo + t_hi)
     eye = centre + np.array([0.6, 0.5, 1.0]) * 2.2 * np.linalg.norm(t_hi - t_lo)
     return {
         "reflector": (tv, tf),
         "diffuse": (bv, bf),
         "points": pts,
+        "normals": sampled.normals.astype(np.float64),  # the face normals at the points
         "eye": eye,
         "labels": ", ".join(labels),
     }

@@ -318,12 +318,13 @@ def gpu_cull_source(
     ppb: np.ndarray | None,
     lod_px: float | None,
     lists: CullLists | None = None,
+    cull_backfacing: bool = False,
 ) -> CullResult:
     """``core.frame.cull_source`` on the GPU: the same tests for one source; its node tables are kept
     with the source's other per-tree data, the list images in ``lists``."""
     from ..core import slabs
 
-    cones = src.node_cones()
+    cones = src.node_cones(cull_backfacing)
     radius = src.node_splats().radius if lod_px is not None and ppb is not None else None
     key = ("gpu cull tables", radius is not None, cones is not None)
     tables = src.lod_cache.get(key)

@@ -327,6 +327,7 @@ class ReflectionRenderer:
             inputs.lod_px,
             inputs.max_ray_error_px,
             inputs.thin_px,
+            inputs.cull_backfacing_points,
             tuple((r.name, r.vertices.tobytes(), r.normals.tobytes()) for r in inputs.reflectors),
             tuple((s.key, np.asarray(s.matrix_world).tobytes()) for s in inputs.sources),
             inputs.self_reflection,
@@ -346,6 +347,7 @@ class ReflectionRenderer:
             lod_px=inputs.lod_px,
             max_ray_error_px=inputs.max_ray_error_px,
             thin_px=inputs.thin_px,
+            cull_backfacing=inputs.cull_backfacing_points,
             culler=partial(gpu_cull_source, lists=self._cull_lists) if self.cull_path == "gpu" else None,
             # The GPU's backward phase implies compute shaders: the cameras are built there too.
             constructor=self._constructor if self.cull_path == "gpu" and GPU_CONSTRUCTION else None,

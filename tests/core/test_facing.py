@@ -126,3 +126,69 @@ def test_the_rays_test_drops_a_cameras_own_surface_beside_it():
     base = cull(src.tree, v, cams.d, facing_away=facing.facing_away_test(cones, cams.v))
     rays = cull(src.tree, v, cams.d, facing_away=facing.facing_away_test(cones, cams.v, d=cams.d))
     assert rays.stats["candidate_points"] <= 0.9 * base.stats["candidate_points"]
+
+
+def _diffuse_beside_a_sphere(matrix=None):
+    """A box's sampled points (face normals) beside a sphere mirror, and the frame's view."""
+    from c3rc_reflections.addon.core.frame import Source
+    from c3rc_reflections.addon.core.kdtree import build_kdtree
+    from c3rc_reflections.addon.core.sampling import sample_mesh
+    from c3rc_reflections.addon.core.views import look_at, perspective
+
+    bv, bf = shapes.box((0.5, 0.4, 0.6))
+    pts = sample_mesh(bv, bf, count=6000, seed=5)
+    tree = build_kdtree(pts.positions, leaf_size=32)
+    m = np.eye(4)
+    m[:3, 3] = (1.5, -0.7, 0.2)
+    if matrix is not None:
+        m = m @ matrix
+    src = Source("box", tree, m, pts.positions[tree.order], normals=pts.normals[tree.order])
+    v, f = shapes.uv_sphere(1.0, 48, 24)
+    mirror = Reflector("sphere", v, f, weld_vertex_normals(v, f)[1])
+    eye = np.array([0.3, -5.0, 1.2])
+    vp = perspective(np.radians(40.0), 1.0, 0.1, 100.0) @ look_at(eye, (0.3, 0.0, 0.0))
+    return src, mirror, eye, vp
+
+
+def test_diffuse_points_get_cones_only_where_the_frame_culls_their_back_faces():
+    src, *_ = _diffuse_beside_a_sphere()
+    assert src.node_cones() is None  # two-sided points: the forward phase keeps both sides
+    assert src.node_cones(cull_backfacing=True) is not None
+    scaled, *_ = _diffuse_beside_a_sphere(np.diag([1.0, 1.0, 3.0, 1.0]))
+    assert scaled.node_cones(cull_backfacing=True) is None  # a stretch turns the normals
+    turned, *_ = _diffuse_beside_a_sphere(np.diag([2.0, 2.0, 2.0, 1.0]))
+    assert turned.node_cones(cull_backfacing=True) is not None  # a similarity keeps their angles
+
+
+def test_culling_a_diffuse_objects_back_faces_loses_no_projection_that_shows():
+    """What the forward phase draws of a one-sided diffuse object (a valid projection whose point
+    faces its base point) stays a candidate, brute force over every camera and point; the pairs whose
+    points all face away go (about half of a box's: the faces turned from the mirror)."""
+    from c3rc_reflections.addon.core.frame import plan_frame
+
+    src, mirror, eye, vp = _diffuse_beside_a_sphere()
+    plans = {
+        cull: plan_frame([mirror], eye, vp, (256, 256), [src], cull_backfacing=cull, max_ray_error_px=None)
+        for cull in (False, True)
+    }
+    both, faced = plans[False], plans[True]
+    assert np.array_equal(both.cams.v, faced.cams.v)
+    assert faced.stats.candidate_points <= 0.7 * both.stats.candidate_points
+    # Cameras at random, and as many among those that see the box without the test (where a loss
+    # would show), against every point.
+    rng = np.random.default_rng(4)
+    seeing = np.unique(both.sources[0].cam)
+    ids = np.unique(np.r_[rng.choice(faced.cams.count, 150, replace=False), rng.choice(seeing, 150)])
+    world = src.positions @ src.matrix_world[:3, :3].T + src.matrix_world[:3, 3]
+    r = project_all(faced.cams.subset(ids), world)
+    normals = np.asarray(src.normals)[None, :, None, :]
+    front = np.sum(normals * (world[None, :, None, :] - r.position), axis=-1) <= 0.0
+    shows = (r.valid & front).any(axis=-1)
+    assert shows.sum() > 500
+    pairs = faced.sources[0]
+    kept = np.zeros((faced.cams.count, len(world)), bool)
+    owner = np.repeat(np.arange(pairs.n_pairs), pairs.count)
+    first = np.cumsum(pairs.count) - pairs.count
+    pts = np.repeat(pairs.start - first, pairs.count) + np.arange(int(pairs.count.sum()))
+    kept[pairs.cam[owner], pts] = True
+    assert not np.any(shows & ~kept[ids])
