@@ -197,6 +197,7 @@ class ReflectionRenderer:
         self._pos_scale = 1.0
         self.budget_bytes = int(budget_mb * 2**20)
         self._clouds: dict[object, _Cloud] = {}
+        self._targets: dict[str, RenderTarget] = {}
         self._plan_key: tuple | None = None
         self._plan: FramePlan | None = None
         self._plan_sources: list[Source] = []  # the plan's sources: the diffuse ones, then mirror points
@@ -268,7 +269,7 @@ class ReflectionRenderer:
     def free(self) -> None:
         """Drop every GPU buffer (on unregister, file load, or when the overlay turns off)."""
         self._clouds.clear()
-        self._reflection_target = None
+        self._targets.clear()
         self._ubo = None
         self._batches.clear()
         self._gbuffer_batches.clear()
@@ -965,11 +966,13 @@ class ReflectionRenderer:
         self._end_frame()
         return stats
 
-    def _target(self, size: tuple[int, int]) -> RenderTarget:
-        """The reflection target, kept between frames while the viewport keeps its size."""
-        if getattr(self, "_reflection_target", None) is None or self._reflection_target.size != tuple(size):
-            self._reflection_target = RenderTarget(*size, format="RGBA16F")
-        return self._reflection_target
+    def _target(self, size: tuple[int, int], name: str = "reflection", fmt: str = "RGBA16F") -> RenderTarget:
+        """A render target kept between frames while the view keeps its size: the viewport's reflection,
+        a headless frame's image and reflection (making them cost about a millisecond a frame)."""
+        target = self._targets.get(name)
+        if target is None or target.size != tuple(size):
+            target = self._targets[name] = RenderTarget(*size, format=fmt)
+        return target
 
     def warm_up(self) -> float:
         """Compile every shader now (ms spent), so frame timings do not include shader compilation."""
@@ -991,13 +994,13 @@ class ReflectionRenderer:
         plan, reused = self.plan(inputs)
         w, h = inputs.viewport
         occluders = inputs.occluders or _reflector_occluders(inputs)
-        final = RenderTarget(w, h)
+        final = self._target((w, h), "frame", "RGBA32F")
         position_tex = None
         if self.forward_path == "compute":
             reflection, position_tex, gpu_stats = self.forward_compute(inputs, plan, positions=aov)
             sync(reflection)  # GPU sync, so the projection time is honest
         else:
-            refl = RenderTarget(w, h)
+            refl = self._target((w, h), "frame reflection", "RGBA32F")
             with refl.bind():
                 refl.clear()
                 gpu_stats = self.draw_points(inputs, plan)

@@ -117,7 +117,8 @@ def read_pixels(framebuffer: gpu.types.GPUFrameBuffer, width: int, height: int) 
     with GPU_CLOCK:
         buf = framebuffer.read_color(0, 0, width, height, 4, 0, "FLOAT")
     # Some releases export the buffer with reversed strides; memory order is always row-major pixels.
-    return np.asarray(buf).ravel(order="K").reshape(height, width, 4).copy()
+    # A view of the buffer, which the array keeps alive (a copy cost 2 ms a 512 x 512 frame).
+    return np.asarray(buf).ravel(order="K").reshape(height, width, 4)
 
 
 @contextmanager
