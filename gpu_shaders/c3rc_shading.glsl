@@ -21,7 +21,12 @@ float c3rc_lamp_visibility(int i, vec3 P, vec3 n)
 {
   vec4 lamp = texelFetch(shadow_tab, ivec2(0, i), 0);
   int first = int(lamp.x + 0.5), count = int(lamp.y + 0.5);
-  for (int k = first; k < first + count; k++) {
+  // The tile whose view holds P, then one lookup there: on a software driver a lookup inside the loop
+  // would run for every tile the lanes of a vector try.
+  int tile = -1;
+  float depth = 0.0;
+  vec2 uv = vec2(0.0);
+  for (int k = first; k < first + count && tile < 0; k++) {
     int row = frame.n_lights + k;
     mat4 m = mat4(texelFetch(shadow_tab, ivec2(0, row), 0), texelFetch(shadow_tab, ivec2(1, row), 0),
                   texelFetch(shadow_tab, ivec2(2, row), 0), texelFetch(shadow_tab, ivec2(3, row), 0));
@@ -38,19 +43,22 @@ float c3rc_lamp_visibility(int i, vec3 P, vec3 n)
     if (any(greaterThan(abs(ndc.xy), vec2(1.0)))) {
       continue;  // another tile (a cube's other face) holds it
     }
-    float depth = persp ? distance(Q, where.xyz) - step_world : ndc.z * 0.5 + 0.5 - step_world / size.y;
-    vec2 uv = clamp(ndc.xy * 0.5 + 0.5, vec2(0.0), vec2(1.0));
-    float tile_px = float(textureSize(shadow_tex, 0).y);  // the atlas is one tile high
-    float lit = 0.0;
-    for (int dy = -1; dy <= 1; dy++) {
-      for (int dx = -1; dx <= 1; dx++) {
-        vec2 at = clamp(uv + vec2(dx, dy) / tile_px, vec2(0.0), vec2(1.0));
-        lit += depth <= textureLod(shadow_tex, vec2((float(k) + at.x) / float(frame.shadow_tiles), at.y), 0.0).r ? 1.0 : 0.0;
-      }
-    }
-    return lit / 9.0;
+    depth = persp ? distance(Q, where.xyz) - step_world : ndc.z * 0.5 + 0.5 - step_world / size.y;
+    uv = clamp(ndc.xy * 0.5 + 0.5, vec2(0.0), vec2(1.0));
+    tile = k;
   }
-  return 1.0;  // outside every tile: no caster there
+  if (tile < 0) {
+    return 1.0;  // outside every tile: no caster there
+  }
+  float tile_px = float(textureSize(shadow_tex, 0).y);  // the atlas is one tile high
+  float lit = 0.0;
+  for (int dy = -1; dy <= 1; dy++) {
+    for (int dx = -1; dx <= 1; dx++) {
+      vec2 at = clamp(uv + vec2(dx, dy) / tile_px, vec2(0.0), vec2(1.0));
+      lit += depth <= textureLod(shadow_tex, vec2((float(tile) + at.x) / float(frame.shadow_tiles), at.y), 0.0).r ? 1.0 : 0.0;
+    }
+  }
+  return lit / 9.0;
 }
 
 // The Principled BSDF's specular layer (addon/core/specular.py is the reference): directional albedo
