@@ -223,3 +223,25 @@ def test_the_memory_check_counts_the_compute_paths_images(gpu_info):
     check_target_size((side, side))
     with pytest.raises(CLIError, match="of GPU memory for its render targets"):
         check_target_size((side, side), extra)
+
+
+def test_kept_meshes_render_the_same_frame_without_reading_them_again(example_files, blank_file):
+    """``c3rc compare`` times its frames with the meshes kept between them (``MeshCache``, as the
+    viewport does): a frame after the first reads no mesh, only matrices, and draws the same image."""
+    from c3rc_reflections.addon.blender.mesh_cache import MeshCache
+    from c3rc_reflections.addon.blender.scene_cache import SceneCache
+    from c3rc_reflections.addon.cli.render import open_scene, render_scene
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    open_scene(str(example_files / "teapot_like.blend"))
+    args = {"resolution": "96x96", "cache": SceneCache(), "renderer": ReflectionRenderer()}
+    plain = render_scene(**args)["image"]
+    meshes = MeshCache()
+    first = render_scene(**args, meshes=meshes)["image"]
+    reads = meshes.reads
+    assert reads >= 3 and meshes.hits == 0  # the teapot, the box and the ring
+    args["renderer"].forget_plan()
+    again = render_scene(**args, meshes=meshes)["image"]
+    assert meshes.reads == reads and meshes.hits == reads
+    assert np.array_equal(first, plain) and np.array_equal(again, plain)
+    args["renderer"].free()

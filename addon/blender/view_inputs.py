@@ -323,11 +323,13 @@ def frame_inputs_for_camera(
     reflectors: list[str] | None,
     diffuse: list[str] | None,
     cache: SceneCache,
+    read: Callable[[bpy.types.Object, bpy.types.Depsgraph], MeshData] = read_mesh,
 ) -> FrameInputs:
-    """FrameInputs for a camera object's view at ``size`` pixels."""
+    """FrameInputs for a camera object's view at ``size`` pixels (``read``: as build_inputs')."""
     depsgraph = bpy.context.evaluated_depsgraph_get()
     view = np.array(camera.matrix_world.inverted(), np.float64)
     proj = np.array(camera.calc_matrix_camera(depsgraph, x=size[0], y=size[1]), np.float64)
     return build_inputs(
-        scene, bpy.context.view_layer, view, proj, size, cache, reflectors, diffuse, camera_name=camera.name
-    )
+        scene, bpy.context.view_layer, view, proj, size, cache, reflectors, diffuse, read=read,
+        camera_name=camera.name,
+    )  # fmt: skip

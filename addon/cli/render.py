@@ -180,14 +180,19 @@ def render_scene(
     reflections_only: bool = False,
     renderer: object | None = None,
     cache: object | None = None,
+    meshes: object | None = None,
 ) -> dict:
-    """Render the open file's scene camera view; returns the renderer's result dict plus timings."""
+    """Render the open file's scene camera view; returns the renderer's result dict plus timings.
+
+    ``meshes``: a ``MeshCache`` that keeps the meshes read between calls, as the viewport's does
+    between frames; only for callers that do not edit the scene between them (its handlers are not
+    installed here)."""
     import bpy
     import gpu
 
     from ..blender import prefs
     from ..blender.scene_cache import SceneCache
-    from ..blender.scene_data import SceneDataError
+    from ..blender.scene_data import SceneDataError, read_mesh
     from ..blender.view_inputs import frame_inputs_for_camera
     from ..core.budget import BudgetError
     from ..gpu.init import GPUUnavailableError, ensure_gpu
@@ -204,7 +209,10 @@ def render_scene(
     check_target_size(size, r.pixel_bytes())
     t0 = time.perf_counter()
     try:
-        inputs = frame_inputs_for_camera(scene, cam, size, reflectors, diffuse, cache or SceneCache())
+        inputs = frame_inputs_for_camera(
+            scene, cam, size, reflectors, diffuse, cache or SceneCache(),
+            read=meshes.read if meshes is not None else read_mesh,
+        )  # fmt: skip
     except (SceneDataError, BudgetError) as exc:
         raise CLIError(str(exc)) from None
     t_prep = time.perf_counter()

@@ -4,10 +4,11 @@ with ray tracing and a sphere light probe, and Cycles at 1, 2, 4, ... samples.
 
 Times are wall seconds per frame on this machine:
 - C3RC ``frame_s`` (the better of two): a camera-move frame as the viewport pays it. ``render_scene``
-  with the sampled points and kd-trees cached and the renderer kept (its GPU uploads survive camera
-  moves) but the frame re-planned: C3RC construction, culling, projection, splatting, compositing and
-  the scene backdrop, with a GPU sync. ``cold_s`` is the first frame: sampling, the kd-tree build and
-  a fresh renderer's uploads (as after a geometry edit). Shader compilation is excluded (warmed once).
+  with the meshes read, the sampled points and kd-trees cached and the renderer kept (its GPU uploads
+  survive camera moves) but the frame re-planned: C3RC construction, culling, projection, splatting,
+  compositing and the scene backdrop, with a GPU sync. ``cold_s`` is the first frame: reading the
+  meshes, sampling, the kd-tree build and a fresh renderer's uploads (as after a geometry edit).
+  Shader compilation is excluded (warmed once).
 - Cycles and EEVEE: ``bpy.ops.render.render`` wall time, scene sync included. EEVEE's first frame
   compiles shaders; ``frame_s`` is a second frame, ``cold_s`` the first.
 - Environment map only: building the frame inputs and compositing the reflectors with no sources.
@@ -100,14 +101,17 @@ def score(
 # -- C3RC ----------------------------------------------------------------------------------------------
 def c3rc_frame(ctx: Context) -> tuple[dict, float, float]:
     """(render result with AOV, frame_s, cold_s) of C3RC with the scene's current C3RC settings."""
+    from ...blender.mesh_cache import MeshCache
     from ...blender.scene_cache import SceneCache
     from ...cli.render import render_scene
     from ...gpu.renderer import ReflectionRenderer
 
-    cache = SceneCache()
+    # Nothing edits the scene between these frames: its meshes are read once, as the viewport's
+    # MeshCache keeps them between frames (it reads only the matrices again).
+    args = {**ctx.render_args, "cache": SceneCache(), "meshes": MeshCache()}
     renderer = ReflectionRenderer()
     t0 = time.perf_counter()
-    render_scene(**ctx.render_args, renderer=renderer, cache=cache)
+    render_scene(**args, renderer=renderer)
     cold_s = time.perf_counter() - t0
     frame_s = math.inf
     for _ in range(2):  # the better of two: the machine is shared
@@ -115,10 +119,10 @@ def c3rc_frame(ctx: Context) -> tuple[dict, float, float]:
         # batches and images stay on the GPU (a fresh renderer uploads them: that is cold_s).
         renderer.forget_plan()
         t0 = time.perf_counter()
-        timed = render_scene(**ctx.render_args, renderer=renderer, cache=cache)
+        timed = render_scene(**args, renderer=renderer)
         if time.perf_counter() - t0 < frame_s:
             frame_s, phases = time.perf_counter() - t0, timed["stats"].times_ms
-    result = render_scene(**ctx.render_args, aov=True, renderer=renderer, cache=cache)
+    result = render_scene(**args, aov=True, renderer=renderer)
     result["frame_times_ms"] = phases  # of the timed frame (re-planned), not of the AOV frame
     renderer.free()
     return result, frame_s, cold_s
@@ -240,6 +244,7 @@ def reflector_triangles(reflectors: list[bpy.types.Object]) -> int:
 def env_only(ctx: Context) -> None:
     """The reflectors show only the world: the C3RC compositor with no diffuse sources and no
     self-reflection (the compute path's traced second hits need no diffuse source)."""
+    from ...blender.mesh_cache import MeshCache
     from ...blender.scene_cache import SceneCache
     from ...blender.view_inputs import frame_inputs_for_camera
     from ...gpu.renderer import ReflectionRenderer
@@ -247,11 +252,11 @@ def env_only(ctx: Context) -> None:
     scene = bpy.context.scene
     args = ctx.render_args
     renderer = ReflectionRenderer()
-    cache = SceneCache()
+    cache, meshes = SceneCache(), MeshCache()  # as c3rc_frame's
 
     def frame(aov: bool) -> dict:
         inputs = frame_inputs_for_camera(
-            scene, ctx.view.camera, ctx.view.size, args["reflectors"], args["diffuse"], cache
+            scene, ctx.view.camera, ctx.view.size, args["reflectors"], args["diffuse"], cache, meshes.read
         )
         inputs.sources = []
         inputs.self_reflection = False
