@@ -218,7 +218,7 @@ SPECS: dict[str, ShaderSpec] = {
         ),  # fmt: skip
         samplers=("tris_tex", "reach_tex"),
         images=(("RGBA32F", "FLOAT_2D", "rays_img", "WRITE"),),
-        vertex_lib=("c3rc_valid.glsl",),
+        vertex_lib=("c3rc_valid.glsl", "c3rc_tris.glsl"),
         defines=(
             ("TRI_SHIFT", str(CONSTRUCT_TRI_SHIFT)),
             *((f"CODE_{k}", str(v)) for k, v in CONSTRUCT_CODES.items()),
@@ -431,6 +431,7 @@ SPECS: dict[str, ShaderSpec] = {
         push=(("MAT4", "view_proj"), ("VEC4", "screen"), ("INT", "n_tris")),
         samplers=("tris_tex",),
         images=(("RGBA32F", "FLOAT_2D", "share_img", "WRITE"),),
+        vertex_lib=("c3rc_tris.glsl",),
         defines=(("TRI_SHIFT", str(CONSTRUCT_TRI_SHIFT)),),
         local_size=(64, 1, 1),
     ),

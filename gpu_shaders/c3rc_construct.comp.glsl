@@ -18,11 +18,6 @@
 // within that rounding's bound, the triangle is CODE_UNSURE and the CPU decides it in float64.
 #define EPS32 1.1920929e-7
 
-vec4 tri_texel(int i, int k)
-{
-  return texelFetch(tris_tex, ivec2((i & ((1 << TRI_SHIFT) - 1)) * 6 + k, i >> TRI_SHIFT), 0);
-}
-
 void put(int i, int k, vec4 value)
 {
   imageStore(rays_img, ivec2((i & ((1 << TRI_SHIFT) - 1)) * 4 + k, i >> TRI_SHIFT), value);

@@ -5,11 +5,6 @@
 // Out: share_img, a texel per invocation: (screen area, of it in triangles under min_px, 0, 0), px^2.
 #define CHUNK 64
 
-vec3 tri_corner(int i, int k)
-{
-  return texelFetch(tris_tex, ivec2((i & ((1 << TRI_SHIFT) - 1)) * 6 + k, i >> TRI_SHIFT), 0).xyz;
-}
-
 void main()
 {
   int g = int(gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x);
@@ -22,7 +17,7 @@ void main()
     vec2 s[3];
     bool front = true;
     for (int k = 0; k < 3; k++) {
-      vec4 c = view_proj * vec4(tri_corner(i, k), 1.0);
+      vec4 c = view_proj * vec4(tri_texel(i, k).xyz, 1.0);
       front = front && c.w > 0.0;
       s[k] = c.xy / (c.w > 0.0 ? c.w : 1.0) * (0.5 * screen.xy);
     }

@@ -365,6 +365,7 @@ def plan_frame(
     max_ray_error_px: float | None = MAX_ERROR_PX,
     thin_px: float | None = None,
     cull_backfacing: bool = False,
+    screen_share: Callable[..., tuple[float, float]] | None = None,
 ) -> FramePlan:
     """Build the cameras and candidate pairs for one frame.
 
@@ -379,6 +380,8 @@ def plan_frame(
     with its signature (``gpu/construct.py``).
     max_ray_error_px: cameras whose rays may stray from the exact reflection by more than this many
     pixels split (``core/refine.py``); None keeps one camera per triangle (the paper's).
+    screen_share: ``(mesh, view_proj, viewport, min_px) -> (area, of it in too small triangles)``,
+    px^2, the coarsening test's sums (``GPUConstructor.screen_share``); None: reflector_lod sums them.
     cull_backfacing: the forward phase drops a diffuse point facing away from its base point
     (FrameInputs.cull_backfacing_points), so the culling drops the (camera, node) pairs whose every
     point it would drop (normal cones, ``core/facing.py``), as it does for a mirror's own points.
@@ -393,10 +396,9 @@ def plan_frame(
     # The meshes the cameras are built on: each reflector's own, or a coarser copy where its triangles
     # are too small on screen to hold a camera (core/reflector_lod.py).
     meshes, coarse = [], 0
-    summed = getattr(constructor, "screen_share", None)  # the GPU's sums of the coarsening test
     for r in reflectors:  # a handful of reflectors
         own = CameraMesh(r.vertices, r.faces, r.normals, r.two_sided, r.key, r.shape_key, r.pose)
-        share = summed(own, vp, viewport, min_footprint_px) if summed is not None else None
+        share = screen_share(own, vp, viewport, min_footprint_px) if screen_share is not None else None
         shaped = r.shape_key is not None and r.pose is not None
         copy = coarse_cameras_mesh(
             (r.shape_key, r.two_sided) if shaped else r.key,

@@ -337,6 +337,7 @@ class ReflectionRenderer:
         if key == self._plan_key and self._plan is not None:
             return self._plan, True
         sources = self.frame_sources(inputs)
+        gpu_built = self.cull_path == "gpu" and GPU_CONSTRUCTION
         plan = plan_frame(
             inputs.reflectors,
             inputs.eye,
@@ -351,7 +352,8 @@ class ReflectionRenderer:
             cull_backfacing=inputs.cull_backfacing_points,
             culler=partial(gpu_cull_source, lists=self._cull_lists) if self.cull_path == "gpu" else None,
             # The GPU's backward phase implies compute shaders: the cameras are built there too.
-            constructor=self._constructor if self.cull_path == "gpu" and GPU_CONSTRUCTION else None,
+            constructor=self._constructor if gpu_built else None,
+            screen_share=self._constructor.screen_share if gpu_built else None,
         )
         plan.stats.cull_path = self.cull_path
         plan.stats.valid_ratio_source = cache(
