@@ -43,6 +43,13 @@ LOD_TEXELS = 23  # per camera: u, u_min; u_max, b_min, b_max, pixels; t0, scale,
 # Pass 1a's candidate points an invocation (forward_project.comp.glsl): each reads its pair's row and
 # camera once for them.
 POINTS_PER_INVOCATION = 4
+# Pass 2's invocations a splat record (forward_accumulate.comp.glsl), a power of two: they take the
+# pixels of its box in turn. llvmpipe runs a vector's lanes in lockstep, so one lane per record made a
+# magnified splat's neighbours wait for it (measured, one process: the torus example's pass 148 ->
+# 97 ms, the dish's 138 -> 107; the bench's and the figure's within their noise; 8 lanes: the dish
+# 79 ms, the bench's and the teapot's small splats slower).
+ACCUMULATE_LANES = 4
+assert ACCUMULATE_LANES & (ACCUMULATE_LANES - 1) == 0, "a power of two: the shader shifts by its log2"
 SLAB_TEXELS = MAX_PLANES + 2  # per slab hull (MAX_SLABS a camera): lo + plane count, hi, its planes
 # c3rc_construct.comp.glsl's verdict on a triangle (gpu/construct.py reads it): a camera, or why not;
 # UNSURE: the eye's side of its plane is within float32 rounding (the CPU decides in float64).
@@ -516,6 +523,7 @@ SPECS: dict[str, ShaderSpec] = {
             ("R32UI", "UINT_2D_ATOMIC", "accum_img", "RW"),
             ("R32UI", "UINT_2D", "counter_img", "READ"),
         ),
+        defines=(("LANES_LOG2", str(ACCUMULATE_LANES.bit_length() - 1)),),
         local_size=(64, 1, 1),
     ),
     "forward_resolve": ShaderSpec(

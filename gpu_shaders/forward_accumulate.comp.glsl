@@ -13,7 +13,10 @@ ivec2 acc_at(int x, int y, int c)
 
 void main()
 {
-  int i = int(gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x);
+  // 2^LANES_LOG2 invocations a record (gpu_shaders.ACCUMULATE_LANES): lane k takes pixels k, k + lanes,
+  // ... of its box, row by row, so a large splat's pixels spread over the lanes of a vector.
+  int id = int(gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x);
+  int i = id >> LANES_LOG2, lane = id & ((1 << LANES_LOG2) - 1);
   if (i >= min(int(imageLoad(counter_img, ivec2(0)).r), total)) {
     return;  // total: the capacity; the counter: how many records pass 1 wrote
   }
@@ -29,8 +32,14 @@ void main()
   float det = Si.x * Si.z - Si.y * Si.y;
   vec2 ext = sqrt(max(vec2(Si.z, Si.x) / det, vec2(0.0)));  // half extents: sqrt of S's diagonal
   ivec2 lo = max(ivec2(floor(xy - ext)), ivec2(0)), hi = min(ivec2(ceil(xy + ext)), ivec2(width, height) - 1);
-  for (int y = lo.y; y <= hi.y; y++) {
-    for (int x = lo.x; x <= hi.x; x++) {
+  int bw = hi.x - lo.x + 1, n = bw * (hi.y - lo.y + 1);  // n <= 0: the box is off the image
+  int x = lo.x + lane % max(bw, 1), y = lo.y + lane / max(bw, 1);
+  for (int p = lane; p < n; p += 1 << LANES_LOG2, x += 1 << LANES_LOG2) {
+    while (x > hi.x) {  // on to the rows below
+      x -= bw;
+      y++;
+    }
+    {
       vec2 q = vec2(x, y) + 0.5 - xy;
       float d2 = Si.x * q.x * q.x + 2.0 * Si.y * q.x * q.y + Si.z * q.y * q.y;
       if (d2 >= 1.0) {

@@ -65,7 +65,7 @@ def _resolve(
         },
         images={**rec, "depth_img": depth_img, "accum_img": accum, "counter_img": counter},
     )
-    gpu.compute.dispatch(shader, -(-n // 64), 1, 1)
+    gpu.compute.dispatch(shader, -(-n * gpu_shaders.ACCUMULATE_LANES // 64), 1, 1)  # lanes a record
     color = gpu.types.GPUTexture((w, h), format="RGBA32F")
     position = gpu.types.GPUTexture((w, h), format="RGBA32F")
     color.clear(format="FLOAT", value=(0.125,) * 4)

@@ -563,3 +563,37 @@ def test_a_grazing_view_of_a_leaning_smooth_normal_reflects_above_the_mirror(ren
     px = image[into]
     # Just above the horizon (the filtered lookup blends in some of the row below it); unfixed: red.
     assert np.median(px[:, 2]) > 0.6 and np.median(px[:, 0]) < 0.4, np.median(px, axis=0)
+
+
+def test_the_accumulation_lanes_only_share_the_work(gpu_info, monkeypatch):
+    """Pass 2 (forward_accumulate) with one invocation a record, with ACCUMULATE_LANES and with 8: the
+    same sums bit for bit, on a box seen near a bowl's focus, where splats span tens of pixels."""
+    from dataclasses import replace
+
+    from c3rc_reflections import gpu_shaders
+    from c3rc_reflections.addon.core.c3rc import weld_vertex_normals
+
+    v, f = shapes.bowl(2.0, 24, 8, 60.0)
+    bv, bf = shapes.box((0.5, 0.5, 0.5))
+    box = S.source("box", bv, bf, (0.8, 0.3, 0.1), 20000, S.translation(0.0, 1.5, 1.5))
+    inp = S.inputs((v, f, weld_vertex_normals(v, f)[1]), [(box, (bv, bf))], eye=(0.5, -3.0, 3.5),
+                   target=(0.0, 0.0, 0.5), size=(160, 160), background=(0.2, 0.4, 0.9))  # fmt: skip
+    spec = gpu_shaders.SPECS["forward_accumulate"]
+    out = {}
+    try:
+        for lanes in (1, gpu_shaders.ACCUMULATE_LANES, 8):
+            monkeypatch.setattr(gpu_shaders, "ACCUMULATE_LANES", lanes)
+            log2 = (("LANES_LOG2", str(lanes.bit_length() - 1)),)
+            monkeypatch.setitem(gpu_shaders.SPECS, "forward_accumulate", replace(spec, defines=log2))
+            gpu_shaders._cache.pop("forward_accumulate", None)
+            r = compute_renderer()
+            out[lanes] = r.render(inp, aov=True)
+            r.free()
+    finally:
+        gpu_shaders._cache.pop("forward_accumulate", None)  # the next use compiles the restored spec
+    one = out[1]
+    assert np.isfinite(one["position"][..., 0]).sum() > 200  # the box shows in the bowl
+    assert one["stats"].splat_records > 1000
+    for lanes, o in out.items():
+        assert np.array_equal(o["image"], one["image"]), lanes
+        assert np.array_equal(o["position"], one["position"], equal_nan=True), lanes

@@ -415,7 +415,8 @@ class ComputeForward:
         )
         if records:
             with GPU_CLOCK:
-                gpu.compute.dispatch(accumulate, *work_groups(records, "forward_accumulate"), 1)
+                lanes = records * gpu_shaders.ACCUMULATE_LANES
+                gpu.compute.dispatch(accumulate, *work_groups(lanes, "forward_accumulate"), 1)
         if PROFILE:
             sync(color)
             t_acc = time.perf_counter()
