@@ -234,7 +234,9 @@ def test_kept_meshes_render_the_same_frame_without_reading_them_again(example_fi
     from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
 
     open_scene(str(example_files / "teapot_like.blend"))
+    # Without Blender's backdrop: on Vulkan its first draw in a process differs from the later ones.
     args = {"resolution": "96x96", "cache": SceneCache(), "renderer": ReflectionRenderer()}
+    args["reflections_only"] = True
     plain = render_scene(**args)["image"]
     meshes = MeshCache()
     first = render_scene(**args, meshes=meshes)["image"]
