@@ -43,7 +43,8 @@ def test_the_shape_key_stays_through_rigid_moves_only(blank_file):
     assert _reflector(obj).shape_key != before.shape_key
 
 
-def _placed(reflector, v, n, pose, key):
+def _placed(reflector, pose, key):
+    v, n = reflector.vertices, reflector.normals
     return replace(
         reflector,
         vertices=v @ pose[:3, :3].T + pose[:3, 3],
@@ -54,6 +55,13 @@ def _placed(reflector, v, n, pose, key):
     )
 
 
+def _at_rest_and_moved():
+    """The torus beside a box, and its torus (shape keyed) at rest and turned and shifted."""
+    inp = S.torus_beside_a_box()
+    base = inp.reflectors[0]
+    return inp, _placed(base, np.eye(4), "at rest"), _placed(base, S.turned(0.4, (0.15, -0.1, 0.05)), "moved")
+
+
 @pytest.mark.gpu
 def test_a_rigid_move_keeps_the_hierarchy_and_draws_as_a_fresh_renderer(gpu_info):
     from c3rc_reflections.addon.gpu.compute_forward import supported
@@ -61,18 +69,15 @@ def test_a_rigid_move_keeps_the_hierarchy_and_draws_as_a_fresh_renderer(gpu_info
 
     if not supported():
         pytest.skip("Blender 4.5 has no compute path (pass 1c runs there only)")
-    inp = S.torus_beside_a_box()
-    base = inp.reflectors[0]
-    v, n = base.vertices, base.normals
-    moved_pose = S.turned(0.4, (0.15, -0.1, 0.05))
+    inp, at_rest, turned = _at_rest_and_moved()
     kept = ReflectionRenderer(forward_path="compute")
     fresh = ReflectionRenderer(forward_path="compute")
     try:
-        inp.reflectors = [_placed(base, v, n, np.eye(4), "at rest")]
+        inp.reflectors = [at_rest]
         for _ in range(2):  # the bounds are made on the second frame of a shape
             kept.render(inp)
         hierarchy = kept._mirror_mesh[1]
-        inp.reflectors = [_placed(base, v, n, moved_pose, "moved")]
+        inp.reflectors = [turned]
         moved = kept.render(inp)
         assert kept._mirror_mesh[1] is hierarchy  # kept through the move, not built again
         assert moved["stats"].second_hits_skipped > 1000  # and its bounds with it
@@ -105,17 +110,14 @@ def test_a_rigid_move_keeps_the_mirrors_own_points(gpu_info, monkeypatch):
         mirror_points, "mirror_source", lambda *a, **k: sampled.append(1) or original(*a, **k)
     )
     monkeypatch.setattr(mirror_points, "_cache", type(mirror_points._cache)())
-    inp = S.torus_beside_a_box()
-    base = inp.reflectors[0]
-    v, n = base.vertices, base.normals
-    moved_pose = S.turned(0.4, (0.15, -0.1, 0.05))
+    inp, at_rest, turned = _at_rest_and_moved()
     kept = ReflectionRenderer(forward_path="vertex")
     fresh = ReflectionRenderer(forward_path="vertex")
     try:
-        inp.reflectors = [_placed(base, v, n, np.eye(4), "at rest")]
+        inp.reflectors = [at_rest]
         kept.render(inp)
         uploads = kept.uploads
-        inp.reflectors = [_placed(base, v, n, moved_pose, "moved")]
+        inp.reflectors = [turned]
         moved = kept.render(inp, aov=True)
         assert len(sampled) == 1 and kept.uploads == uploads  # not sampled, not uploaded again
         assert moved["stats"].mirror_points > 0
