@@ -8,8 +8,9 @@ context, which does not exist at register time in background mode.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cache
+from itertools import product
 from pathlib import Path
 
 from ..addon.core.frame import MIN_KEPT  # c3rc_footprint.glsl's thinned_count; smaller leaves stay whole
@@ -262,9 +263,9 @@ SPECS: dict[str, ShaderSpec] = {
         "reflector_composite.frag.glsl",
         vertex_in=(("VEC3", "pos"), ("VEC3", "nrm")),
         # tint: the base colour, w its metallic; env_color: the world colour (also the diffuse
-        # layer's ambient), w > 0.5: sample env_tex instead; eye: w the IOR of a non-metallic layer;
-        # params: x hole-fill radius, y output (0 linear, 1 sRGB, 2 the scene's view table in
-        # view_lut_tex), z lamps in lights_tex, w depth bias.
+        # layer's ambient); eye: w the IOR of a non-metallic layer; params: x hole-fill radius, y
+        # unused, z lamps in lights_tex, w depth bias. The output, the world image (env_tex) and the
+        # view table (view_lut_tex) are its variants' switches (composite_name).
         push=(
             ("MAT4", "viewproj"),
             ("VEC4", "tint"),
@@ -275,7 +276,7 @@ SPECS: dict[str, ShaderSpec] = {
         samplers=("reflection_tex", "env_tex", "lights_tex", "view_lut_tex"),
         smooth=(("VEC3", "v_world"), ("VEC3", "v_normal")),
         fragment_lib=("c3rc_lamps.glsl", "c3rc_environment.glsl", "c3rc_valid.glsl"),
-        view_lut=True,
+        view_lut=True,  # its C3RC_* switches: below, _composite_variants
     ),
     # A tile of the shadow atlas: each occluder's distance to a lamp, or depth along a sun's light
     # (lamp.w 1 or 0; core/shadows.py).
@@ -555,6 +556,40 @@ SPECS: dict[str, ShaderSpec] = {
         smooth=(("VEC4", "v_color"),),
     ),
 }
+
+# The composite's variants (reflector_composite.frag.glsl's C3RC_* switches), each compiled when a
+# frame first needs it; "reflector_composite" itself: sRGB over a uniform world, a metal, no filling.
+COMPOSITE_OUTPUTS = ("linear", "srgb", "view")  # C3RC_OUTPUT 0, 1, 2 (the scene's view table)
+
+
+def composite_name(
+    output: str = "srgb", env_image: bool = False, dielectric: bool = False, hole_fill: bool = False
+) -> str:
+    """The SPECS name of the composite compiled for ``output`` (one of COMPOSITE_OUTPUTS), a world
+    image (else a uniform colour), a non-metallic layer, and the vertex path's gap filling."""
+    if output not in COMPOSITE_OUTPUTS:
+        raise ValueError(f"composite output {output!r} is not one of {COMPOSITE_OUTPUTS}")
+    switches = (("env_image", env_image), ("dielectric", dielectric), ("hole_fill", hole_fill))
+    flags = [name for name, on in switches if on]
+    if output == "srgb" and not flags:
+        return "reflector_composite"
+    return "_".join(["reflector_composite", output, *flags])  # a GLSL identifier: it names the interface
+
+
+def _composite_variants(base: ShaderSpec) -> dict[str, ShaderSpec]:
+    variants = {}
+    for output, env, diel, fill in product(COMPOSITE_OUTPUTS, (False, True), (False, True), (False, True)):
+        switches = {
+            "C3RC_OUTPUT": str(COMPOSITE_OUTPUTS.index(output)),
+            "C3RC_ENV_IMAGE": str(int(env)),
+            "C3RC_DIELECTRIC": str(int(diel)),
+            "C3RC_HOLE_FILL": str(int(fill)),
+        }
+        variants[composite_name(output, env, diel, fill)] = replace(base, defines=tuple(switches.items()))
+    return variants
+
+
+SPECS.update(_composite_variants(SPECS["reflector_composite"]))
 
 
 def get(name: str) -> object:

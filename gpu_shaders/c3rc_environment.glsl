@@ -2,16 +2,22 @@
 // the forward phase (the mirror's own points, one bounce further): the world and the lamps.
 // Needs the samplers env_tex and lights_tex.
 
+// The world image along unit direction dir: equirectangular as Cycles maps it, +x at the centre
+// column, +z at the top row (the image is uploaded bottom row first, as Blender stores pixels).
+vec3 c3rc_environment_image(vec3 dir)
+{
+  float u = fract(0.5 - atan(dir.y, dir.x) / (2.0 * 3.14159265));
+  float v = 1.0 - acos(clamp(dir.z, -1.0, 1.0)) / 3.14159265;
+  return textureLod(env_tex, vec2(u, v), 0.0).rgb;
+}
+
+// The world along dir: its uniform colour, or (env_color.w > 0.5) its image.
 vec3 c3rc_environment(vec3 dir, vec4 env_color)
 {
   if (env_color.w < 0.5) {
     return env_color.rgb;
   }
-  // Equirectangular world image as Cycles maps it: +x at the centre column, +z at the top row
-  // (the image is uploaded bottom row first, as Blender stores pixels).
-  float u = fract(0.5 - atan(dir.y, dir.x) / (2.0 * 3.14159265));
-  float v = 1.0 - acos(clamp(dir.z, -1.0, 1.0)) / 3.14159265;
-  return textureLod(env_tex, vec2(u, v), 0.0).rgb;
+  return c3rc_environment_image(dir);
 }
 
 // What a perfect mirror shows of lamp i along the reflected ray X + s R: a sun as a disc of its angle,

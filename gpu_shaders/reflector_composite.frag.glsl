@@ -3,6 +3,12 @@
 // reflector's Fresnel as Cycles' Principled BSDF at roughness 0: a metal's Schlick curve from its base
 // colour (Cycles' F82 model with a white tint), a dielectric's exact Fresnel of its IOR over a diffuse
 // layer of its base colour lit by the world and the lamps, mixed by metallic.
+//
+// Compiled per frame's needs (gpu_shaders.composite_name): C3RC_OUTPUT 0 linear, 1 sRGB, 2 the view
+// table; C3RC_ENV_IMAGE the world's image, else its colour; C3RC_DIELECTRIC a non-metallic layer;
+// C3RC_HOLE_FILL the vertex path's gap filling. Why not uniforms: llvmpipe runs both sides of a
+// branch, so each pixel paid for the view table, the image and the dielectric layer whether used or
+// not (the bench's composite about 8 -> 4 ms).
 
 vec3 linear_to_srgb(vec3 c)
 {
@@ -47,6 +53,7 @@ void main()
 {
   ivec2 px = ivec2(gl_FragCoord.xy);
   vec4 r = texelFetch(reflection_tex, px, 0);
+#if C3RC_HOLE_FILL
   int radius = int(params.x);
   if (r.a == 0.0 && radius > 0) {
     // Fill a pixel only when most of its neighbours hold points: gaps close, silhouettes do not grow.
@@ -64,6 +71,7 @@ void main()
       r = vec4(acc.rgb / acc.a, 1.0);
     }
   }
+#endif
   // The smooth normal on the viewer's side of the triangle (as the construction rays turn it), tilted
   // as Cycles tilts it where its mirror would point into the triangle (c3rc_valid.glsl).
   vec3 view = normalize(v_world - eye.xyz);
@@ -77,7 +85,11 @@ void main()
   }
   else {
     vec3 R = reflect(view, n);
-    color = c3rc_environment(R, env_color);
+#if C3RC_ENV_IMAGE
+    color = c3rc_environment_image(R);
+#else
+    color = env_color.rgb;
+#endif
     float sigma = 0.5 * max(length(dFdx(R)), length(dFdy(R)));  // the pixel's cone of reflected rays
     for (int i = 0; i < int(params.z); i++) {
       color += c3rc_lamp_highlight(i, v_world, R, sigma);
@@ -87,6 +99,7 @@ void main()
   float m = clamp(tint.w, 0.0, 1.0);
   vec3 metal = tint.rgb + (1.0 - tint.rgb) * pow(1.0 - c, 5.0);
   vec3 result = m * metal * color;
+#if C3RC_DIELECTRIC
   if (m < 1.0) {
     float f = fresnel_dielectric(c, max(eye.w, 1.0 + 1.0e-4));
     vec3 nd = dot(view, n) > 0.0 ? -n : n;  // the lit side faces the eye
@@ -96,12 +109,12 @@ void main()
     }
     result += (1.0 - m) * (f * color + (1.0 - f) * tint.rgb * irradiance / 3.14159265);
   }
+#endif
   color = result;
-  if (params.y > 1.5) {
-    color = view_transform(color);
-  }
-  else if (params.y > 0.5) {
-    color = linear_to_srgb(color);
-  }
+#if C3RC_OUTPUT == 2
+  color = view_transform(color);
+#elif C3RC_OUTPUT == 1
+  color = linear_to_srgb(color);
+#endif
   fragColor = vec4(color, 1.0);
 }

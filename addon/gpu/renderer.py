@@ -882,24 +882,31 @@ class ReflectionRenderer:
         The vertex path's fixed splats leave gaps that the composite fills from neighbours; the compute
         path's splats close them by their footprint, so nothing is filled (silhouettes do not grow)."""
         hole_radius = inputs.hole_radius if path == "vertex" else 0
-        shader = gpu_shaders.get("reflector_composite")
         env_tex = self._environment_texture(inputs)
         lights_tex = self._lights_texture(inputs.lights)
+        output = composite_output(inputs)
         with saved_state():
             gpu.state.depth_test_set("LESS_EQUAL")
             gpu.state.depth_mask_set(False)
             gpu.state.blend_set("NONE")
-            shader.bind()
-            shader.uniform_float("viewproj", _mat(inputs.view_proj))
-            shader.uniform_float("env_color", (*inputs.background, 1.0 if env_tex is not None else 0.0))
-            n_lamps = float(len(inputs.lights))
-            output = 0.0 if not inputs.srgb else (2.0 if inputs.view_lut is not None else 1.0)
-            shader.uniform_float("params", (float(hole_radius), output, n_lamps, DEPTH_BIAS))
-            shader.uniform_sampler("view_lut_tex", self._view_lut_texture(inputs.view_lut) or lights_tex)
-            shader.uniform_sampler("reflection_tex", reflection_tex)
-            shader.uniform_sampler("lights_tex", lights_tex)
-            shader.uniform_sampler("env_tex", env_tex if env_tex is not None else reflection_tex)
             for r in inputs.reflectors:
+                # Compiled for what it shows (gpu_shaders.composite_name): a uniform a variant leaves
+                # out is not there to set on OpenGL.
+                dielectric = r.metallic < 1.0
+                shader = gpu_shaders.get(
+                    gpu_shaders.composite_name(output, env_tex is not None, dielectric, hole_radius > 0)
+                )
+                shader.bind()
+                shader.uniform_float("viewproj", _mat(inputs.view_proj))
+                if env_tex is None or dielectric:
+                    shader.uniform_float("env_color", (*inputs.background, 0.0))
+                n_lamps = float(len(inputs.lights))
+                shader.uniform_float("params", (float(hole_radius), 0.0, n_lamps, DEPTH_BIAS))
+                # Every declared sampler is bound, used or not (Vulkan draws need them all).
+                shader.uniform_sampler("view_lut_tex", self._view_lut_texture(inputs.view_lut) or lights_tex)
+                shader.uniform_sampler("reflection_tex", reflection_tex)
+                shader.uniform_sampler("lights_tex", lights_tex)
+                shader.uniform_sampler("env_tex", env_tex if env_tex is not None else reflection_tex)
                 shader.uniform_float("tint", (*r.tint[:3], r.metallic))
                 shader.uniform_float("eye", (*inputs.eye, r.ior))
                 batch = self._mesh_batch("reflector_composite", r.key, r.vertices, r.faces, r.normals)
@@ -976,11 +983,19 @@ class ReflectionRenderer:
             target = self._targets[name] = RenderTarget(*size, format=fmt)
         return target
 
-    def warm_up(self) -> float:
-        """Compile every shader now (ms spent), so frame timings do not include shader compilation."""
+    def warm_up(self, inputs: FrameInputs | None = None) -> float:
+        """Compile every shader now (ms spent), so frame timings do not include shader compilation;
+        with ``inputs``, the composite's variants that frame draws with too."""
         t0 = time.perf_counter()
         compute = COMPUTE_SHADERS if self.forward_path == "compute" else ()
-        for name in FRAME_SHADERS + compute + (("cull_level",) if self.cull_path == "gpu" else ()):
+        names = FRAME_SHADERS + compute + (("cull_level",) if self.cull_path == "gpu" else ())
+        if inputs is not None:
+            output, image = composite_output(inputs), inputs.environment is not None
+            fill = self.forward_path == "vertex" and inputs.hole_radius > 0
+            names += tuple(
+                {gpu_shaders.composite_name(output, image, r.metallic < 1.0, fill) for r in inputs.reflectors}
+            )
+        for name in names:
             gpu_shaders.get(name)
         return 1000 * (time.perf_counter() - t0)
 
@@ -990,7 +1005,7 @@ class ReflectionRenderer:
         its own points there), "stats": FrameStats}, rows with row 0 at the TOP; the last two with
         ``aov``. ``scene_image`` (H, W, 4, display values, row 0 at
         the top) is the backdrop, else the background colour."""
-        compile_ms = self.warm_up()
+        compile_ms = self.warm_up(inputs)
         t0 = time.perf_counter()
         waited0 = GPU_CLOCK.seconds
         plan, reused = self.plan(inputs)
@@ -1147,6 +1162,13 @@ def _relative_poses(poses: list[np.ndarray]) -> bytes:
 
 def _reflector_occluders(inputs: FrameInputs) -> list[Occluder]:
     return [Occluder(r.vertices, r.faces, r.key) for r in inputs.reflectors]
+
+
+def composite_output(inputs: FrameInputs) -> str:
+    """What the composite writes (gpu_shaders.COMPOSITE_OUTPUTS): linear, sRGB, or the view table."""
+    if not inputs.srgb:
+        return "linear"
+    return "view" if inputs.view_lut is not None else "srgb"
 
 
 def _display(rgb: np.ndarray, srgb: bool, lut: np.ndarray | None = None) -> np.ndarray:
