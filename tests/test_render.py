@@ -214,6 +214,36 @@ def test_gpu_budget_gives_a_clear_error(gpu_info):
     r.free()
 
 
+def test_the_composite_is_compiled_for_what_the_frame_shows(renderer):
+    from c3rc_reflections import gpu_shaders
+    from c3rc_reflections.addon.core.color import linear_to_srgb
+
+    names = {
+        gpu_shaders.composite_name(o, e, d, f)
+        for o in gpu_shaders.COMPOSITE_OUTPUTS
+        for e in (False, True)
+        for d in (False, True)
+        for f in (False, True)
+    }
+    assert len(names) == 24 and names <= set(gpu_shaders.SPECS)
+    assert all(n.isidentifier() for n in names)  # it names the shader's GLSL interface
+    view = dict(gpu_shaders.SPECS[gpu_shaders.composite_name("view", True, True)].defines)
+    assert view == {"C3RC_OUTPUT": "2", "C3RC_ENV_IMAGE": "1", "C3RC_DIELECTRIC": "1", "C3RC_HOLE_FILL": "0"}
+    with pytest.raises(ValueError, match="not one of"):
+        gpu_shaders.composite_name("agx")
+    # The same frame written linear and as sRGB: each variant applies its own output.
+    inp = sphere_scene(background=(0.2, 0.4, 0.6))
+    shown_srgb = renderer.render(inp)["image"][..., :3]
+    inp.srgb = False
+    out = renderer.render(inp)
+    linear = out["image"][..., :3]
+    fill = out["stats"].forward_path == "vertex" and inp.hole_radius > 0  # 4.5's vertex path fills gaps
+    assert gpu_shaders.composite_name("linear", hole_fill=fill) in gpu_shaders._cache
+    mirror = np.any(np.abs(shown_srgb - linear) > 0.01, axis=-1)
+    assert mirror.sum() > 1000  # the reflector and the background, cleared in the same output
+    assert np.abs(linear_to_srgb(linear[mirror]) - shown_srgb[mirror]).max() < 2e-3
+
+
 def test_environment_map_shows_where_no_point_lands(renderer):
     h, w = 64, 128
     env = np.zeros((h, w, 4), np.float32)
