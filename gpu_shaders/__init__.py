@@ -15,7 +15,7 @@ from pathlib import Path
 
 from ..addon.core.frame import MIN_KEPT  # c3rc_footprint.glsl's thinned_count; smaller leaves stay whole
 from ..addon.core.mirror_bvh import TABLE_SHIFT as MIRROR_BVH_SHIFT
-from .blocks import C3RC_FRAME
+from .blocks import C3RC_FRAME, C3RC_SURFACE, UniformBlock
 
 HERE = Path(__file__).resolve().parent
 SOLVER = ("c3rc_lib.glsl", "c3rc_tables.glsl")  # the C3RC projection and its tables, before a main()
@@ -96,6 +96,7 @@ class ShaderSpec:
     vertex_lib: tuple[str, ...] = ()
     fragment_lib: tuple[str, ...] = ()  # files that come before the fragment source
     frame_block: bool = False  # the forward phase's C3RCFrame uniform block
+    block: tuple[UniformBlock, str] | None = None  # another uniform block (slot 0) and its instance
     contract: bool = False  # the projection contract's macros (core.contract)
     view_lut: bool = False  # the view table's range macros (core.view_lut)
     culling: bool = False  # the GPU culling's table layout and the reference's margins (culling_defines)
@@ -130,6 +131,9 @@ class ShaderSpec:
         if self.frame_block:
             info.typedef_source(C3RC_FRAME.glsl())
             info.uniform_buf(0, C3RC_FRAME.name, "frame")
+        if self.block is not None:
+            info.typedef_source(self.block[0].glsl())
+            info.uniform_buf(0, self.block[0].name, self.block[1])
         for loc, (kind, attr) in enumerate(self.vertex_in):
             info.vertex_in(loc, kind, attr)
         for kind, constant in self.push:
@@ -262,17 +266,11 @@ SPECS: dict[str, ShaderSpec] = {
         "reflector_composite.vert.glsl",
         "reflector_composite.frag.glsl",
         vertex_in=(("VEC3", "pos"), ("VEC3", "nrm")),
-        # tint: the base colour, w its metallic; env_color: the world colour (also the diffuse
-        # layer's ambient); eye: w the IOR of a non-metallic layer; params: x hole-fill radius, y
-        # unused, z lamps in lights_tex, w depth bias. The output, the world image (env_tex) and the
+        # viewproj, model: the batch to clip and to world (its rigid motion since it was built); the
+        # rest in the block (blocks.C3RC_SURFACE). The output, the world image (env_tex) and the
         # view table (view_lut_tex) are its variants' switches (composite_name).
-        push=(
-            ("MAT4", "viewproj"),
-            ("VEC4", "tint"),
-            ("VEC4", "env_color"),
-            ("VEC4", "eye"),
-            ("VEC4", "params"),
-        ),
+        push=(("MAT4", "viewproj"), ("MAT4", "model")),
+        block=(C3RC_SURFACE, "surface"),
         samplers=("reflection_tex", "env_tex", "lights_tex", "view_lut_tex"),
         smooth=(("VEC3", "v_world"), ("VEC3", "v_normal")),
         fragment_lib=("c3rc_lamps.glsl", "c3rc_environment.glsl", "c3rc_valid.glsl"),
@@ -298,11 +296,13 @@ SPECS: dict[str, ShaderSpec] = {
     "mirror_gbuffer": ShaderSpec(
         "mirror_gbuffer.vert.glsl",
         "mirror_gbuffer.frag.glsl",
-        # elev: the triangle's bound from mirror_horizon (1: its second hits are always traced)
-        vertex_in=(("VEC3", "pos"), ("VEC3", "nrm"), ("FLOAT", "elev")),
-        push=(("MAT4", "viewproj"), ("VEC4", "origin")),  # origin: world, w 1 for a two-sided mirror
+        # elev: the triangle's bound from mirror_horizon (1: its second hits are always traced);
+        # sided: 1 for a two-sided mirror
+        vertex_in=(("VEC3", "pos"), ("VEC3", "nrm"), ("FLOAT", "elev"), ("FLOAT", "sided")),
+        # viewproj: the batch's coordinates to clip; model: to the frame's relative ones (a rigid move)
+        push=(("MAT4", "viewproj"), ("MAT4", "model")),
         smooth=(("VEC3", "v_pos"), ("VEC3", "v_normal")),
-        flat=(("FLOAT", "v_elev"),),
+        flat=(("FLOAT", "v_elev"), ("FLOAT", "v_sided")),
         outputs=("out_position", "out_normal", "out_face"),
     ),
     "depth_only": ShaderSpec(

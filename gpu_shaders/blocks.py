@@ -112,3 +112,16 @@ C3RC_FRAME = UniformBlock(
         ),
     ),
 )
+
+# The composite's per-reflector constants (reflector_composite): a uniform block, since its two
+# matrices (the batch to clip and to world, which carry a rigid move) fill the 128 bytes of push
+# constants that every GPU offers.
+C3RC_SURFACE = UniformBlock(
+    "C3RCSurface",
+    (
+        ("vec4", "tint", "the base colour, w its metallic"),
+        ("vec4", "env_color", "the world colour (also a non-metallic layer's ambient)"),
+        ("vec4", "eye", "world eye, w the IOR of a non-metallic layer"),
+        ("vec4", "params", "x hole-fill radius, y unused, z lamps in lights_tex, w depth bias"),
+    ),
+)

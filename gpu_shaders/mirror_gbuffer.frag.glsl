@@ -5,6 +5,6 @@
 void main()
 {
   out_position = vec4(v_pos, gl_FrontFacing ? 1.0 : 2.0);
-  out_normal = vec4(normalize(v_normal), origin.w);
+  out_normal = vec4(normalize(v_normal), v_sided);
   out_face = vec4(cross(dFdx(v_pos), dFdy(v_pos)), v_elev);
 }

@@ -54,7 +54,7 @@ void main()
   ivec2 px = ivec2(gl_FragCoord.xy);
   vec4 r = texelFetch(reflection_tex, px, 0);
 #if C3RC_HOLE_FILL
-  int radius = int(params.x);
+  int radius = int(surface.params.x);
   if (r.a == 0.0 && radius > 0) {
     // Fill a pixel only when most of its neighbours hold points: gaps close, silhouettes do not grow.
     vec4 acc = vec4(0.0);
@@ -74,7 +74,7 @@ void main()
 #endif
   // The smooth normal on the viewer's side of the triangle (as the construction rays turn it), tilted
   // as Cycles tilts it where its mirror would point into the triangle (c3rc_valid.glsl).
-  vec3 view = normalize(v_world - eye.xyz);
+  vec3 view = normalize(v_world - surface.eye.xyz);
   vec3 ng = normalize(cross(dFdx(v_world), dFdy(v_world)));
   ng = dot(ng, view) > 0.0 ? -ng : ng;
   vec3 n = normalize(v_normal);
@@ -88,26 +88,26 @@ void main()
 #if C3RC_ENV_IMAGE
     color = c3rc_environment_image(R);
 #else
-    color = env_color.rgb;
+    color = surface.env_color.rgb;
 #endif
     float sigma = 0.5 * max(length(dFdx(R)), length(dFdy(R)));  // the pixel's cone of reflected rays
-    for (int i = 0; i < int(params.z); i++) {
+    for (int i = 0; i < int(surface.params.z); i++) {
       color += c3rc_lamp_highlight(i, v_world, R, sigma);
     }
   }
   float c = clamp(abs(dot(view, n)), 0.0, 1.0);  // either side of a two-sided mirror
-  float m = clamp(tint.w, 0.0, 1.0);
-  vec3 metal = tint.rgb + (1.0 - tint.rgb) * pow(1.0 - c, 5.0);
+  float m = clamp(surface.tint.w, 0.0, 1.0);
+  vec3 metal = surface.tint.rgb + (1.0 - surface.tint.rgb) * pow(1.0 - c, 5.0);
   vec3 result = m * metal * color;
 #if C3RC_DIELECTRIC
   if (m < 1.0) {
-    float f = fresnel_dielectric(c, max(eye.w, 1.0 + 1.0e-4));
+    float f = fresnel_dielectric(c, max(surface.eye.w, 1.0 + 1.0e-4));
     vec3 nd = dot(view, n) > 0.0 ? -n : n;  // the lit side faces the eye
-    vec3 irradiance = env_color.rgb * 3.14159265;  // a uniform world of radiance L gives pi L
-    for (int i = 0; i < int(params.z); i++) {
+    vec3 irradiance = surface.env_color.rgb * 3.14159265;  // a uniform world of radiance L gives pi L
+    for (int i = 0; i < int(surface.params.z); i++) {
       irradiance += c3rc_lamp(i, v_world, nd);
     }
-    result += (1.0 - m) * (f * color + (1.0 - f) * tint.rgb * irradiance / 3.14159265);
+    result += (1.0 - m) * (f * color + (1.0 - f) * surface.tint.rgb * irradiance / 3.14159265);
   }
 #endif
   color = result;

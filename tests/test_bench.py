@@ -58,13 +58,13 @@ def test_quick_bench_writes_table_rows(tmp_path, gpu_info):
     assert [r["forward_path"] for r in scaling] == (["compute", "vertex"] if compute else ["vertex"]) * 2
     assert all(r["cpu_ms"] > 0 and r["gpu_ms"] > 0 for r in scaling)
     assert all(k["faster_than_paper"] is not None for k in result["kdtree"])
-    # A move uploads matrices, not meshes: none for the camera or the bunny, the turning mirror's two
-    # world-space surfaces (composite, occluder) only; its horizon bounds stay (rays skipped).
+    # A move uploads matrices, not meshes: none for the camera, the bunny or the turning mirror (its
+    # batches move with it); its horizon bounds stay (rays skipped).
     moves = {r["moving"]: r for r in result["moves"]}
     assert list(moves) == ["camera", "mirror", "diffuse object"]
-    assert moves["camera"]["uploads_per_frame"] == 0 and moves["diffuse object"]["uploads_per_frame"] == 0
+    assert all(m["uploads_per_frame"] == 0 for m in moves.values()), moves
     if compute:
-        assert moves["mirror"]["uploads_per_frame"] <= 2 and moves["mirror"]["second_hits_skipped"] > 0
+        assert moves["mirror"]["second_hits_skipped"] > 0
     assert "## Frames while something moves" in md.read_text()
     text = md.read_text()
     assert "paper Table 1" in text and "paper Table 2" in text and "## Machine" in text

@@ -98,6 +98,43 @@ def test_a_rigid_move_keeps_the_hierarchy_and_draws_as_a_fresh_renderer(gpu_info
 
 
 @pytest.mark.gpu
+def test_a_rigid_move_uploads_no_mesh_and_draws_as_a_fresh_renderer(gpu_info):
+    """The moved torus keeps its GPU meshes (the composite's, its depth's and, on the compute path,
+    its surface for the second hits): the move uploads matrices. Its image and position AOV are a
+    fresh renderer's, which builds them where it now is."""
+    from c3rc_reflections.addon.core.frame import reflector_occluder
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    inp, at_rest, turned = _at_rest_and_moved()
+    box = inp.occluders[1:]  # the torus's own depth follows it: reflector_occluder
+
+    def placed(r):
+        inp.reflectors, inp.occluders = [r], [reflector_occluder(r), *box]
+
+    kept, fresh = ReflectionRenderer(), ReflectionRenderer()
+    try:
+        placed(at_rest)
+        for _ in range(2):  # the horizon bounds are made on the second frame of a shape
+            kept.render(inp)
+        builds = kept.batch_builds
+        placed(turned)
+        moved = kept.render(inp, aov=True)
+        assert kept.batch_builds == builds, "a rigid move uploaded a mesh"
+        placed(replace(turned, shape_key=None, pose=None))
+        for _ in range(2):
+            again = fresh.render(inp, aov=True)
+        assert fresh.batch_builds >= 2  # the counter counts: the composite's and the depth's at least
+    finally:
+        kept.free()
+        fresh.free()
+    # float32 rounds the moved triangles differently: a few edge pixels may differ, not the picture
+    differ = np.abs(moved["image"] - again["image"]).max(axis=-1) > 2e-3
+    assert differ.mean() < 0.002, differ.mean()
+    a, b = (np.isfinite(x["position"][..., 0]) for x in (moved, again))
+    assert b.sum() > 200 and (a != b).mean() < 0.002  # the AOV's mask meets the moved depth
+
+
+@pytest.mark.gpu
 def test_a_rigid_move_keeps_the_mirrors_own_points(gpu_info, monkeypatch):
     """The vertex path draws the mirror's own points: a turned and shifted torus keeps them (sampled
     once, on the GPU once, moved by the source's matrix) and draws as a fresh renderer does."""

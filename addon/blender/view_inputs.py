@@ -9,7 +9,7 @@ import bpy
 import numpy as np
 
 from ..core.budget import GPU_BYTES_PER_POINT, check_budget
-from ..core.frame import FrameInputs, Occluder, Source
+from ..core.frame import FrameInputs, Occluder, Source, reflector_occluder
 from ..core.lod import DEFAULT_LOD_PX
 from ..core.mirror_points import MirrorPointsJob, mirror_sources, seeing_themselves
 from ..core.orient import winding_number
@@ -166,7 +166,7 @@ def build_inputs(
         lights = [replace(li, position=li.position - offset) for li in lights]
     # The reflectors as the reflectors' own world-space arrays: the position AOV's mask draws them
     # again over these depths and must meet them exactly (the same vertices, the same batch).
-    occluders = [Occluder(r.vertices, r.faces, r.key) for r in reflectors] + occluders
+    occluders = [reflector_occluder(r) for r in reflectors] + occluders
     self_reflection = bool(getattr(settings, "self_reflection", True)) if settings else True
     mirror = None  # headless: the renderer samples the reflectors' own points when it needs them
     if self_reflection and defer is not None:  # the viewport: never inside the draw callback

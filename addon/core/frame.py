@@ -59,6 +59,7 @@ __all__ = [
     "FramePlan",
     "plan_frame",
     "sample_valid_ratio",
+    "reflector_occluder",
     "shape_of",
 ]
 
@@ -87,12 +88,13 @@ class Reflector:
     pose: np.ndarray | None = None  # (4, 4) where the shape is placed (its object's world matrix)
 
 
-def shape_of(r: Reflector) -> tuple[object, np.ndarray]:
+def shape_of(r: Reflector | Occluder) -> tuple[object, np.ndarray]:
     """(what stays through r's rigid moves, its placement): its shape key and pose, or else its key and
     the identity (equal keys: the same vertices). The key is None where neither is known."""
+    sided = getattr(r, "two_sided", False)
     if r.shape_key is not None and r.pose is not None:
-        return (r.shape_key, r.two_sided), np.asarray(r.pose, np.float64)
-    return (None if r.key is None else (r.key, r.two_sided)), np.eye(4)
+        return (r.shape_key, sided), np.asarray(r.pose, np.float64)
+    return (None if r.key is None else (r.key, sided)), np.eye(4)
 
 
 @dataclass
@@ -104,6 +106,9 @@ class Occluder:
     faces: np.ndarray  # (F, 3) int
     key: object = None  # as Reflector.key, for its own vertices; None: uploaded every frame
     matrix: np.ndarray | None = None  # (4, 4) its coordinates to world; None: they are world
+    # As Reflector's (a reflector's own depth): equal shape keys, vertices related by a rigid motion.
+    shape_key: object = None
+    pose: np.ndarray | None = None
 
     def to_world(self) -> np.ndarray:
         """(4, 4) float64: its coordinates to world."""
@@ -112,6 +117,12 @@ class Occluder:
     def world_vertices(self) -> np.ndarray:
         m = self.to_world()
         return np.asarray(self.vertices, np.float64) @ m[:3, :3].T + m[:3, 3]
+
+
+def reflector_occluder(r: Reflector) -> Occluder:
+    """r's own depth: its world-space arrays (the position AOV's mask draws them again over that depth
+    and must meet it exactly), with its shape, so that its GPU copy stays through rigid moves."""
+    return Occluder(r.vertices, r.faces, r.key, shape_key=r.shape_key, pose=r.pose)
 
 
 @dataclass

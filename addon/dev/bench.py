@@ -287,7 +287,7 @@ def bench_moves(data_dir: str | None, repeats: int) -> list[dict]:
     sent to the construction, mirror hierarchies built (a rigid move should upload a matrix only)."""
     from dataclasses import replace
 
-    from ..core.frame import Occluder
+    from ..core.frame import Occluder, reflector_occluder
     from ..gpu.renderer import ReflectionRenderer
 
     scene = bench_core.bench_scene(data_dir, points=37_000)
@@ -319,7 +319,7 @@ def bench_moves(data_dir: str | None, repeats: int) -> list[dict]:
             bunny.matrix_world = slide  # the same source: its points stay on the GPU
             inputs.occluders = [
                 Occluder(bv, bf, "bunny", slide),
-                Occluder(mirror.vertices, mirror.faces, mirror.key),
+                reflector_occluder(mirror),
             ]
             orbit = _turn_about(centre, step if what == "camera" else 0.0)  # the camera about the mirror
             inputs.view_matrix = view @ np.linalg.inv(orbit)
@@ -575,10 +575,10 @@ def markdown(result: dict) -> str:
                 "Each frame moves one thing a little: the camera orbits the mirror, the mirror turns",
                 "about its centre (a rigid move: its shape key stays) or the bunny slides (its matrix",
                 "changes). The bunny is an occluder too. `uploads a frame`: mesh batches built (keyed",
-                "geometry), reflector meshes sent to the construction and mirror hierarchies built. A",
-                "turning mirror still uploads its world-space surface for the composite and as an",
-                "occluder (two batches); what its shape decides (construction mesh, hierarchy, horizon",
-                "bounds, convexity) stays.",
+                "geometry: the composite's, the depth's, the second hits' surface), reflector meshes sent",
+                "to the construction and mirror hierarchies built. A turning mirror keeps them all (its",
+                "batches move by their matrices; what its shape decides: construction mesh, hierarchy,",
+                "horizon bounds, convexity).",
                 "",
             ]
         if result.get("point_scaling"):

@@ -19,7 +19,7 @@ from gpu_extras.batch import batch_for_shader
 from mathutils import Matrix
 
 from ... import gpu_shaders
-from ...gpu_shaders.blocks import C3RC_FRAME
+from ...gpu_shaders.blocks import C3RC_FRAME, C3RC_SURFACE
 from ..core import view_lut
 from ..core.budget import GPU_BYTES_PER_POINT, BudgetError
 from ..core.color import linear_to_srgb
@@ -28,9 +28,11 @@ from ..core.frame import (
     FrameInputs,
     FramePlan,
     Occluder,
+    Reflector,
     Source,
     SourcePairs,
     plan_frame,
+    reflector_occluder,
     sample_valid_ratio,
     shape_of,
 )
@@ -204,9 +206,11 @@ class ReflectionRenderer:
         self.uploads = 0  # point-cloud uploads so far (tests count them)
         self.last_stats: FrameStats | None = None
         self._ubo: gpu.types.GPUUniformBuf | None = None
-        self._batches: dict[tuple, gpu.types.GPUBatch] = {}  # reflector and occluder meshes by key
+        self._surface_ubos: list[gpu.types.GPUUniformBuf] = []  # the composite's, a reflector each
+        # Reflector and occluder meshes by shader and shape (frame.shape_of), with the pose each was built at
+        self._batches: dict[tuple, tuple[gpu.types.GPUBatch, np.ndarray]] = {}
         self._batches_used: set[tuple] = set()
-        self._gbuffer_batches: dict[object, tuple] = {}  # mirror_gbuffer's, by reflector key
+        self._gbuffer_batches: dict[object, tuple] = {}  # mirror_gbuffer's, by shape: (bounds, batch, pose)
         self._boxes: dict[object, np.ndarray] = {}  # the reflectors' bounding boxes, by key
         self._gbuffer_batches_used: set[object] = set()
         self.batch_builds = 0  # mesh batches built for keyed geometry (tests count them)
@@ -271,6 +275,7 @@ class ReflectionRenderer:
         self._clouds.clear()
         self._targets.clear()
         self._ubo = None
+        self._surface_ubos = []
         self._batches.clear()
         self._gbuffer_batches.clear()
         self._env = None
@@ -688,13 +693,15 @@ class ReflectionRenderer:
         mesh, nodes_tex, slots_tex, bounds = entry[1:5]
         return mesh, nodes_tex, slots_tex, bounds or [None] * len(inputs.reflectors), to_bvh
 
-    def _gbuffer_batch(self, r: object, elev: np.ndarray | None) -> gpu.types.GPUBatch:
+    def _gbuffer_batch(self, r: Reflector, elev: np.ndarray | None) -> tuple[gpu.types.GPUBatch, np.ndarray]:
         """The reflector's triangles for mirror_gbuffer, unindexed: each corner carries its triangle's
-        elevation bound (``elev``; None: 1, always traced). Kept while its key and bounds stay."""
-        hit = self._gbuffer_batches.get(r.key) if r.key is not None else None
+        elevation bound (``elev``; None: 1, always traced) and its sidedness. Kept while its shape
+        (frame.shape_of) and bounds stay: (the batch, the rigid motion to this frame's vertices)."""
+        shape, pose = shape_of(r)
+        hit = self._gbuffer_batches.get(shape) if shape is not None else None
         if hit is not None and hit[0] is elev:
-            self._gbuffer_batches_used.add(r.key)
-            return hit[1]
+            self._gbuffer_batches_used.add(shape)
+            return hit[1], pose @ np.linalg.inv(hit[2])
         f = np.asarray(r.faces, np.int64).ravel()
         e = np.ones(len(f) // 3, np.float32) if elev is None else np.asarray(elev, np.float32)
         batch = batch_for_shader(
@@ -704,12 +711,14 @@ class ReflectionRenderer:
                 "pos": np.ascontiguousarray(np.asarray(r.vertices, np.float32)[f]),
                 "nrm": np.ascontiguousarray(np.asarray(r.normals, np.float32)[f]),
                 "elev": np.ascontiguousarray(np.repeat(e, 3)),
+                "sided": np.full(len(f), 1.0 if r.two_sided else 0.0, np.float32),
             },
         )
-        if r.key is not None:
-            self._gbuffer_batches[r.key] = (elev, batch)
-            self._gbuffer_batches_used.add(r.key)
-        return batch
+        if shape is not None:
+            self._gbuffer_batches[shape] = (elev, batch, pose)
+            self._gbuffer_batches_used.add(shape)
+            self.batch_builds += 1
+        return batch, np.eye(4)
 
     def _mirror_surface(
         self, inputs: FrameInputs, origin: np.ndarray
@@ -733,11 +742,12 @@ class ReflectionRenderer:
             gpu.state.depth_mask_set(True)
             gpu.state.blend_set("NONE")
             shader.bind()
-            shader.uniform_float("viewproj", _mat(inputs.view_proj))
+            view_proj = np.asarray(inputs.view_proj, np.float64)
             tables = self._mirror_tables(inputs, origin)
             for k, r in enumerate(inputs.reflectors):
-                shader.uniform_float("origin", (*origin, 1.0 if r.two_sided else 0.0))
-                batch = self._gbuffer_batch(r, None if tables is None else tables[3][k])
+                batch, motion = self._gbuffer_batch(r, None if tables is None else tables[3][k])
+                shader.uniform_float("viewproj", _mat(view_proj @ motion))
+                shader.uniform_float("model", _mat(_translation(-origin) @ motion))  # to relative
                 with GPU_CLOCK:
                     batch.draw(shader)
         gpu.state.viewport_set(*viewport)
@@ -752,6 +762,15 @@ class ReflectionRenderer:
             self._brdf = texture_rgba32f(rows.reshape(-1, 4), table.shape[1])[0]
         return self._brdf
 
+    def _surface_ubo(self, k: int, block: np.ndarray) -> gpu.types.GPUUniformBuf:
+        """The composite's block for the frame's k-th reflector, updated in place (one buffer each: on
+        Vulkan an update may land before the frame's earlier draws run)."""
+        data = gpu.types.Buffer("FLOAT", block.size, block)
+        while len(self._surface_ubos) <= k:
+            self._surface_ubos.append(gpu.types.GPUUniformBuf(data))
+        self._surface_ubos[k].update(data)
+        return self._surface_ubos[k]
+
     def _frame_ubo(self, block: np.ndarray) -> gpu.types.GPUUniformBuf:
         """The one frame uniform buffer, updated in place (made once per renderer)."""
         data = gpu.types.Buffer("FLOAT", block.size, block)
@@ -764,28 +783,30 @@ class ReflectionRenderer:
     def _mesh_batch(
         self,
         shader_name: str,
-        key: object,
-        vertices: np.ndarray,
-        faces: np.ndarray,
-        normals: np.ndarray | None,
-    ) -> gpu.types.GPUBatch:
-        """A TRIS batch, kept while frames name the same geometry key (None: built for this draw only)."""
-        if key is not None:
-            hit = self._batches.get((shader_name, key))
-            if hit is not None:
-                self._batches_used.add((shader_name, key))
-                return hit
-        attrs = {"pos": np.ascontiguousarray(vertices, np.float32)}
+        mesh: Reflector | Occluder,
+        normals: np.ndarray | None = None,
+    ) -> tuple[gpu.types.GPUBatch, np.ndarray]:
+        """A TRIS batch of ``mesh``'s vertices (and ``normals``), kept while frames name the same shape
+        (frame.shape_of: its key, or its shape key through rigid moves; None: built for this draw
+        only): (the batch, the rigid motion from the vertices it holds to this frame's, identity
+        unless the shape moved since it was built)."""
+        shape, pose = shape_of(mesh)
+        key = None if shape is None else (shader_name, shape)
+        hit = self._batches.get(key) if key is not None else None
+        if hit is not None:
+            self._batches_used.add(key)
+            return hit[0], pose @ np.linalg.inv(hit[1])
+        attrs = {"pos": np.ascontiguousarray(mesh.vertices, np.float32)}
         if normals is not None:
             attrs["nrm"] = np.ascontiguousarray(normals, np.float32)
         batch = batch_for_shader(
-            gpu_shaders.get(shader_name), "TRIS", attrs, indices=np.ascontiguousarray(faces, np.int32)
+            gpu_shaders.get(shader_name), "TRIS", attrs, indices=np.ascontiguousarray(mesh.faces, np.int32)
         )
         if key is not None:
-            self._batches[(shader_name, key)] = batch
-            self._batches_used.add((shader_name, key))
+            self._batches[key] = (batch, pose)
+            self._batches_used.add(key)
             self.batch_builds += 1
-        return batch
+        return batch, np.eye(4)
 
     def _end_frame(self) -> None:
         self._frames += 1
@@ -848,11 +869,11 @@ class ReflectionRenderer:
                 lamp = (*(tile.position + origin), 1.0) if tile.kind == PERSPECTIVE else (0.0, 0.0, 0.0, 0.0)
                 shader.uniform_float("lamp", lamp)
                 for o in occluders:
-                    m = o.to_world()
+                    batch, motion = self._mesh_batch("shadow_depth", o)
+                    m = o.to_world() @ motion
                     shader.uniform_float("viewproj", _mat(tile.matrix @ shift @ m))
                     for axis, name in enumerate(("model_x", "model_y", "model_z")):  # its world position
                         shader.uniform_float(name, tuple(m[axis]))
-                    batch = self._mesh_batch("shadow_depth", o.key, o.vertices, o.faces, None)
                     with GPU_CLOCK:
                         batch.draw(shader)
         gpu.state.viewport_set(*viewport)
@@ -889,27 +910,29 @@ class ReflectionRenderer:
             gpu.state.depth_test_set("LESS_EQUAL")
             gpu.state.depth_mask_set(False)
             gpu.state.blend_set("NONE")
-            for r in inputs.reflectors:
-                # Compiled for what it shows (gpu_shaders.composite_name): a uniform a variant leaves
-                # out is not there to set on OpenGL.
-                dielectric = r.metallic < 1.0
+            for k, r in enumerate(inputs.reflectors):
+                # Compiled for what it shows (gpu_shaders.composite_name).
                 shader = gpu_shaders.get(
-                    gpu_shaders.composite_name(output, env_tex is not None, dielectric, hole_radius > 0)
+                    gpu_shaders.composite_name(output, env_tex is not None, r.metallic < 1.0, hole_radius > 0)
                 )
+                batch, motion = self._mesh_batch("reflector_composite", r, r.normals)
                 shader.bind()
-                shader.uniform_float("viewproj", _mat(inputs.view_proj))
-                if env_tex is None or dielectric:
-                    shader.uniform_float("env_color", (*inputs.background, 0.0))
-                n_lamps = float(len(inputs.lights))
-                shader.uniform_float("params", (float(hole_radius), 0.0, n_lamps, DEPTH_BIAS))
+                # Its batch moved rigidly to where it is: clip coordinates as depth_only's (the same
+                # matrix product, so the depths meet), world ones for the shading.
+                shader.uniform_float("viewproj", _mat(np.asarray(inputs.view_proj, np.float64) @ motion))
+                shader.uniform_float("model", _mat(motion))
+                surface = C3RC_SURFACE.pack(
+                    tint=(*r.tint[:3], r.metallic),
+                    env_color=(*inputs.background, 0.0),
+                    eye=(*inputs.eye, r.ior),
+                    params=(float(hole_radius), 0.0, float(len(inputs.lights)), DEPTH_BIAS),
+                )
+                shader.uniform_block("surface", self._surface_ubo(k, surface))
                 # Every declared sampler is bound, used or not (Vulkan draws need them all).
                 shader.uniform_sampler("view_lut_tex", self._view_lut_texture(inputs.view_lut) or lights_tex)
                 shader.uniform_sampler("reflection_tex", reflection_tex)
                 shader.uniform_sampler("lights_tex", lights_tex)
                 shader.uniform_sampler("env_tex", env_tex if env_tex is not None else reflection_tex)
-                shader.uniform_float("tint", (*r.tint[:3], r.metallic))
-                shader.uniform_float("eye", (*inputs.eye, r.ior))
-                batch = self._mesh_batch("reflector_composite", r.key, r.vertices, r.faces, r.normals)
                 with GPU_CLOCK:
                     batch.draw(shader)
 
@@ -951,8 +974,8 @@ class ReflectionRenderer:
             view_proj = np.asarray(inputs.view_proj, np.float64)
             shader.uniform_float("color", (1.0, 1.0, 1.0, 1.0))
             for m in meshes:
-                shader.uniform_float("viewproj", _mat(view_proj @ m.to_world()))
-                batch = self._mesh_batch("depth_only", m.key, m.vertices, m.faces, None)
+                batch, motion = self._mesh_batch("depth_only", m)
+                shader.uniform_float("viewproj", _mat(view_proj @ m.to_world() @ motion))
                 with GPU_CLOCK:
                     batch.draw(shader)
 
@@ -1161,7 +1184,7 @@ def _relative_poses(poses: list[np.ndarray]) -> bytes:
 
 
 def _reflector_occluders(inputs: FrameInputs) -> list[Occluder]:
-    return [Occluder(r.vertices, r.faces, r.key) for r in inputs.reflectors]
+    return [reflector_occluder(r) for r in inputs.reflectors]
 
 
 def composite_output(inputs: FrameInputs) -> str:
