@@ -334,7 +334,11 @@ class ReflectionRenderer:
             inputs.max_ray_error_px,
             inputs.thin_px,
             inputs.cull_backfacing_points,
-            tuple((r.name, r.vertices.tobytes(), r.normals.tobytes()) for r in inputs.reflectors),
+            # A key promises the same vertices and normals: only keyless reflectors are compared whole.
+            tuple(
+                (r.name, r.key) if r.key is not None else (r.name, r.vertices.tobytes(), r.normals.tobytes())
+                for r in inputs.reflectors
+            ),
             tuple((s.key, np.asarray(s.matrix_world).tobytes()) for s in inputs.sources),
             inputs.self_reflection,
             None if inputs.mirror_sources is None else tuple(m.key for m in inputs.mirror_sources),
