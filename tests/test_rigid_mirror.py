@@ -135,6 +135,43 @@ def test_a_rigid_move_uploads_no_mesh_and_draws_as_a_fresh_renderer(gpu_info):
 
 
 @pytest.mark.gpu
+def test_copies_of_one_shape_share_their_meshes_and_draw_as_two_shapes_do(gpu_info):
+    """Two tori of one shape (linked duplicates), each seeing the other: one composite and one depth
+    mesh on the GPU for both, each copy's own second-hit surface (their horizon bounds differ), and a
+    frame builds nothing once they are there; the image is that of two unrelated tori."""
+    from c3rc_reflections.addon.core.frame import reflector_occluder
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    inp, first, _ = _at_rest_and_moved()
+    second = replace(_placed(first, S.turned(0.8, (-2.4, 0.9, 0.0)), "second"), name="R copy")
+    box = inp.occluders[1:]
+
+    def both(a, b):
+        inp.reflectors, inp.occluders = [a, b], [reflector_occluder(a), reflector_occluder(b), *box]
+
+    shared, apart = ReflectionRenderer(), ReflectionRenderer()
+    try:
+        both(first, second)
+        for _ in range(2):  # the horizon bounds are made on the second frame
+            shared.render(inp)
+        builds = shared.batch_builds
+        shared.forget_plan()
+        one = shared.render(inp, aov=True)
+        assert shared.batch_builds == builds, "a frame of the two copies built a mesh"
+        both(*(replace(r, shape_key=None, pose=None) for r in (first, second)))
+        for _ in range(2):
+            two = apart.render(inp, aov=True)
+        assert len(shared._batches) < len(apart._batches)  # one copy of the shared meshes
+    finally:
+        shared.free()
+        apart.free()
+    differ = np.abs(one["image"] - two["image"]).max(axis=-1) > 2e-3
+    assert differ.mean() < 0.002, differ.mean()
+    a, b = (np.isfinite(x["position"][..., 0]) for x in (one, two))
+    assert b.sum() > 200 and (a != b).mean() < 0.002
+
+
+@pytest.mark.gpu
 def test_a_rigid_move_keeps_the_mirrors_own_points(gpu_info, monkeypatch):
     """The vertex path draws the mirror's own points: a turned and shifted torus keeps them (sampled
     once, on the GPU once, moved by the source's matrix) and draws as a fresh renderer does."""

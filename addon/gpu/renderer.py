@@ -700,8 +700,11 @@ class ReflectionRenderer:
     def _gbuffer_batch(self, r: Reflector, elev: np.ndarray | None) -> tuple[gpu.types.GPUBatch, np.ndarray]:
         """The reflector's triangles for mirror_gbuffer, unindexed: each corner carries its triangle's
         elevation bound (``elev``; None: 1, always traced) and its sidedness. Kept while its shape
-        (frame.shape_of) and bounds stay: (the batch, the rigid motion to this frame's vertices)."""
+        (frame.shape_of) and bounds stay: (the batch, the rigid motion to this frame's vertices). By
+        name too: copies of one shape (linked duplicates) see the mirrors from elsewhere, so their
+        bounds differ."""
         shape, pose = shape_of(r)
+        shape = None if shape is None else (shape, r.name)
         hit = self._gbuffer_batches.get(shape) if shape is not None else None
         if hit is not None and hit[0] is elev:
             self._gbuffer_batches_used.add(shape)
