@@ -274,7 +274,8 @@ SPECS: dict[str, ShaderSpec] = {
         samplers=("reflection_tex", "env_tex", "lights_tex", "view_lut_tex"),
         smooth=(("VEC3", "v_world"), ("VEC3", "v_normal")),
         fragment_lib=("c3rc_lamps.glsl", "c3rc_environment.glsl", "c3rc_valid.glsl"),
-        view_lut=True,  # its C3RC_* switches: below, _composite_variants
+        view_lut=True,
+        # its C3RC_* switches' defines: below, _composite_variants
     ),
     # A tile of the shadow atlas: each occluder's distance to a lamp, or depth along a sun's light
     # (lamp.w 1 or 0; core/shadows.py).
