@@ -912,16 +912,12 @@ class ReflectionRenderer:
         hole_radius = inputs.hole_radius if path == "vertex" else 0
         env_tex = self._environment_texture(inputs)
         lights_tex = self._lights_texture(inputs.lights)
-        output = composite_output(inputs)
         with saved_state():
             gpu.state.depth_test_set("LESS_EQUAL")
             gpu.state.depth_mask_set(False)
             gpu.state.blend_set("NONE")
             for k, r in enumerate(inputs.reflectors):
-                # Compiled for what it shows (gpu_shaders.composite_name).
-                shader = gpu_shaders.get(
-                    gpu_shaders.composite_name(output, env_tex is not None, r.metallic < 1.0, hole_radius > 0)
-                )
+                shader = gpu_shaders.get(composite_shader(inputs, r, path))  # compiled for what it shows
                 batch, motion = self._mesh_batch("reflector_composite", r, r.normals)
                 shader.bind()
                 # Its batch moved rigidly to where it is: clip coordinates as depth_only's (the same
@@ -1020,11 +1016,7 @@ class ReflectionRenderer:
         compute = COMPUTE_SHADERS if self.forward_path == "compute" else ()
         names = FRAME_SHADERS + compute + (("cull_level",) if self.cull_path == "gpu" else ())
         if inputs is not None:
-            output, image = composite_output(inputs), inputs.environment is not None
-            fill = self.forward_path == "vertex" and inputs.hole_radius > 0
-            names += tuple(
-                {gpu_shaders.composite_name(output, image, r.metallic < 1.0, fill) for r in inputs.reflectors}
-            )
+            names += tuple({composite_shader(inputs, r, self.forward_path) for r in inputs.reflectors})
         for name in names:
             gpu_shaders.get(name)
         return 1000 * (time.perf_counter() - t0)
@@ -1194,11 +1186,13 @@ def _reflector_occluders(inputs: FrameInputs) -> list[Occluder]:
     return [reflector_occluder(r) for r in inputs.reflectors]
 
 
-def composite_output(inputs: FrameInputs) -> str:
-    """What the composite writes (gpu_shaders.COMPOSITE_OUTPUTS): linear, sRGB, or the view table."""
-    if not inputs.srgb:
-        return "linear"
-    return "view" if inputs.view_lut is not None else "srgb"
+def composite_shader(inputs: FrameInputs, r: Reflector, path: str) -> str:
+    """The composite's variant (gpu_shaders.composite_name) for reflector r in this frame on forward
+    path ``path``: its output (linear, sRGB or the view table), the world image, a non-metallic layer,
+    the vertex path's gap filling."""
+    output = "linear" if not inputs.srgb else ("view" if inputs.view_lut is not None else "srgb")
+    fill = path == "vertex" and inputs.hole_radius > 0
+    return gpu_shaders.composite_name(output, inputs.environment is not None, r.metallic < 1.0, fill)
 
 
 def _display(rgb: np.ndarray, srgb: bool, lut: np.ndarray | None = None) -> np.ndarray:
