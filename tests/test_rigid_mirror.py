@@ -62,6 +62,23 @@ def _at_rest_and_moved():
     return inp, _placed(base, np.eye(4), "at rest"), _placed(base, S.turned(0.4, (0.15, -0.1, 0.05)), "moved")
 
 
+def _with_own_depth(inp, box, reflectors):
+    """inp showing ``reflectors``, each hiding what is behind it by its own depth (which follows its
+    moves: frame.reflector_occluder), and the ``box`` occluders."""
+    from c3rc_reflections.addon.core.frame import reflector_occluder
+
+    inp.reflectors, inp.occluders = list(reflectors), [*map(reflector_occluder, reflectors), *box]
+
+
+def _assert_draws_alike(x, y):
+    """Two frames of one view: float32 rounds moved triangles differently, so a few edge pixels may
+    differ, not the picture, and the position AOV's mask (drawn over the reflectors' depth) agrees."""
+    differ = np.abs(x["image"] - y["image"]).max(axis=-1) > 2e-3
+    assert differ.mean() < 0.002, differ.mean()
+    a, b = (np.isfinite(f["position"][..., 0]) for f in (x, y))
+    assert b.sum() > 200 and (a != b).mean() < 0.002
+
+
 @pytest.mark.gpu
 def test_a_rigid_move_keeps_the_hierarchy_and_draws_as_a_fresh_renderer(gpu_info):
     from c3rc_reflections.addon.gpu.compute_forward import supported
@@ -102,36 +119,27 @@ def test_a_rigid_move_uploads_no_mesh_and_draws_as_a_fresh_renderer(gpu_info):
     """The moved torus keeps its GPU meshes (the composite's, its depth's and, on the compute path,
     its surface for the second hits): the move uploads matrices. Its image and position AOV are a
     fresh renderer's, which builds them where it now is."""
-    from c3rc_reflections.addon.core.frame import reflector_occluder
     from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
 
     inp, at_rest, turned = _at_rest_and_moved()
-    box = inp.occluders[1:]  # the torus's own depth follows it: reflector_occluder
-
-    def placed(r):
-        inp.reflectors, inp.occluders = [r], [reflector_occluder(r), *box]
-
+    box = inp.occluders[1:]
     kept, fresh = ReflectionRenderer(), ReflectionRenderer()
     try:
-        placed(at_rest)
+        _with_own_depth(inp, box, [at_rest])
         for _ in range(2):  # the horizon bounds are made on the second frame of a shape
             kept.render(inp)
         builds = kept.batch_builds
-        placed(turned)
+        _with_own_depth(inp, box, [turned])
         moved = kept.render(inp, aov=True)
         assert kept.batch_builds == builds, "a rigid move uploaded a mesh"
-        placed(replace(turned, shape_key=None, pose=None))
+        _with_own_depth(inp, box, [replace(turned, shape_key=None, pose=None)])
         for _ in range(2):
             again = fresh.render(inp, aov=True)
         assert fresh.batch_builds >= 2  # the counter counts: the composite's and the depth's at least
     finally:
         kept.free()
         fresh.free()
-    # float32 rounds the moved triangles differently: a few edge pixels may differ, not the picture
-    differ = np.abs(moved["image"] - again["image"]).max(axis=-1) > 2e-3
-    assert differ.mean() < 0.002, differ.mean()
-    a, b = (np.isfinite(x["position"][..., 0]) for x in (moved, again))
-    assert b.sum() > 200 and (a != b).mean() < 0.002  # the AOV's mask meets the moved depth
+    _assert_draws_alike(moved, again)
 
 
 @pytest.mark.gpu
@@ -139,36 +147,28 @@ def test_copies_of_one_shape_share_their_meshes_and_draw_as_two_shapes_do(gpu_in
     """Two tori of one shape (linked duplicates), each seeing the other: one composite and one depth
     mesh on the GPU for both, each copy's own second-hit surface (their horizon bounds differ), and a
     frame builds nothing once they are there; the image is that of two unrelated tori."""
-    from c3rc_reflections.addon.core.frame import reflector_occluder
     from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
 
     inp, first, _ = _at_rest_and_moved()
     second = replace(_placed(first, S.turned(0.8, (-2.4, 0.9, 0.0)), "second"), name="R copy")
     box = inp.occluders[1:]
-
-    def both(a, b):
-        inp.reflectors, inp.occluders = [a, b], [reflector_occluder(a), reflector_occluder(b), *box]
-
-    shared, apart = ReflectionRenderer(), ReflectionRenderer()
+    copies, unrelated = ReflectionRenderer(), ReflectionRenderer()
     try:
-        both(first, second)
+        _with_own_depth(inp, box, [first, second])
         for _ in range(2):  # the horizon bounds are made on the second frame
-            shared.render(inp)
-        builds = shared.batch_builds
-        shared.forget_plan()
-        one = shared.render(inp, aov=True)
-        assert shared.batch_builds == builds, "a frame of the two copies built a mesh"
-        both(*(replace(r, shape_key=None, pose=None) for r in (first, second)))
+            copies.render(inp)
+        builds = copies.batch_builds
+        copies.forget_plan()
+        one = copies.render(inp, aov=True)
+        assert copies.batch_builds == builds, "a frame of the two copies built a mesh"
+        _with_own_depth(inp, box, [replace(r, shape_key=None, pose=None) for r in (first, second)])
         for _ in range(2):
-            two = apart.render(inp, aov=True)
-        assert len(shared._batches) < len(apart._batches)  # one copy of the shared meshes
+            two = unrelated.render(inp, aov=True)
+        assert len(copies._batches) < len(unrelated._batches)  # one GPU copy of the meshes they share
     finally:
-        shared.free()
-        apart.free()
-    differ = np.abs(one["image"] - two["image"]).max(axis=-1) > 2e-3
-    assert differ.mean() < 0.002, differ.mean()
-    a, b = (np.isfinite(x["position"][..., 0]) for x in (one, two))
-    assert b.sum() > 200 and (a != b).mean() < 0.002
+        copies.free()
+        unrelated.free()
+    _assert_draws_alike(one, two)
 
 
 @pytest.mark.gpu
