@@ -455,7 +455,7 @@ SPECS: dict[str, ShaderSpec] = {
         defines=(("MIRROR_BVH_SHIFT", str(MIRROR_BVH_SHIFT)), ("TRI_SHIFT", str(CONSTRUCT_TRI_SHIFT))),
         local_size=(64, 1, 1),
     ),
-    # The mirror's second hits, in two dispatches of one file: the pixels to trace, then their traces.
+    # The mirror's second hits, three dispatches of one file: the pixels to trace, the traces, the hits.
     "forward_self_select": ShaderSpec(
         "forward_self.comp.glsl",
         push=(
@@ -480,11 +480,35 @@ SPECS: dict[str, ShaderSpec] = {
         "forward_self.comp.glsl",
         push=(
             ("MAT4", "to_bvh"),
+            ("INT", "leaf_size"),
+            ("INT", "n_leaves"),
+            ("INT", "total"),
+            ("FLOAT", "t_min"),
+        ),  # fmt: skip
+        samplers=("bvh_nodes", "bvh_slots", "self_list", "self_ray"),
+        images=(
+            ("R32UI", "UINT_2D_ATOMIC", "counter_img", "RW"),
+            ("RGBA32F", "FLOAT_2D", "self_hit", "WRITE"),
+            ("RGBA32F", "FLOAT_2D", "self_hit_uv", "WRITE"),
+        ),  # fmt: skip
+        vertex_lib=("mirror_bvh.glsl",),
+        defines=(
+            ("SELF_TRACE", "1"),
+            ("MIRROR_BVH_SHIFT", str(MIRROR_BVH_SHIFT)),
+            ("SELF_LIST_SHIFT", str(SELF_LIST_SHIFT)),
+        ),
+        local_size=(64, 1, 1),
+    ),
+    "forward_self_shade": ShaderSpec(
+        "forward_self.comp.glsl",
+        push=(
+            ("MAT4", "to_bvh"),
             ("INT", "record_capacity"),
             ("INT", "record_shift"),
             ("INT", "leaf_size"),
             ("INT", "n_leaves"),
             ("INT", "glossy_bounces"),
+            ("INT", "total"),
             ("FLOAT", "t_min"),
         ),  # fmt: skip
         samplers=(
@@ -494,6 +518,8 @@ SPECS: dict[str, ShaderSpec] = {
             "env_tex",
             "self_list",  # samplers: the eight image units are taken
             "self_ray",
+            "self_hit",
+            "self_hit_uv",
         ),
         images=(
             ("R32UI", "UINT_2D_ATOMIC", "depth_img", "RW"),

@@ -6,11 +6,17 @@
 // (kind 1), so a diffuse point nearer along the reflected ray still hides it. All in the frame's
 // relative coordinates.
 //
-// Two dispatches of this file: SELF_SELECT, one invocation per pixel of the rectangle, lists the pixels
-// whose ray needs a trace (a reflector there, not skipped by the horizon bound) with the ray; the trace, one
-// invocation per listed pixel, traces them. Why two: llvmpipe runs a work group's lanes in lockstep,
-// so a pixel with nothing to trace waited for its neighbours' traversals. On the bench's teapot a
-// quarter of the mirror's pixels are traced; listing them took the pass from 14.4 to 1.1 + 9.5 ms.
+// Three dispatches of this file, each over a list the one before appends to, sized by its count read
+// back (an invocation with nothing to do still costs: on the bench's teapot the trace's 100k pixels
+// that returned at once took 8 ms):
+// - SELF_SELECT, one invocation per pixel of the rectangle, lists the pixels whose ray needs a trace
+//   (a reflector there, not skipped by the horizon bound) with the ray;
+// - SELF_TRACE, one per listed pixel, traces them and lists the hits;
+// - the shading, one per hit, follows its further bounces and splats it.
+// Why lists: llvmpipe runs a work group's lanes in lockstep, so a pixel with nothing to trace waited
+// for its neighbours' traversals (on the bench's teapot a quarter of the mirror's pixels are traced:
+// 14.4 -> 1.1 + 9.5 ms), and a miss for a hit's further bounces (a seventh of the rays hit: the
+// trace and its bounces in one dispatch took 28 ms).
 
 #define SELF_RADIUS 0.7  // reaches its own pixel centre only
 #define SELF_TOLERANCE 0.01  // push-back depth (scene diagonals) within which the own points blend
@@ -81,6 +87,36 @@ int trace(vec3 P, vec3 D, int skip, out float t, out vec2 uv)
   return bvh_hit((to_bvh * vec4(P, 1.0)).xyz, mat3(to_bvh) * D, t_min, skip, t, uv);
 }
 
+int list_index()
+{
+  return int(gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x);
+}
+
+ivec2 list_texel(int i)
+{
+  return ivec2(i & ((1 << SELF_LIST_SHIFT) - 1), i >> SELF_LIST_SHIFT);
+}
+
+#ifdef SELF_TRACE
+void main()
+{
+  int i = list_index();
+  if (i >= total) {  // the select pass's list length, read back
+    return;
+  }
+  ivec2 item = list_texel(i);
+  float t2;
+  vec2 uv2;
+  int s2 = trace(texelFetch(self_list, item, 0).xyz, texelFetch(self_ray, item, 0).xyz, -1, t2, uv2);
+  if (s2 < 0) {
+    return;
+  }
+  // Its ray's list texel and its leaf slot, as floats: exact (a table holds fewer than 2^24 slots).
+  int slot = int(imageAtomicAdd(counter_img, ivec2(1, 0), 1u));  // the second hits' count
+  imageStore(self_hit, list_texel(slot), vec4(vec2(item), float(s2), t2));
+  imageStore(self_hit_uv, list_texel(slot), vec4(uv2, 0.0, 0.0));
+}
+#else
 // The smooth normal at a hit, in the frame's relative coordinates.
 vec3 hit_normal(int slot, vec2 uv)
 {
@@ -122,25 +158,22 @@ vec3 further_bounces(vec3 P, vec3 D, int s, vec2 uv)
 
 void main()
 {
-  int i = int(gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x);
-  if (i >= int(imageLoad(counter_img, ivec2(3, 0)).x)) {  // the list's length (SELF_SELECT)
+  int h = list_index();
+  if (h >= total) {  // the trace's hits, read back
     return;
   }
-  ivec2 item = ivec2(i & ((1 << SELF_LIST_SHIFT) - 1), i >> SELF_LIST_SHIFT);
+  vec4 hit = texelFetch(self_hit, list_texel(h), 0);
+  vec2 uv2 = texelFetch(self_hit_uv, list_texel(h), 0).xy;
+  ivec2 item = ivec2(hit.xy);
   vec4 start = texelFetch(self_list, item, 0), dir = texelFetch(self_ray, item, 0);
   ivec2 px = ivec2(int(start.w), int(dir.w));
   vec3 B = start.xyz, R = dir.xyz;
-  float t2;
-  vec2 uv2;
-  int s2 = trace(B, R, -1, t2, uv2);
-  if (s2 < 0) {
-    return;
-  }
+  int s2 = int(hit.z);
+  float t2 = hit.w;
   vec3 P = B + t2 * R;
   vec3 shown = further_bounces(P, R, s2, uv2);
   float depth = t2 * frame.depth_scale;  // R is a unit vector: t2 is the push-back distance |P - B|
   int slot = int(imageAtomicAdd(counter_img, ivec2(0), 1u));
-  imageAtomicAdd(counter_img, ivec2(1, 0), 1u);  // the second hits' own count
   if (slot < record_capacity) {
     ivec2 at = ivec2(slot & ((1 << record_shift) - 1), slot >> record_shift);
     float si = 1.0 / (SELF_RADIUS * SELF_RADIUS);
@@ -155,4 +188,5 @@ void main()
   imageStore(self_color, px, vec4(shown, 1.0));
   imageStore(self_pos, px, vec4(P * frame.pos_scale + 0.5, 1.0));
 }
+#endif
 #endif

@@ -457,7 +457,8 @@ class ComputeForward:
         traced: dict,
         records_ints: dict,
     ) -> None:
-        """Pass 1c: list the rectangle's pixels whose reflected ray may meet a mirror, then trace them."""
+        """Pass 1c: list the rectangle's pixels whose reflected ray may meet a mirror, trace them, shade
+        the hits."""
         rx, ry, rw, rh = hits.rect
         row = 1 << gpu_shaders.SELF_LIST_SHIFT
         pixels = rw * rh
@@ -478,29 +479,49 @@ class ComputeForward:
         )
         with GPU_CLOCK:
             gpu.compute.dispatch(select, -(-rw // 8), -(-rh // 8), 1)
+        # Each list is as long as its count read back (a dispatch waits for the one before anyway).
+        n_rays = self._count(counter, 3)
+        if n_rays == 0:
+            return
+        hit_lists = {k: self._image(k, size, "RGBA32F", grow=True) for k in ("self_hit", "self_hit_uv")}
+        bvh = {
+            "ints": {"leaf_size": hits.leaf_size, "n_leaves": hits.n_leaves},
+            "floats": {"to_bvh": hits.to_bvh, "t_min": float(hits.t_min)},
+        }
+        bvh_tables = {"bvh_nodes": hits.nodes_tex, "bvh_slots": hits.slots_tex}
         trace = bind(
             gpu_shaders.get("forward_self"),
+            ints={**bvh["ints"], "total": n_rays},
+            floats=bvh["floats"],
+            samplers={**bvh_tables, **lists},
+            images={"counter_img": counter, **hit_lists},
+        )
+        with GPU_CLOCK:
+            gpu.compute.dispatch(trace, *work_groups(n_rays, "forward_self"), 1)
+        n_hits = self._count(counter, 1)
+        if n_hits == 0:
+            return
+        shade = bind(
+            gpu_shaders.get("forward_self_shade"),
             blocks={"frame": frame.ubo},
-            ints={
-                "leaf_size": hits.leaf_size,
-                "n_leaves": hits.n_leaves,
-                "glossy_bounces": hits.glossy_bounces,
-                **records_ints,
-            },
-            floats={"to_bvh": hits.to_bvh, "t_min": float(hits.t_min)},
+            ints={**bvh["ints"], "total": n_hits, "glossy_bounces": hits.glossy_bounces, **records_ints},
+            floats=bvh["floats"],
             samplers={
-                "bvh_nodes": hits.nodes_tex,
-                "bvh_slots": hits.slots_tex,
+                **bvh_tables,
                 "lights_tex": frame.lights_tex,
                 "env_tex": frame.env_tex,
                 **lists,  # samplers here: the eight image units are taken
+                **hit_lists,
             },
             images={"depth_img": depth, "counter_img": counter, **rec, **traced},
         )
-        # As many invocations as the rectangle has pixels (the list's length stays on the GPU): those
-        # past its end return at once.
         with GPU_CLOCK:
-            gpu.compute.dispatch(trace, *work_groups(pixels, "forward_self"), 1)
+            gpu.compute.dispatch(shade, *work_groups(n_hits, "forward_self_shade"), 1)
+
+    @staticmethod
+    def _count(counter: gpu.types.GPUTexture, k: int) -> int:
+        """Entry ``k`` of the pass counter (waits for the dispatches before)."""
+        return int(np.asarray(read_texture_data(counter), np.uint32).ravel()[k])
 
 
 def sync(tex: gpu.types.GPUTexture) -> None:
