@@ -11,10 +11,34 @@ ivec2 acc_at(int x, int y, int c)
   return ivec2(x * acc_cols + c % acc_cols, y * (8 / acc_cols) + c / acc_cols);
 }
 
+// Row y's pixels (x from .x to .y) whose centres may lie in the ellipse of inverse covariance Si
+// (determinant det, half width ext_x) about xy, within the box's columns lo_x..hi_x: those whose
+// centre is within the ellipse's chord on the row's centre line, the chord widened by more than
+// float32 rounds it (about ext_x sqrt(eps) from det's rounding, and the centre's). The caller tests
+// each pixel, so a wider span only costs visits; a pixel within the margin of the edge weighs
+// (1 - d2)^2 < 1e-7: nothing in fixed point.
+ivec2 row_span(int y, vec2 xy, vec3 Si, float det, float ext_x, int lo_x, int hi_x)
+{
+  if (!(Si.x > 0.0)) {
+    return ivec2(lo_x, hi_x);
+  }
+  float qy = float(y) + 0.5 - xy.y;
+  float margin = 1.0e-3 * (ext_x + 1.0) + 1.0e-6 * abs(xy.x);
+  float half_width = sqrt(max(Si.x - qy * qy * det, 0.0)) / Si.x + margin;
+  float mid = xy.x - 0.5 - Si.y * qy / Si.x;  // pixel x's centre is x + 0.5
+  float first = floor(mid - half_width) + 1.0, last = ceil(mid + half_width) - 1.0;
+  // Clamped as floats, and NaN-safe (a comparison with NaN is false): then the box's whole row.
+  first = first >= float(lo_x) ? first : float(lo_x);
+  last = last <= float(hi_x) ? last : float(hi_x);
+  return ivec2(int(first), int(last));
+}
+
 void main()
 {
   // 2^LANES_LOG2 invocations a record (gpu_shaders.ACCUMULATE_LANES): lane k takes pixels k, k + lanes,
-  // ... of its box, row by row, so a large splat's pixels spread over the lanes of a vector.
+  // ... of the ellipse's row spans in turn, so a large splat's pixels spread over the lanes of a
+  // vector. Spans, not the bounding box: a splat's box holds several times its pixels (the chrome
+  // torus example: 2.5 M box pixels against 0.32 M within the ellipses).
   int id = int(gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x);
   int i = id >> LANES_LOG2, lane = id & ((1 << LANES_LOG2) - 1);
   if (i >= min(int(imageLoad(counter_img, ivec2(0)).r), total)) {
@@ -32,13 +56,19 @@ void main()
   float det = Si.x * Si.z - Si.y * Si.y;
   vec2 ext = sqrt(max(vec2(Si.z, Si.x) / det, vec2(0.0)));  // half extents: sqrt of S's diagonal
   ivec2 lo = max(ivec2(floor(xy - ext)), ivec2(0)), hi = min(ivec2(ceil(xy + ext)), ivec2(width, height) - 1);
-  int bw = hi.x - lo.x + 1, n = bw * (hi.y - lo.y + 1);  // n <= 0: the box is off the image
-  int x = lo.x + lane % max(bw, 1), y = lo.y + lane / max(bw, 1);
-  for (int p = lane; p < n; p += 1 << LANES_LOG2, x += 1 << LANES_LOG2) {
-    while (x > hi.x) {  // on to the rows below
-      x -= bw;
+  int y = lo.y;
+  ivec2 span = row_span(y, xy, Si, det, ext.x, lo.x, hi.x);
+  int offset = lane;  // this lane's next pixel, counted from the start of row y's span
+  for (; y <= hi.y; offset += 1 << LANES_LOG2) {
+    while (y <= hi.y && offset > span.y - span.x) {  // on to the rows below
+      offset -= max(span.y - span.x + 1, 0);
       y++;
+      span = row_span(y, xy, Si, det, ext.x, lo.x, hi.x);
     }
+    if (y > hi.y) {
+      break;
+    }
+    int x = span.x + offset;
     {
       vec2 q = vec2(x, y) + 0.5 - xy;
       float d2 = Si.x * q.x * q.x + 2.0 * Si.y * q.x * q.y + Si.z * q.y * q.y;
