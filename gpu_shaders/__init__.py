@@ -428,7 +428,7 @@ SPECS: dict[str, ShaderSpec] = {
             ("R32UI", "UINT_2D_ATOMIC", "counter_img", "RW"),
             *_projections("READ"),
         ),  # fmt: skip
-        vertex_lib=(*FORWARD_LIB, "c3rc_footprint.glsl"),
+        vertex_lib=(*FORWARD_LIB, "c3rc_footprint.glsl", "c3rc_spans.glsl"),
         frame_block=True,
         contract=True,
         defines=(("MIN_KEPT", f"{MIN_KEPT}.0"),),  # c3rc_footprint.glsl's
@@ -551,6 +551,7 @@ SPECS: dict[str, ShaderSpec] = {
             ("R32UI", "UINT_2D_ATOMIC", "accum_img", "RW"),
             ("R32UI", "UINT_2D", "counter_img", "READ"),
         ),
+        vertex_lib=("c3rc_spans.glsl",),
         defines=(("LANES_LOG2", str(ACCUMULATE_LANES.bit_length() - 1)),),
         local_size=(64, 1, 1),
     ),

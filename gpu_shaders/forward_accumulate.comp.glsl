@@ -11,28 +11,6 @@ ivec2 acc_at(int x, int y, int c)
   return ivec2(x * acc_cols + c % acc_cols, y * (8 / acc_cols) + c / acc_cols);
 }
 
-// Row y's pixels (x from .x to .y) whose centres may lie in the ellipse of inverse covariance Si
-// (determinant det, half width ext_x) about xy, within the box's columns lo_x..hi_x: those whose
-// centre is within the ellipse's chord on the row's centre line, the chord widened by more than
-// float32 rounds it (about ext_x sqrt(eps) from det's rounding, and the centre's). The caller tests
-// each pixel, so a wider span only costs visits; a pixel within the margin of the edge weighs
-// (1 - d2)^2 < 1e-7: nothing in fixed point.
-ivec2 row_span(int y, vec2 xy, vec3 Si, float det, float ext_x, int lo_x, int hi_x)
-{
-  if (!(Si.x > 0.0)) {
-    return ivec2(lo_x, hi_x);
-  }
-  float qy = float(y) + 0.5 - xy.y;
-  float margin = 1.0e-3 * (ext_x + 1.0) + 1.0e-6 * abs(xy.x);
-  float half_width = sqrt(max(Si.x - qy * qy * det, 0.0)) / Si.x + margin;
-  float mid = xy.x - 0.5 - Si.y * qy / Si.x;  // pixel x's centre is x + 0.5
-  float first = floor(mid - half_width) + 1.0, last = ceil(mid + half_width) - 1.0;
-  // Clamped as floats, and NaN-safe (a comparison with NaN is false): then the box's whole row.
-  first = first >= float(lo_x) ? first : float(lo_x);
-  last = last <= float(hi_x) ? last : float(hi_x);
-  return ivec2(int(first), int(last));
-}
-
 void main()
 {
   // 2^LANES_LOG2 invocations a record (gpu_shaders.ACCUMULATE_LANES): lane k takes pixels k, k + lanes,

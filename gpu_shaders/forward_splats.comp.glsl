@@ -123,8 +123,11 @@ void main()
   bits = (bits & ~1u) | uint(mirror != 0);  // the lowest bit (one ulp of depth) says which kind won
   ivec2 lo = max(ivec2(floor(xy - CORE * ext)), ivec2(0));
   ivec2 hi = min(ivec2(ceil(xy + CORE * ext)), ivec2(frame.width, frame.height) - 1);
+  vec3 core = Si / (CORE * CORE);  // the core's ellipse
+  float core_det = core.x * core.z - core.y * core.y;
   for (int y = lo.y; y <= hi.y; y++) {
-    for (int x = lo.x; x <= hi.x; x++) {
+    ivec2 span = row_span(y, xy, core, core_det, CORE * ext.x, lo.x, hi.x);
+    for (int x = span.x; x <= span.y; x++) {
       vec2 q = vec2(x, y) + 0.5 - xy;
       if (Si.x * q.x * q.x + 2.0 * Si.y * q.x * q.y + Si.z * q.y * q.y < CORE * CORE) {
         imageAtomicMin(depth_img, ivec2(x, y), bits);
