@@ -742,8 +742,12 @@ class ReflectionRenderer:
         _, fb, position, normal, face, _ = self._gbuffer
         shader = gpu_shaders.get("mirror_gbuffer")
         viewport = gpu.state.viewport_get()
+        # Only the position's w says where a reflector is: the normal and face targets are read
+        # only there, where this frame's fragment wrote all three, so they keep last frame's
+        # elsewhere (clearing all three cost 3-5 ms a 512 x 512 frame, one about 1).
+        position.clear(format="FLOAT", value=(0.0, 0.0, 0.0, 0.0))
         with fb.bind(), saved_state():
-            fb.clear(color=(0.0, 0.0, 0.0, 0.0), depth=1.0)
+            fb.clear(depth=1.0)
             gpu.state.viewport_set(0, 0, w, h)
             gpu.state.depth_test_set("LESS_EQUAL")
             gpu.state.depth_mask_set(True)
