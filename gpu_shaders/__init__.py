@@ -455,7 +455,8 @@ SPECS: dict[str, ShaderSpec] = {
         defines=(("MIRROR_BVH_SHIFT", str(MIRROR_BVH_SHIFT)), ("TRI_SHIFT", str(CONSTRUCT_TRI_SHIFT))),
         local_size=(64, 1, 1),
     ),
-    # The mirror's second hits, three dispatches of one file: the pixels to trace, the traces, the hits.
+    # The mirror's second hits, in dispatches of one file: the pixels to trace, the traces, the hits; and
+    # the clearing of the last frame's hits.
     "forward_self_select": ShaderSpec(
         "forward_self.comp.glsl",
         push=(
@@ -497,6 +498,14 @@ SPECS: dict[str, ShaderSpec] = {
             ("MIRROR_BVH_SHIFT", str(MIRROR_BVH_SHIFT)),
             ("SELF_LIST_SHIFT", str(SELF_LIST_SHIFT)),
         ),
+        local_size=(64, 1, 1),
+    ),
+    "forward_self_clear": ShaderSpec(
+        "forward_self.comp.glsl",
+        push=(("INT", "total"),),
+        samplers=("self_list", "self_ray", "self_hit"),
+        images=(("RGBA32F", "FLOAT_2D", "self_color", "WRITE"), ("RGBA32F", "FLOAT_2D", "self_pos", "WRITE")),
+        defines=(("SELF_CLEAR", "1"), ("SELF_LIST_SHIFT", str(SELF_LIST_SHIFT))),
         local_size=(64, 1, 1),
     ),
     "forward_self_shade": ShaderSpec(

@@ -13,6 +13,9 @@
 //   (a reflector there, not skipped by the horizon bound) with the ray;
 // - SELF_TRACE, one per listed pixel, traces them and lists the hits;
 // - the shading, one per hit, follows its further bounces and splats it.
+// A fourth, SELF_CLEAR, clears the pixels the last shading wrote, at the start of the next frame: the
+// traced images stay clear between frames without clearing them whole (two 512 x 512 RGBA32F images
+// took about 1.5 ms a frame to clear).
 // Why lists: llvmpipe runs a work group's lanes in lockstep, so a pixel with nothing to trace waited
 // for its neighbours' traversals (on the bench's teapot a quarter of the mirror's pixels are traced:
 // 14.4 -> 1.1 + 9.5 ms), and a miss for a hit's further bounces (a seventh of the rays hit: the
@@ -77,6 +80,19 @@ void main()
   else if (skipped) {
     imageAtomicAdd(counter_img, ivec2(2, 0), 1u);
   }
+}
+#elif defined(SELF_CLEAR)
+void main()
+{
+  int h = int(gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x);
+  if (h >= total) {  // the hits the last shading wrote
+    return;
+  }
+  ivec2 hit = ivec2(h & ((1 << SELF_LIST_SHIFT) - 1), h >> SELF_LIST_SHIFT);
+  ivec2 item = ivec2(texelFetch(self_hit, hit, 0).xy);
+  ivec2 px = ivec2(int(texelFetch(self_list, item, 0).w), int(texelFetch(self_ray, item, 0).w));
+  imageStore(self_color, px, vec4(0.0));
+  imageStore(self_pos, px, vec4(0.0));
 }
 #else
 

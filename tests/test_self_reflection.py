@@ -477,3 +477,25 @@ def test_the_traced_hits_follow_the_path_to_cycles_glossy_bounce_limit(gpu_info)
         assert beyond.sum() > 500 and within.sum() > 500, (limit, beyond.sum(), within.sum())
         assert (~lit & beyond).sum() >= 0.97 * beyond.sum(), (limit, (~lit & beyond).sum() / beyond.sum())
         assert (lit & within).sum() >= 0.97 * within.sum(), (limit, (lit & within).sum() / within.sum())
+
+
+def test_the_next_frame_shows_no_hit_of_the_last(gpu_info):
+    """A frame without second hits after one with them is the frame a fresh renderer draws: the
+    traced hits' images are cleared between frames (only the pixels written, on the compute path)."""
+    from c3rc_reflections.addon.gpu.compute_forward import supported
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    if not supported():
+        pytest.skip("the compute path needs Blender 5.0 or newer")
+    inp = S.torus_beside_a_box()
+    kept, fresh = ReflectionRenderer(forward_path="compute"), ReflectionRenderer(forward_path="compute")
+    try:
+        assert kept.render(inp)["stats"].second_hits > 100
+        inp.self_reflection = False
+        after = kept.render(inp)
+        alone = fresh.render(inp)
+    finally:
+        kept.free()
+        fresh.free()
+    assert after["stats"].second_hits == 0
+    assert np.array_equal(after["image"], alone["image"])

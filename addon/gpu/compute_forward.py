@@ -160,6 +160,10 @@ class ComputeForward:
         # SourcePairs objects: the view and the objects have not moved) and how often it ran.
         self._probed: dict[int, tuple[object, object, tuple]] = {}
         self.probe_runs = 0
+        # The traced images known clear but for the hits pass 1c last listed (self_hit), which the
+        # next frame clears; None: clear them whole.
+        self._traced_clear: tuple | None = None
+        self._traced_hits = 0
 
     def _image(self, name: str, size: tuple[int, int], fmt: str, grow: bool = False) -> gpu.types.GPUTexture:
         """The image ``name`` of ``size`` (with ``grow``: at least that many rows), made when needed."""
@@ -176,6 +180,7 @@ class ComputeForward:
     def free(self) -> None:
         self._images.clear()
         self._probed.clear()
+        self._traced_clear, self._traced_hits = None, 0
 
     def run(self, frame: ComputeFrame) -> tuple[gpu.types.GPUTexture, gpu.types.GPUTexture, dict]:
         """Splat every source; returns (reflection RGBA32F, relative position RGBA32F, stats).
@@ -317,8 +322,7 @@ class ComputeForward:
         depth.clear(format="UINT", value=(DEPTH_CLEAR,))
         accum.clear(format="UINT", value=(0,))
         counter.clear(format="UINT", value=(0,))
-        for tex in traced.values():
-            tex.clear(format="FLOAT", value=(0.0, 0.0, 0.0, 0.0))
+        self._clear_traced(traced)
 
         project = gpu_shaders.get("forward_project")
         splats = gpu_shaders.get("forward_splats")
@@ -501,6 +505,7 @@ class ComputeForward:
         n_hits = self._count(counter, 1)
         if n_hits == 0:
             return
+        self._traced_hits = n_hits  # the shading writes their pixels: the next frame clears them
         shade = bind(
             gpu_shaders.get("forward_self_shade"),
             blocks={"frame": frame.ubo},
@@ -517,6 +522,28 @@ class ComputeForward:
         )
         with GPU_CLOCK:
             gpu.compute.dispatch(shade, *work_groups(n_hits, "forward_self_shade"), 1)
+
+    def _clear_traced(self, traced: dict) -> None:
+        """Clear the traced images: whole when new, else the pixels of the hits pass 1c last listed
+        (forward_self_clear reads their list, which this frame's pass 1c has not yet rewritten)."""
+        images = tuple(traced.values())
+        if self._traced_clear is None or any(
+            a is not b for a, b in zip(images, self._traced_clear, strict=True)
+        ):
+            for tex in images:
+                tex.clear(format="FLOAT", value=(0.0, 0.0, 0.0, 0.0))
+        elif self._traced_hits:
+            clear = bind(
+                gpu_shaders.get("forward_self_clear"),
+                samplers={k: self._images[k] for k in ("self_list", "self_ray", "self_hit")},
+                images=traced,
+            )
+            # After the images: on OpenGL a lone INT push constant set before them read an image's
+            # unit (as gpu/cull.py's traversal found).
+            clear.uniform_int("total", self._traced_hits)
+            with GPU_CLOCK:
+                gpu.compute.dispatch(clear, *work_groups(self._traced_hits, "forward_self_clear"), 1)
+        self._traced_clear, self._traced_hits = images, 0
 
     @staticmethod
     def _count(counter: gpu.types.GPUTexture, k: int) -> int:
