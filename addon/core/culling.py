@@ -32,6 +32,7 @@ __all__ = [
     "box_corners",
     "hull_planes",
     "t_max_for_box",
+    "box_within_reach",
     "cull",
     "expand_pairs",
     "to_object_space",
@@ -132,6 +133,33 @@ def t_max_for_box(v: ArrayLike, d: ArrayLike, lo: ArrayLike, hi: ArrayLike) -> n
     va, da = _cameras(v, d)
     lo_a = as_float_array(lo, "lo", (3,), dtype=np.float64)
     hi_a = as_float_array(hi, "hi", (3,), dtype=np.float64)
+    return np.minimum(_t_dir(va, da, lo_a, hi_a), _t_len(va, da, lo_a, hi_a))
+
+
+def box_within_reach(v: ArrayLike, d: ArrayLike, lo: ArrayLike, hi: ArrayLike, t: ArrayLike) -> np.ndarray:
+    """Per camera, ``t <= t_max_for_box(v, d, lo, hi)``, the same comparison of the same numbers, with
+    the second bound computed only where the first does not already decide it: (N,) bool."""
+    va, da = _cameras(v, d)
+    lo_a = as_float_array(lo, "lo", (3,), dtype=np.float64)
+    hi_a = as_float_array(hi, "hi", (3,), dtype=np.float64)
+    t_a = np.broadcast_to(np.asarray(t, np.float64), (len(va),))
+    t_dir = _t_dir(va, da, lo_a, hi_a)
+    # t <= min(t_dir, t_len) exactly when both hold (NaN fails either way, as in np.minimum).
+    out = t_a <= t_dir
+    some = np.flatnonzero(out)
+    # t_len = reach / m, and m (the shortest direction over the simplex) is at most the longest d_i:
+    # t well under reach / max |d_i| is under t_len, without the simplex's minimum.
+    reach = _box_reach(va[some], lo_a, hi_a)
+    longest = _norm(da[some]).max(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sure = t_a[some] <= (1.0 - 1e-12) * (reach / longest)
+    rest = some[~sure]
+    out[rest] = t_a[rest] <= _t_len(va[rest], da[rest], lo_a, hi_a)
+    return out
+
+
+def _t_dir(va: np.ndarray, da: np.ndarray, lo_a: np.ndarray, hi_a: np.ndarray) -> np.ndarray:
+    """t_max_for_box's first bound, along the cameras' mean direction."""
     s = da.sum(axis=1)
     norm = np.linalg.norm(s, axis=1, keepdims=True)
     u = s / np.where(norm > 0, norm, 1.0)
@@ -139,12 +167,20 @@ def t_max_for_box(v: ArrayLike, d: ArrayLike, lo: ArrayLike, hi: ArrayLike) -> n
     reach = np.where(u > 0, hi_a, lo_a)  # the box corner farthest along u
     top = np.einsum("nj,nj->n", u, reach) - np.einsum("nj,nij->ni", u, va).min(axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
-        t_dir = np.where((delta > 0) & (norm[:, 0] > 0), np.maximum(top, 0.0) / delta, np.inf)
-        corners = box_corners(lo_a, hi_a)
-        reach_r = _norm(corners[None, :, None, :] - va[:, None, :, :]).max(axis=(1, 2))
+        return np.where((delta > 0) & (norm[:, 0] > 0), np.maximum(top, 0.0) / delta, np.inf)
+
+
+def _t_len(va: np.ndarray, da: np.ndarray, lo_a: np.ndarray, hi_a: np.ndarray) -> np.ndarray:
+    """t_max_for_box's second bound, from the shortest ray direction over the simplex."""
+    with np.errstate(divide="ignore", invalid="ignore"):
         m = _min_norm_in_triangle(da)
-        t_len = np.where(m > 0, reach_r / m, np.inf)
-    return np.minimum(t_dir, t_len)
+        return np.where(m > 0, _box_reach(va, lo_a, hi_a) / m, np.inf)
+
+
+def _box_reach(va: np.ndarray, lo_a: np.ndarray, hi_a: np.ndarray) -> np.ndarray:
+    """Per camera, the largest distance from a base vertex to a corner of the box."""
+    corners = box_corners(lo_a, hi_a)
+    return _norm(corners[None, :, None, :] - va[:, None, :, :]).max(axis=(1, 2))
 
 
 def _min_norm_in_triangle(tri: np.ndarray) -> np.ndarray:

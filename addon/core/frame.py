@@ -30,7 +30,7 @@ from .construction import (
     construct_cameras,
 )
 from .contract import self_gap
-from .culling import CullResult, box_corners, cull, t_max_for_box, to_object_space
+from .culling import CullResult, box_corners, box_within_reach, cull, to_object_space
 from .facing import NodeCones, facing_away_test, node_cones
 from .kdtree import KDTree
 from .lights import Light
@@ -474,14 +474,15 @@ def plan_frame(
         # fold far beyond every object (measured: 99.8 % of the flagged ones beyond 10 L). That
         # range is needed for the flagged cameras only (a few percent of them).
         flagged = np.flatnonzero(np.isfinite(fold) & ~planar)
-        reach = np.zeros(len(flagged))
+        # A fold within an object's reach (fold <= t_max_for_box); the reach is never below 0.
+        near = fold[flagged] <= 0.0
         for src in sources:  # a handful of objects
             if src.mirror or not len(flagged):
                 continue  # a reflector's own points: its box holds the cameras; their first root suffices
             v_obj, d_obj = to_object_space(cams.v[flagged], cams.d[flagged], src.matrix_world)
             lo, hi = src.tree.node_lo[0], src.tree.node_hi[0]
-            reach = np.maximum(reach, t_max_for_box(v_obj, d_obj, lo, hi))
-        multi[flagged] = fold[flagged] <= reach
+            near |= box_within_reach(v_obj, d_obj, lo, hi, fold[flagged])
+        multi[flagged] = near
         stats_multi_far = int(len(flagged) - np.count_nonzero(multi))
     else:
         stats_multi_far = 0

@@ -11,6 +11,7 @@ import pytest
 
 from c3rc_reflections.addon.core.culling import (
     CullResult,
+    box_within_reach,
     cull,
     expand_pairs,
     hull_planes,
@@ -365,3 +366,23 @@ def test_no_cameras():
     tree = build_kdtree(np.random.default_rng(0).uniform(size=(100, 3)))
     res = cull(tree, np.zeros((0, 3, 3)), np.zeros((0, 3, 3)), 1.0)
     assert len(res) == 0 and res.stats["candidate_points"] == 0
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_box_within_reach_is_the_comparison_with_t_max_for_box(kind):
+    v, d = make_cameras(kind, 400, seed=11)
+    d[0, 1] = d[0, 2] = -d[0, 0]  # unbounded: t_max inf
+    lo, hi = np.array([-1.0, -0.5, -2.0]), np.array([1.5, 0.5, 0.0])
+    tb = t_max_for_box(v, d, lo, hi)
+    # t on either side of the bound, on it, and NaN
+    rng = np.random.default_rng(3)
+    t = np.where(np.isfinite(tb), tb, 10.0) * rng.choice([0.5, 1.0, 2.0], size=len(tb))
+    t[1] = np.nan
+    t[2] = tb[2]
+    assert np.array_equal(box_within_reach(v, d, lo, hi, t), t <= tb)
+    assert box_within_reach(v, d, lo, hi, t).any() and not box_within_reach(v, d, lo, hi, t).all()
+    # directions of any length (an object's scale), and t just under the simplex-free bound
+    d2 = d * rng.uniform(0.2, 3.0, size=(len(d), 1, 1))
+    tb2 = t_max_for_box(v, d2, lo, hi)
+    t2 = np.where(np.isfinite(tb2), tb2, 10.0) * rng.choice([0.999, 1.0, 1.001], size=len(tb2))
+    assert np.array_equal(box_within_reach(v, d2, lo, hi, t2), t2 <= tb2)
