@@ -40,15 +40,16 @@ void main()
     if (covered < FILL_NEIGHBOURS) {
       vec4 traced = imageLoad(self_color, px);  // the mirror's traced second hit (forward_self)
       imageStore(color_out, px, traced.a > 0.5 ? traced : vec4(0.0));
-      imageStore(position_out, px, traced.a > 0.5 ? vec4(imageLoad(self_pos, px).xyz, 2.0) : vec4(0.0));
+      if (positions != 0) {
+        imageStore(position_out, px, traced.a > 0.5 ? vec4(imageLoad(self_pos, px).xyz, 2.0) : vec4(0.0));
+      }
       return;
     }
   }
   vec3 c = vec3(acc(px, 1), acc(px, 2), acc(px, 3)) * (FIXED / COLOR_FIXED) / w;
   imageStore(color_out, px, vec4(c, 1.0));
   if (positions == 0) {
-    imageStore(position_out, px, vec4(0.0, 0.0, 0.0, 1.0));  // not summed (forward_accumulate)
-    return;
+    return;  // nothing reads the positions (not summed, forward_accumulate): none written
   }
   vec3 p = vec3(acc(px, 4), acc(px, 5), acc(px, 6)) / w;
   // position w: 1 plus the share of the reflectors' own points (above 1.5 the pixel shows the mirror).

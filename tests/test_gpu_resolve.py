@@ -99,10 +99,13 @@ def _resolve(
     shown = out[..., 3] > 0.5
     points = shown & (weights > 0) & ~(hit & (weights < 0.5))
     assert np.allclose(out[points][:, :3], 0.5, atol=1e-3)  # filled pixels keep their own colour
-    assert np.allclose(pos[points][:, 3], 1.0, atol=1e-3)  # diffuse points won there
-    assert np.allclose(pos[points][:, :3], 0.5 if positions else 0.0, atol=1e-3)
     traced_shown = shown & ~points
     assert np.allclose(out[traced_shown][:, :3], 0.25)  # the traced hit, shown as the mirror
+    if not positions:  # nothing reads them: the position image is not written
+        assert np.array_equal(read_texture(position), np.full((h, w, 4), 0.375, np.float32))
+        return shown & inside
+    assert np.allclose(pos[points][:, 3], 1.0, atol=1e-3)  # diffuse points won there
+    assert np.allclose(pos[points][:, :3], 0.5, atol=1e-3)
     assert np.allclose(pos[traced_shown], [0.75, 0.75, 0.75, 2.0])
     return shown & inside
 
@@ -165,7 +168,7 @@ def test_every_layout_of_the_sums_resolves_the_same(gpu_info, cols):
 
 def test_a_frame_that_reads_no_positions_shows_the_same_pixels(gpu_info):
     """The viewport reads colours only: without positions, passes 2 and 3 skip their sums (most of
-    pass 2's atomics), and the pixels shown and their colours do not change."""
+    pass 2's atomics) and pass 3 writes none, and the pixels shown and their colours do not change."""
     rng = np.random.default_rng(7)
     w = np.where(rng.random((20, 28)) < 0.7, rng.choice([0.3, 1.0], (20, 28)), 0.0)
     traced = rng.random((20, 28)) < 0.3

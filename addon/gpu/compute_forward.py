@@ -427,7 +427,8 @@ class ComputeForward:
 
         rx, ry, rw, rh = frame.rect if frame.rect is not None else (0, 0, w, h)
         if (rw, rh) != (w, h):  # outside the rectangle the images stay empty
-            for tex in (color, position):
+            # (the positions, where read: without them the position image is neither written nor cleared)
+            for tex in (color, position) if frame.positions else (color,):
                 tex.clear(format="FLOAT", value=(0.0, 0.0, 0.0, 0.0))
         resolve = bind(
             gpu_shaders.get("forward_resolve"),
