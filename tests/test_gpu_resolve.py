@@ -1,11 +1,58 @@
-"""The compute path's resolve pass (forward_resolve.comp.glsl) on hand-made weight sums: a pixel under
-half weight shows only inside a crack (enough covered neighbours), never along a silhouette, and never
-where no splat reaches its centre."""
+"""The compute path's last passes on hand-made splat records. The accumulation (forward_accumulate.comp.glsl)
+against the float64 kernel: every pixel whose centre lies in a splat's ellipse gets its weight, over
+ellipses of every size, shape and angle, some off the image's edges (it visits each ellipse's row
+spans, not its bounding box). The resolve (forward_resolve.comp.glsl): a pixel under half weight
+shows only inside a crack (enough covered neighbours), never along a silhouette, and never where no
+splat reaches its centre."""
 
 import numpy as np
 import pytest
 
 pytestmark = pytest.mark.gpu
+
+
+# The records' push-back depth: float bits 0x3F000000, the kind bit (the lowest) 0, a diffuse point's.
+DEPTH = 0.5
+FIXED = 65536.0  # forward_accumulate.comp.glsl's fixed point of the weights
+
+
+def _accumulate(rows: dict[str, np.ndarray], size: tuple[int, int], cols: int, positions: bool) -> object:
+    """The accumulation pass (forward_accumulate) over hand-made splat records (``rows``: the four
+    record images' rows) on a front surface at DEPTH everywhere: the sums' R32UI image, laid out in
+    ``cols`` columns (accum_layout)."""
+    import gpu
+
+    from c3rc_reflections import gpu_shaders
+    from c3rc_reflections.addon.gpu.compute_forward import RECORD_SHIFT, supported
+    from c3rc_reflections.addon.gpu.targets import bind, texture_rgba32f, work_groups
+
+    if not supported():
+        pytest.skip("the compute path needs Blender 5.0 or newer")
+    w, h = size
+    n = len(rows["rec_geo"])
+    width = 1 << RECORD_SHIFT
+    assert n <= width
+    rec = {k: texture_rgba32f(v, width)[0] for k, v in rows.items()}
+    depth_img = gpu.types.GPUTexture((w, h), format="R32UI")
+    depth_img.clear(format="UINT", value=(int(np.float32(DEPTH).view(np.uint32)),))
+    counter = gpu.types.GPUTexture((1, 1), format="R32UI")
+    counter.clear(format="UINT", value=(n,))
+    accum = gpu.types.GPUTexture((cols * w, 8 // cols * h), format="R32UI")
+    accum.clear(format="UINT", value=(0,))
+    shader = bind(
+        gpu_shaders.get("forward_accumulate"),
+        ints={
+            "total": width,
+            "record_shift": RECORD_SHIFT,
+            "acc_cols": cols,
+            "positions": int(positions),
+            "width": w,
+            "height": h,
+        },
+        images={**rec, "depth_img": depth_img, "accum_img": accum, "counter_img": counter},
+    )
+    gpu.compute.dispatch(shader, *work_groups(n * gpu_shaders.ACCUMULATE_LANES, "forward_accumulate"), 1)
+    return accum
 
 
 def _resolve(
@@ -25,47 +72,25 @@ def _resolve(
     import gpu
 
     from c3rc_reflections import gpu_shaders
-    from c3rc_reflections.addon.gpu.compute_forward import RECORD_SHIFT, read_texture, supported
+    from c3rc_reflections.addon.gpu.compute_forward import read_texture
     from c3rc_reflections.addon.gpu.targets import bind, texture_rgba32f
 
-    if not supported():
-        pytest.skip("the compute path needs Blender 5.0 or newer")
     h, w = weights.shape
     ys, xs = np.nonzero(weights > 0)
     n = len(xs)
-    width = 1 << RECORD_SHIFT
-    assert n <= width
-    depth = 0.5  # float bits 0x3F000000: the kind bit (the lowest) 0, a diffuse point's
-
-    def records(rows: np.ndarray) -> object:
-        return texture_rgba32f(rows, width)[0]
-
     ones = np.ones(n)
-    rec = {
-        "rec_geo": records(np.c_[xs + 0.5, ys + 0.5, depth * ones, weights[ys, xs]]),
-        "rec_ell": records(np.c_[16.0 * ones, 0.0 * ones, 16.0 * ones, ones]),  # 0.25 px across
-        "rec_col": records(np.c_[0.5 * ones, 0.5 * ones, 0.5 * ones, 0.0 * ones]),
-        "rec_pos": records(np.c_[0.5 * ones, 0.5 * ones, 0.5 * ones, ones]),
-    }
-    depth_img = gpu.types.GPUTexture((w, h), format="R32UI")
-    depth_img.clear(format="UINT", value=(int(np.float32(depth).view(np.uint32)),))
-    counter = gpu.types.GPUTexture((1, 1), format="R32UI")
-    counter.clear(format="UINT", value=(n,))
-    accum = gpu.types.GPUTexture((cols * w, 8 // cols * h), format="R32UI")
-    accum.clear(format="UINT", value=(0,))
-    size = {"width": w, "height": h}
-    shader = bind(
-        gpu_shaders.get("forward_accumulate"),
-        ints={
-            "total": width,
-            "record_shift": RECORD_SHIFT,
-            "acc_cols": cols,
-            "positions": int(positions),
-            **size,
+    accum = _accumulate(
+        {
+            "rec_geo": np.c_[xs + 0.5, ys + 0.5, DEPTH * ones, weights[ys, xs]],
+            "rec_ell": np.c_[16.0 * ones, 0.0 * ones, 16.0 * ones, ones],  # 0.25 px across
+            "rec_col": np.c_[0.5 * ones, 0.5 * ones, 0.5 * ones, 0.0 * ones],
+            "rec_pos": np.c_[0.5 * ones, 0.5 * ones, 0.5 * ones, ones],
         },
-        images={**rec, "depth_img": depth_img, "accum_img": accum, "counter_img": counter},
+        (w, h),
+        cols,
+        positions,
     )
-    gpu.compute.dispatch(shader, -(-n * gpu_shaders.ACCUMULATE_LANES // 64), 1, 1)  # lanes a record
+    size = {"width": w, "height": h}
     color = gpu.types.GPUTexture((w, h), format="RGBA32F")
     position = gpu.types.GPUTexture((w, h), format="RGBA32F")
     color.clear(format="FLOAT", value=(0.125,) * 4)
@@ -184,3 +209,44 @@ def test_the_layout_of_the_sums_fits_the_gpus_images():
     assert accum_layout(2000, 10000, 16384) == 8  # 8 x 1
     with pytest.raises(RuntimeError, match="too large for the compute path"):
         accum_layout(7680, 4320, 16384)  # 8K: no layout fits
+
+
+def _ellipses(n: int, size: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 2) centres (px) and (n, 3) inverse covariances (xx, xy, yy): semi-axes 0.2-20 px, aspect
+    up to 50, any angle; some centres past the image's edges."""
+    xy = rng.uniform(-6.0, size + 6.0, (n, 2))
+    major = 10.0 ** rng.uniform(-0.7, 1.3, n)
+    minor = major / 10.0 ** rng.uniform(0.0, 1.7, n)
+    angle = rng.uniform(0.0, np.pi, n)
+    c, s = np.cos(angle), np.sin(angle)
+    a, b = 1.0 / major**2, 1.0 / minor**2  # S^-1 = R diag(a, b) R^T
+    return xy, np.c_[a * c * c + b * s * s, (a - b) * c * s, a * s * s + b * c * c]
+
+
+def _kernel_sums(xy: np.ndarray, si: np.ndarray, size: int) -> np.ndarray:
+    """(size, size) float64, row 0 at the bottom: per pixel the sum of (1 - d2)^2 over the ellipses
+    whose d2 at its centre is below 1."""
+    y, x = np.mgrid[0:size, 0:size] + 0.5
+    qx, qy = x[None] - xy[:, 0, None, None], y[None] - xy[:, 1, None, None]
+    a, b, c = (si[:, k, None, None] for k in range(3))
+    d2 = a * qx * qx + 2.0 * b * qx * qy + c * qy * qy
+    return np.where(d2 < 1.0, (1.0 - d2) ** 2, 0.0).sum(axis=0)
+
+
+def test_every_pixel_in_a_splats_ellipse_gets_its_weight(gpu_info):
+    size = 64
+    xy, si = _ellipses(400, size, np.random.default_rng(7))
+    ones = np.ones(len(xy))
+    rows = {
+        "rec_geo": np.c_[xy, DEPTH * ones, ones],  # weight 1, all on the front surface
+        "rec_ell": np.c_[si, ones],
+        "rec_col": np.c_[0.5 * ones, 0.5 * ones, 0.5 * ones, 0.0 * ones],
+        "rec_pos": np.c_[0.5 * ones, 0.5 * ones, 0.5 * ones, ones],
+    }
+    accum = _accumulate(rows, (size, size), 1, False)  # one column: a pixel's 8 sums in a column
+    got = np.asarray(accum.read(), np.uint32).reshape(8 * size, size)[0::8] / FIXED  # the weights
+    want = _kernel_sums(xy, si, size)
+    assert want.max() > 2.0 and np.count_nonzero(want) > 0.9 * size * size  # the splats overlap
+    # Each weight rounds to 1 / FIXED and float32's d2 moves it by about 1e-6: a pixel missed inside
+    # an ellipse loses (1 - d2)^2, far more unless its d2 is within 3 % of the edge.
+    assert np.abs(got - want).max() < 1e-3
