@@ -371,7 +371,7 @@ class ComputeForward:
             # The count read back also waits for pass 1a.
             with GPU_CLOCK:
                 gpu.compute.dispatch(project, *work_groups(invocations, "forward_project"), 1)
-            found = int(np.asarray(read_texture_data(proj_counter), np.uint32).ravel()[0])
+            found = self._count(proj_counter, 0)
             if found > capacity:  # grow the images (run() draws again) before splatting any
                 return color, position, {"splat_records": found, "invocations": int(sum(totals))}
             if found == 0:
@@ -400,7 +400,7 @@ class ComputeForward:
         hits = frame.second_hits
         if hits is not None and hits.rect[2] > 0 and hits.rect[3] > 0:
             self._second_hits(frame, hits, depth, counter, rec, traced, records_ints)
-        records = int(np.asarray(read_texture_data(counter), np.uint32).ravel()[0])  # also waits for pass 1
+        records = self._count(counter, 0)  # also waits for pass 1
         t_splat = time.perf_counter()
         if records > capacity:
             return color, position, {"splat_records": records, "invocations": int(sum(totals))}
