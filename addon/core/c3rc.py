@@ -17,6 +17,7 @@ affine in W: ``coef_a[k] . W + coef_b[k]``. Everything but W is precomputed per 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, DTypeLike
@@ -36,22 +37,19 @@ class C3RCSet:
         v: (N, 3, 3) base vertices [camera, vertex j, xyz].
         d: (N, 3, 3) unit construction-ray directions [camera, ray j, xyz].
         tri: (N,) int64 index of the reflector triangle each camera came from.
+        skipped: triangles that made no camera, counted per reason.
+
+    Derived from v and d on first use (``_coefficients``; a frame on the GPU reads few of them: the
+    cubic is solved in the shaders), then kept:
         L: (N,) longest base edge length (the normalisation unit for t and W).
         coef_a: (N, 4, 3) and coef_b: (N, 4): cubic coefficients c_k = coef_a[:, k] . W + coef_b[:, k],
             W = (P - v1) / L, variable s = t / L (dimensionless).
         n0, n1, n2: (N, 3) normalised sweeping-triangle normal n(s) = n0 + s n1 + s^2 n2 (dimensionless).
-        skipped: triangles that made no camera, counted per reason.
     """
 
     v: np.ndarray
     d: np.ndarray
     tri: np.ndarray
-    L: np.ndarray
-    coef_a: np.ndarray
-    coef_b: np.ndarray
-    n0: np.ndarray
-    n1: np.ndarray
-    n2: np.ndarray
     skipped: dict[str, int] = field(default_factory=dict)
 
     @property
@@ -64,16 +62,47 @@ class C3RCSet:
         """Float dtype of every array (the working precision of projection)."""
         return self.v.dtype
 
+    @cached_property
+    def L(self) -> np.ndarray:
+        return _longest_edge(self.v)
+
+    @cached_property
+    def _cubic(self) -> tuple[np.ndarray, ...]:
+        return _coefficients(self.v, self.d, self.L)
+
+    @property
+    def coef_a(self) -> np.ndarray:
+        return self._cubic[0]
+
+    @property
+    def coef_b(self) -> np.ndarray:
+        return self._cubic[1]
+
+    @property
+    def n0(self) -> np.ndarray:
+        return self._cubic[2]
+
+    @property
+    def n1(self) -> np.ndarray:
+        return self._cubic[3]
+
+    @property
+    def n2(self) -> np.ndarray:
+        return self._cubic[4]
+
     def subset(self, idx: ArrayLike) -> C3RCSet:
-        """Cameras ``idx`` (int array or bool mask of length N) as a new set; ``skipped`` is kept."""
+        """Cameras ``idx`` (int array or bool mask of length N) as a new set; ``skipped`` is kept, and so
+        are the derived arrays already computed (their rows)."""
         idx = np.asarray(idx)
         if idx.dtype == bool:
             idx = np.flatnonzero(idx)
         idx = as_index_array(idx, "idx", (None,), self.count)
-        return C3RCSet(
-            self.v[idx], self.d[idx], self.tri[idx], self.L[idx], self.coef_a[idx], self.coef_b[idx],
-            self.n0[idx], self.n1[idx], self.n2[idx], dict(self.skipped),
-        )  # fmt: skip
+        out = C3RCSet(self.v[idx], self.d[idx], self.tri[idx], dict(self.skipped))
+        for name in ("L", "_cubic"):  # cached_property keeps them in the instance's __dict__
+            if name in self.__dict__:
+                got = self.__dict__[name]
+                out.__dict__[name] = got[idx] if name == "L" else tuple(a[idx] for a in got)
+        return out
 
 
 def _normalize(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -149,13 +178,16 @@ def weld_vertex_normals(
     return welded, normals
 
 
-def _coefficients(v: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Per-camera normalised cubic data (see module docstring), in the dtype of v and d."""
-    E1 = v[:, 1] - v[:, 0]
-    E2 = v[:, 2] - v[:, 0]
-    L = np.maximum(np.maximum(norm(E1), norm(E2)), norm(v[:, 2] - v[:, 1]))
+def _longest_edge(v: np.ndarray) -> np.ndarray:
+    """(N,) each base's longest edge L, in the dtype of v."""
+    return np.maximum(np.maximum(norm(v[:, 1] - v[:, 0]), norm(v[:, 2] - v[:, 0])), norm(v[:, 2] - v[:, 1]))
+
+
+def _coefficients(v: np.ndarray, d: np.ndarray, L: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(coef_a, coef_b, n0, n1, n2): per-camera normalised cubic data (see module docstring), in the
+    dtype of v and d; ``L`` the longest edges (_longest_edge)."""
     Ls = np.where(L > 0, L, 1)[:, None]
-    e1, e2 = E1 / Ls, E2 / Ls
+    e1, e2 = (v[:, 1] - v[:, 0]) / Ls, (v[:, 2] - v[:, 0]) / Ls
     D1 = d[:, 1] - d[:, 0]
     D2 = d[:, 2] - d[:, 0]
     n0 = cross(e1, e2)
@@ -166,7 +198,7 @@ def _coefficients(v: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, ...]:
     coef_a = np.stack([n0, n1, n2, zero], axis=1)
     z = np.zeros(v.shape[0], v.dtype)
     coef_b = np.stack([z, -dot(n0, d1), -dot(n1, d1), -dot(n2, d1)], axis=1)
-    return L, coef_a, coef_b, n0, n1, n2
+    return coef_a, coef_b, n0, n1, n2
 
 
 def make_c3rcs(
@@ -190,10 +222,10 @@ def make_c3rcs(
         if tri is None
         else as_index_array(tri, "tri", (n,), np.iinfo(np.int64).max)
     )
-    L, ca, cb, n0, n1, n2 = _coefficients(vv, dd)
-    if np.any(L == 0):
+    cams = C3RCSet(vv, dd, t, {})
+    if np.any(cams.L == 0):
         raise ValueError("every base must have a nonzero edge")
-    return C3RCSet(vv, dd, t, L, ca, cb, n0, n1, n2, {})
+    return cams
 
 
 def build_c3rcs(
@@ -272,7 +304,6 @@ def build_c3rcs(
     else:
         tilted = np.zeros(vn.shape[:2], bool)
     d = reflect_directions(e, pk.reshape(-1, 3), vn.reshape(-1, 3)).reshape(-1, 3, 3)
-    Lk, ca, cb, n0, n1, n2 = _coefficients(pk, d)
     skipped = {
         "degenerate": int(np.count_nonzero(degenerate)),
         "eye_on_plane": int(np.count_nonzero(on_plane)),
@@ -282,4 +313,4 @@ def build_c3rcs(
         "tilted_normal": int(np.count_nonzero(tilted)),
     }
     tri = np.flatnonzero(keep).astype(np.int64)
-    return C3RCSet(pk, d, tri, Lk, ca, cb, n0, n1, n2, skipped)
+    return C3RCSet(pk, d, tri, skipped)

@@ -28,7 +28,7 @@ from dataclasses import replace
 import numpy as np
 
 from ._vec import cross, dot, norm
-from .c3rc import C3RCSet, _coefficients, _normalize, reflect_directions
+from .c3rc import C3RCSet, _normalize, reflect_directions
 from .valid_reflection import valid_reflection_normal
 
 __all__ = ["MAX_ERROR_PX", "MAX_LEVELS", "corner_normals", "ray_error_px", "refine_cameras"]
@@ -150,8 +150,7 @@ def _longest_edge_error(
 
 def _concat(a: C3RCSet, b: C3RCSet) -> C3RCSet:
     """The cameras of ``a`` then those of ``b`` (``a``'s skipped counts)."""
-    fields = ("v", "d", "tri", "L", "coef_a", "coef_b", "n0", "n1", "n2")
-    return replace(a, **{k: np.concatenate([getattr(a, k), getattr(b, k)]) for k in fields})
+    return replace(a, **{k: np.concatenate([getattr(a, k), getattr(b, k)]) for k in ("v", "d", "tri")})
 
 
 def refine_cameras(
@@ -235,7 +234,6 @@ def refine_cameras(
     dt = cams.v.dtype
     pv = np.concatenate([x for x, _, _ in pieces]).astype(dt)
     pd = np.concatenate([x for _, x, _ in pieces]).astype(dt)
-    L, ca, cb, n0, n1, n2 = _coefficients(pv, pd)
     tri = cams.tri[np.concatenate([p for _, _, p in pieces])]
-    new = replace(cams, v=pv, d=pd, tri=tri, L=L, coef_a=ca, coef_b=cb, n0=n0, n1=n1, n2=n2)
+    new = replace(cams, v=pv, d=pd, tri=tri)
     return _concat(cams.subset(~split), new), n_split

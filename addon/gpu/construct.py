@@ -21,7 +21,7 @@ import numpy as np
 from mathutils import Matrix
 
 from ... import gpu_shaders
-from ..core.c3rc import C3RCSet, _coefficients, degenerate_triangles
+from ..core.c3rc import C3RCSet, degenerate_triangles
 from ..core.construction import (
     NORMAL_FIXES,
     SKIP_KEYS,
@@ -270,8 +270,7 @@ class GPUConstructor:
             screening = np.concatenate([screening, np.full(ref.count, np.inf)])[order]  # not screened
             fold = np.concatenate([fold, first_fold(ref)])[order]
             ppb = np.concatenate([ppb, pixels_per_bary(ref.v, vp, viewport)])[order]
-        L, ca, cb, n0, n1, n2 = _coefficients(v, d)
-        cams = C3RCSet(v, d, tri.astype(np.int64), L, ca, cb, n0, n1, n2, skipped)
+        cams = C3RCSet(v, d, tri.astype(np.int64), skipped)
         planar = np.concatenate([e.planar for e in entries])
         planar = np.where(turned, planar[:, 1], planar[:, 0])
         return Construction(

@@ -102,6 +102,25 @@ def test_coefficients_match_determinant():
     np.testing.assert_allclose(np.linalg.norm(cams.d, axis=-1), 1.0)
 
 
+@pytest.mark.parametrize("dt", [np.float32, np.float64])
+def test_a_subset_derives_the_same_cubic_whether_or_not_its_parent_had(dt):
+    """The cubic's arrays are derived on first use: a subset taken before its parent derived them and
+    one taken after (which keeps the parent's rows) hold the same arrays, as a fresh set does."""
+    rng = np.random.default_rng(5)
+    v, d = rng.normal(size=(40, 3, 3)), rng.normal(size=(40, 3, 3))
+    idx = rng.permutation(40)[:17]
+    before = make_c3rcs(v, d, dtype=dt).subset(idx)
+    parent = make_c3rcs(v, d, dtype=dt)
+    _ = parent.coef_a
+    after = parent.subset(idx)
+    fresh = make_c3rcs(v[idx], d[idx], dtype=dt)
+    for name in ("L", "coef_a", "coef_b", "n0", "n1", "n2"):
+        want = getattr(fresh, name)
+        for got in (before, after):
+            assert getattr(got, name).dtype == dt
+            np.testing.assert_array_equal(getattr(got, name), want, err_msg=name)
+
+
 def test_degenerate_rules_and_counts():
     v = np.array(
         [
