@@ -165,6 +165,27 @@ def test_eye_within_rounding_of_a_plane_is_decided_in_float64(gpu_info):
     assert ref.cams.skipped["eye_on_plane"] >= 2 and ref.cams.skipped["backfacing"] >= 2
     assert ref.cams.count >= 2  # the planes just below the eye face it
     _compare(ref, gpu, eye)
+    from c3rc_reflections.addon.core.lod import pixels_per_bary
+    from c3rc_reflections.addon.core.sweeping import first_fold
+
+    # The per-camera rows follow the cameras, the float64-decided ones included (their own analysis).
+    reach = np.array([[0.0, 3.0, 1.0], [1.0, 4.0, -1.0]])
+    gpu = constructor(meshes, eye, vp, size, 0.0, reach_points=reach)
+    _compare(ref, gpu, eye)
+    assert len(gpu.fold) == len(gpu.ppb) == len(gpu.screening) == gpu.cams.count
+    np.testing.assert_array_equal(gpu.fold, np.where(np.isfinite(gpu.fold), gpu.fold, np.inf))
+    decided = np.isinf(gpu.screening)  # not screened: the float64 ones
+    assert np.count_nonzero(decided) >= 2
+    few = gpu.cams.subset(decided)
+    np.testing.assert_array_equal(gpu.fold[decided], first_fold(few))
+    np.testing.assert_array_equal(gpu.ppb[decided], pixels_per_bary(few.v, vp, size))
+    # With a footprint threshold none of them meets (edge-on from the eye, as a silhouette's are),
+    # the float64 reference still decides them and counts them, and no row is added.
+    ref = construct_cameras(meshes, eye, vp, size, 1.0)
+    gpu = constructor(meshes, eye, vp, size, 1.0, reach_points=reach)
+    assert ref.cams.count == 0 and ref.cams.skipped["small_footprint"] >= 2
+    _compare(ref, gpu, eye)
+    assert len(gpu.fold) == len(gpu.ppb) == len(gpu.screening) == gpu.cams.count
 
 
 def test_a_mesh_goes_to_the_gpu_once(gpu_info):

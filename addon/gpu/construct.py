@@ -263,13 +263,14 @@ class GPUConstructor:
             ref = build_screened(vertices, sub, normals, eye, vp, viewport, min_px)
             for k in (*SKIP_KEYS, *NORMAL_FIXES):
                 skipped[k] += int(ref.skipped.get(k, 0))
-            order = np.argsort(np.concatenate([tri, unsure[ref.tri]]), kind="stable")
-            tri = np.concatenate([tri, unsure[ref.tri]])[order]
-            v = np.concatenate([v, ref.v])[order]
-            d = np.concatenate([d, ref.d])[order]
-            screening = np.concatenate([screening, np.full(ref.count, np.inf)])[order]  # not screened
-            fold = np.concatenate([fold, first_fold(ref)])[order]
-            ppb = np.concatenate([ppb, pixels_per_bary(ref.v, vp, viewport)])[order]
+            if ref.count:  # often none: an edge-on triangle's footprint is under the threshold
+                order = np.argsort(np.concatenate([tri, unsure[ref.tri]]), kind="stable")
+                tri = np.concatenate([tri, unsure[ref.tri]])[order]
+                v = np.concatenate([v, ref.v])[order]
+                d = np.concatenate([d, ref.d])[order]
+                screening = np.concatenate([screening, np.full(ref.count, np.inf)])[order]  # not screened
+                fold = np.concatenate([fold, first_fold(ref)])[order]
+                ppb = np.concatenate([ppb, pixels_per_bary(ref.v, vp, viewport)])[order]
         cams = C3RCSet(v, d, tri.astype(np.int64), skipped)
         planar = np.concatenate([e.planar for e in entries])
         planar = np.where(turned, planar[:, 1], planar[:, 0])
