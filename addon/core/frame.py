@@ -469,6 +469,14 @@ def plan_frame(
     folds = bool(multiple_projections and cams.count and sources)
     fold, ppb = _per_camera(built, cams, n_refined, vp, viewport, folds, lod_px is not None and cams.count)
     multi = np.zeros(cams.count, bool)
+    spaces: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def in_object_space(k: int) -> tuple[np.ndarray, np.ndarray]:
+        """The frame's cameras in source k's object space, once (the fold test and the culling)."""
+        if k not in spaces:
+            spaces[k] = to_object_space(cams.v, cams.d, sources[k].matrix_world)
+        return spaces[k]
+
     if folds:
         # Only where a fold lies within the t-range the diffuse objects occupy: near-parallel cameras
         # fold far beyond every object (measured: 99.8 % of the flagged ones beyond 10 L). That
@@ -476,12 +484,12 @@ def plan_frame(
         flagged = np.flatnonzero(np.isfinite(fold) & ~planar)
         # A fold within an object's reach (fold <= t_max_for_box); the reach is never below 0.
         near = fold[flagged] <= 0.0
-        for src in sources:  # a handful of objects
+        for k, src in enumerate(sources):  # a handful of objects
             if src.mirror or not len(flagged):
                 continue  # a reflector's own points: its box holds the cameras; their first root suffices
-            v_obj, d_obj = to_object_space(cams.v[flagged], cams.d[flagged], src.matrix_world)
+            v_obj, d_obj = in_object_space(k)
             lo, hi = src.tree.node_lo[0], src.tree.node_hi[0]
-            near |= box_within_reach(v_obj, d_obj, lo, hi, fold[flagged])
+            near |= box_within_reach(v_obj[flagged], d_obj[flagged], lo, hi, fold[flagged])
         multi[flagged] = near
         stats_multi_far = int(len(flagged) - np.count_nonzero(multi))
     else:
@@ -493,13 +501,13 @@ def plan_frame(
     prefilter = 0
     slab_dropped = 0
     thinned = 0
-    for src in sources:  # a handful of objects per scene, not a per-point loop
+    for k, src in enumerate(sources):  # a handful of objects per scene, not a per-point loop
         tree = src.tree
         empty = np.zeros(0, np.int64)
         res_cam = res_start = res_count = empty
         n_rep = n_represented = 0
         if cams.count:
-            v_obj, d_obj = to_object_space(cams.v, cams.d, src.matrix_world)
+            v_obj, d_obj = in_object_space(k)
             v_base = v_obj
             if src.mirror:
                 # A reflector's own points: the view volume starts the forward phase's self gap along
