@@ -25,6 +25,11 @@ def valid_reflection_normal(ng: np.ndarray, incoming: np.ndarray, n: np.ndarray)
     iz = dot(i, ng)
     threshold = np.minimum(0.9 * iz, 0.01)
     bad = dot(ng, r) < threshold
+    out = n.copy()
+    if not bad.any():
+        return out
+    # The tilt for the rows that need it only (a few; elementwise, so each row's value is the same).
+    ng, i, n, iz, threshold = ng[bad], i[bad], n[bad], iz[bad], threshold[bad]
     x = n - dot(n, ng)[:, None] * ng
     length = np.sqrt(dot(x, x))[:, None]
     x = np.where(length > 1e-12, x / np.maximum(length, 1e-300), n)
@@ -35,6 +40,7 @@ def valid_reflection_normal(ng: np.ndarray, incoming: np.ndarray, n: np.ndarray)
     root = np.sqrt(np.maximum(b * b - 4.0 * a * c, 0.0))
     with np.errstate(divide="ignore", invalid="ignore"):
         nz2 = np.where(ix < 0, 0.25 * (b + root) / a, 0.25 * (b - root) / a)
-    nz2 = np.clip(np.nan_to_num(nz2, nan=1.0), 0.0, 1.0)
-    fixed = np.sqrt(1.0 - nz2)[:, None] * x + np.sqrt(nz2)[:, None] * ng
-    return np.where(bad[:, None], fixed, n)
+    # clip(nan_to_num(nz2, nan=1), 0, 1) in three plain ufuncs (+-inf clip to 1 and 0 either way)
+    nz2 = np.minimum(np.maximum(np.where(np.isnan(nz2), 1.0, nz2), 0.0), 1.0)
+    out[bad] = np.sqrt(1.0 - nz2)[:, None] * x + np.sqrt(nz2)[:, None] * ng
+    return out
