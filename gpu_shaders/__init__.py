@@ -230,7 +230,7 @@ SPECS: dict[str, ShaderSpec] = {
         ),  # fmt: skip
         samplers=("tris_tex", "reach_tex"),
         images=(("RGBA32F", "FLOAT_2D", "rays_img", "WRITE"),),
-        vertex_lib=("c3rc_valid.glsl", "c3rc_tris.glsl"),
+        vertex_lib=("c3rc_valid.glsl", "c3rc_tris.glsl", "c3rc_fold.glsl"),
         defines=(
             ("TRI_SHIFT", str(CONSTRUCT_TRI_SHIFT)),
             *((f"CODE_{k}", str(v)) for k, v in CONSTRUCT_CODES.items()),
@@ -435,6 +435,16 @@ SPECS: dict[str, ShaderSpec] = {
         local_size=(64, 1, 1),
     ),
     # A reflector's screen area and its share in too-small triangles (gpu/construct.py).
+    # The construction's fold and level-of-detail bounds for cameras it did not make (refined pieces).
+    "c3rc_camera_bounds": ShaderSpec(
+        "c3rc_camera_bounds.comp.glsl",
+        push=(("MAT4", "view_proj"), ("VEC4", "screen"), ("INT", "n_cams")),
+        samplers=("cams_tex",),
+        images=(("RGBA32F", "FLOAT_2D", "bounds_img", "WRITE"),),
+        vertex_lib=("c3rc_fold.glsl",),
+        defines=(("TRI_SHIFT", str(CONSTRUCT_TRI_SHIFT)),),
+        local_size=(64, 1, 1),
+    ),
     "c3rc_screen_share": ShaderSpec(
         "c3rc_screen_share.comp.glsl",
         push=(("MAT4", "view_proj"), ("VEC4", "screen"), ("INT", "n_tris")),

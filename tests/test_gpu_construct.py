@@ -302,11 +302,18 @@ def test_a_plan_built_on_the_gpu_is_the_reference_plan(gpu_info, two_sided):
     inp = _tube_inputs(two_sided=two_sided)
     args = (inp.reflectors, inp.eye, inp.view_proj, inp.viewport, inp.sources)
     ref = plan_frame(*args)
-    gpu = plan_frame(*args, constructor=_constructor())
+    constructor = _constructor()
+    gpu = plan_frame(*args, constructor=constructor, camera_bounds=constructor.camera_bounds)
     assert (
         ref.stats.refined_cameras > 0 and (ref.stats.multi_cameras > 0) == two_sided
     )  # the inside is concave
-    assert ref.stats == replace_times(gpu.stats, ref.stats)
+    # float32 finds a fold where float64 finds none for a few near-parallel refined pieces (as for the
+    # constructor's own cameras): flagged, then found beyond reach, so the same cameras solve for more
+    # roots; only that count may differ.
+    beyond = gpu.stats.multi_beyond_reach - ref.stats.multi_beyond_reach
+    assert 0 <= beyond <= 0.2 * gpu.stats.cameras and (beyond == 0 or gpu.stats.refined_cameras > 0), beyond
+    same = replace(replace_times(gpu.stats, ref.stats), multi_beyond_reach=ref.stats.multi_beyond_reach)
+    assert ref.stats == same
     assert np.array_equal(ref.cams.tri, gpu.cams.tri)
     assert np.allclose(ref.cams.v, gpu.cams.v, rtol=0, atol=1e-12)
     assert np.array_equal(ref.planar, gpu.planar) and np.array_equal(ref.multi, gpu.multi)
@@ -365,6 +372,56 @@ def test_folds_and_pixels_per_bary_bound_the_reference(gpu_info, offset):
         assert np.all(gpu.fold[near] >= low * want_fold[near]), np.min(gpu.fold[near] / want_fold[near])
         assert np.all(gpu.ppb >= want_ppb) and np.all(gpu.ppb <= want_ppb * 1.001), np.max(want_ppb / gpu.ppb)
     assert folds > 100  # the dish's cameras fold
+
+
+@pytest.mark.parametrize("offset", [0.0, 1e3])
+def test_refined_pieces_bounds_bound_the_reference(gpu_info, offset):
+    """The refined pieces' first folds and pixels per barycentric unit (GPUConstructor.camera_bounds):
+    as for the constructor's own cameras, the fold never after core/sweeping.py's and the pixels never
+    under core/lod.py's, against the float64 analysis of the same pieces, on a concave dish's cameras
+    split twice (folds at its focus) and a tube's."""
+    from c3rc_reflections.addon.core import refine
+    from c3rc_reflections.addon.core.lod import pixels_per_bary
+    from c3rc_reflections.addon.core.sweeping import first_fold
+
+    v, f = shapes.uv_sphere(1.0, 48, 24)
+    v, f = np.asarray(v, float), np.asarray(f, np.int64)
+    dish = f[v[f].mean(1)[:, 2] < -0.3]
+    n = v / np.linalg.norm(v, axis=1, keepdims=True)
+    tube = shapes.tube(12)
+    o = np.full(3, offset)
+    cases = [
+        (CameraMesh(v + o, dish, n, two_sided=True), np.array([0.3, -0.4, 0.6])),
+        (CameraMesh(np.asarray(tube[0], float) + o, np.asarray(tube[1]), np.asarray(tube[2])),
+         np.array([0.2, -4.5, 2.8])),
+    ]  # fmt: skip
+    constructor = _constructor()
+    folds = 0
+    for mesh, eye in cases:
+        vp, size = _view(eye + o, o - [0.0, 0.0, 0.5])
+        built = constructor([mesh], eye + o, vp, size, 0.0)
+        cams = built.cams
+        corner = refine.corner_normals(cams, built.normals[built.faces[cams.tri]])
+        # Every camera splits (a threshold every bound meets), twice where the budget allows.
+        out, n_split = refine.refine_cameras(
+            cams, corner, eye + o, vp, size, np.full(cams.count, 3.0),
+            min_footprint_px=0.0, max_error_px=-1.0, screened=np.ones(cams.count, bool),
+        )  # fmt: skip
+        pieces = out.subset(np.arange(cams.count - n_split, out.count))
+        assert n_split == cams.count >= 10 and pieces.count >= 4 * n_split, (n_split, pieces.count)
+        fold, ppb = constructor.camera_bounds(pieces, vp, size)
+        want_fold, want_ppb = first_fold(pieces), pixels_per_bary(pieces.v, vp, size)
+        finite = np.isfinite(want_fold)
+        folds += int(finite.sum())
+        assert np.all(fold[finite] <= want_fold[finite]), np.max(fold[finite] - want_fold[finite])
+        extra = np.count_nonzero(np.isfinite(fold) & ~finite)
+        assert extra <= 0.05 * pieces.count, extra
+        near = finite & (want_fold <= 10 * pieces.L)
+        assert np.all(fold[near] >= 0.9 * want_fold[near]), np.min(fold[near] / want_fold[near])
+        assert np.all(ppb >= want_ppb) and np.all(ppb <= want_ppb * 1.001), np.max(want_ppb / ppb)
+    assert folds > 100  # the dish's pieces fold
+    empty = constructor.camera_bounds(pieces.subset(np.zeros(0, np.int64)), vp, size)
+    assert empty[0].shape == empty[1].shape == (0,)
 
 
 @pytest.mark.parametrize("size", [(64, 64), (512, 512)])

@@ -377,6 +377,7 @@ def plan_frame(
     thin_px: float | None = None,
     cull_backfacing: bool = False,
     screen_share: Callable[..., tuple[float, float]] | None = None,
+    camera_bounds: Callable[..., tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> FramePlan:
     """Build the cameras and candidate pairs for one frame.
 
@@ -393,6 +394,9 @@ def plan_frame(
     pixels split (``core/refine.py``); None keeps one camera per triangle (the paper's).
     screen_share: ``(mesh, view_proj, viewport, min_px) -> (area, of it in too small triangles)``,
     px^2, the coarsening test's sums (``GPUConstructor.screen_share``); None: reflector_lod sums them.
+    camera_bounds: ``(cams, view_proj, viewport) -> (first folds, pixels per bary)`` of the refined
+    pieces, bounds as the constructor's own (``GPUConstructor.camera_bounds``); None: numpy's
+    first_fold and pixels_per_bary. Used only with a constructor that gives its cameras' bounds.
     cull_backfacing: the forward phase drops a diffuse point facing away from its base point
     (FrameInputs.cull_backfacing_points), so the culling drops the (camera, node) pairs whose every
     point it would drop (normal cones, ``core/facing.py``), as it does for a mirror's own points.
@@ -467,7 +471,8 @@ def plan_frame(
     cam_reflector = owner[cams.tri]
     planar = planar_of(cams)
     folds = bool(multiple_projections and cams.count and sources)
-    fold, ppb = _per_camera(built, cams, n_refined, vp, viewport, folds, lod_px is not None and cams.count)
+    lod = bool(lod_px is not None and cams.count)
+    fold, ppb = _per_camera(built, cams, n_refined, vp, viewport, folds, lod, camera_bounds)
     multi = np.zeros(cams.count, bool)
     spaces: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
@@ -586,10 +591,11 @@ def _per_camera(
     viewport: tuple,
     folds: bool,
     lod: bool,
+    camera_bounds: Callable[..., tuple[np.ndarray, np.ndarray]] | None = None,
 ) -> tuple[np.ndarray | None, np.ndarray | None]:
     """(first_fold if ``folds``, pixels_per_bary if ``lod``, else None) of the frame's cameras: the
-    constructor's where it gave them, numpy's for the rest (the refined pieces, which follow the
-    cameras that stayed, in order)."""
+    constructor's where it gave them, ``camera_bounds``' or numpy's for the rest (the refined pieces,
+    which follow the cameras that stayed, in order)."""
     if built.fold is None or built.ppb is None:
         return (
             first_fold(cams) if folds else None,
@@ -600,8 +606,13 @@ def _per_camera(
     stayed = built.cams.count - n_refined
     kept = np.isin(built.cams.tri, cams.tri[:stayed])  # a triangle's camera is unique before refinement
     pieces = cams.subset(np.arange(stayed, cams.count))
-    fold = np.concatenate([built.fold[kept], first_fold(pieces)]) if folds else None
-    ppb = np.concatenate([built.ppb[kept], pixels_per_bary(pieces.v, vp, viewport)]) if lod else None
+    if camera_bounds is not None and (folds or lod):
+        piece_fold, piece_ppb = camera_bounds(pieces, vp, viewport)
+    else:
+        piece_fold = first_fold(pieces) if folds else None
+        piece_ppb = pixels_per_bary(pieces.v, vp, viewport) if lod else None
+    fold = np.concatenate([built.fold[kept], piece_fold]) if folds else None
+    ppb = np.concatenate([built.ppb[kept], piece_ppb]) if lod else None
     return fold, ppb
 
 

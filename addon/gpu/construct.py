@@ -154,6 +154,39 @@ class GPUConstructor:
         total, small = sums.sum(axis=0)
         return float(total), float(small)
 
+    def camera_bounds(
+        self, cams: C3RCSet, view_proj: np.ndarray, viewport: tuple[int, int]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(first fold, pixels per barycentric unit) of cameras the construction did not make (the
+        refined pieces), (N,) each: as it bounds its own (c3rc_fold.glsl), the fold never after
+        core/sweeping.py's first_fold (inf for none) and the pixels never below core/lod.py's."""
+        n = cams.count
+        if n == 0:
+            return np.zeros(0), np.zeros(0)
+        origin = cams.v.reshape(-1, 3).mean(axis=0)  # relative coordinates keep float32's accuracy
+        rows = np.zeros((n, 6, 4), np.float32)
+        rows[:, :3, :3] = cams.v - origin
+        rows[:, 3:, :3] = cams.d
+        cams_tex = texture_rgba32f(rows.reshape(-1, 4), 6 * ROW)[0]
+        out = gpu.types.GPUTexture((ROW, -(-n // ROW)), format="RGBA32F")
+        shift = np.eye(4)
+        shift[:3, 3] = origin
+        shader = gpu_shaders.get("c3rc_camera_bounds")
+        bind(
+            shader,
+            floats={
+                "view_proj": _matrix(np.asarray(view_proj, np.float64) @ shift),
+                "screen": (float(viewport[0]), float(viewport[1]), 0.0, 0.0),
+            },
+            samplers={"cams_tex": cams_tex},
+            images={"bounds_img": out},
+        )
+        shader.uniform_int("n_cams", n)  # an INT after the images (a lone one before read a unit)
+        with GPU_CLOCK:
+            gpu.compute.dispatch(shader, *work_groups(n, "c3rc_camera_bounds"), 1)
+        got = np.asarray(read_texture_data(out), np.float32).reshape(-1, 4)[:n].astype(np.float64)
+        return np.where(got[:, 0] >= 0, got[:, 0], np.inf), got[:, 1]
+
     def _rays(
         self,
         entry: _GPUMesh,

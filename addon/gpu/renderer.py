@@ -363,6 +363,7 @@ class ReflectionRenderer:
             # The GPU's backward phase implies compute shaders: the cameras are built there too.
             constructor=self._constructor if gpu_built else None,
             screen_share=self._constructor.screen_share if gpu_built else None,
+            camera_bounds=self._constructor.camera_bounds if gpu_built else None,
         )
         plan.stats.cull_path = self.cull_path
         plan.stats.valid_ratio_source = cache(
