@@ -46,13 +46,19 @@ def turn_over_times(v: np.ndarray, d: np.ndarray, t_max: np.ndarray) -> np.ndarr
     a0 = np.einsum("nj,nj->n", n0, n0)
     a1 = np.einsum("nj,nj->n", _cross(e1, f2) + _cross(f1, e2), n0)
     a2 = np.einsum("nj,nj->n", _cross(f1, f2), n0)
+    # With a1 and a2 >= 0 as a0 = |n0|^2 is, n(t) . n(0) only grows for t > 0: no turn and no waist
+    # there (the solver's roots are <= 0 then too). Most cameras of a convex mirror: solved for the rest.
+    some = np.flatnonzero(~((a1 >= 0.0) & (a2 >= 0.0)))
+    a0, a1, a2, t_max = a0[some], a1[some], a2[some], np.broadcast_to(t_max, a0.shape)[some]
     roots, real = solve_quadratic(a0, a1, a2)
     with np.errstate(divide="ignore", invalid="ignore"):
         waist = np.where(a2 > 0.0, -a1 / (2.0 * a2), np.nan)
     t = np.concatenate([np.where(real, roots, np.nan), waist[:, None]], axis=1)
     with np.errstate(invalid="ignore"):
         inside = (t > 0.0) & (t < t_max[:, None])
-    return np.sort(np.where(inside, t, np.nan), axis=1)  # NaN sorts last
+    out = np.full((len(v), 3), np.nan)
+    out[some] = np.sort(np.where(inside, t, np.nan), axis=1)  # NaN sorts last
+    return out
 
 
 def slab_breaks(v: np.ndarray, d: np.ndarray, t_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
