@@ -223,6 +223,7 @@ class ReflectionRenderer:
         # was made in] for pass 1c
         self._mirror_mesh: list | None = None
         self._frames = 0  # frames drawn (the elevation bounds wait for a second one)
+        self._memo: dict = {}  # one frame's shared values, cleared by _setup
         self._gbuffer: tuple | None = None  # pass 1c's reflector surface: (size, framebuffer, textures)
         self._lights: dict[str, tuple[bytes, gpu.types.GPUTexture]] = {}  # lamp tables, by space
 
@@ -381,10 +382,13 @@ class ReflectionRenderer:
 
     # -- GPU phase ----------------------------------------------------------------------------------
     def _depth_scale(self, inputs: FrameInputs) -> float:
+        if "depth_scale" in self._memo:  # asked twice a frame (the frame block, pass 1c's t_min)
+            return self._memo["depth_scale"]
         allp = np.concatenate(
             [self._reflector_box(r) for r in inputs.reflectors] + [_world_box(s) for s in inputs.sources]
         )
-        return 1.0 / max(float(np.linalg.norm(np.ptp(allp, axis=0))), 1e-9)
+        self._memo["depth_scale"] = 1.0 / max(float(np.linalg.norm(np.ptp(allp, axis=0))), 1e-9)
+        return self._memo["depth_scale"]
 
     def _reflector_box(self, r: object) -> np.ndarray:
         """(2, 3) the reflector's bounding box, kept by its key (a dense mirror's 200k vertices cost
@@ -406,8 +410,9 @@ class ReflectionRenderer:
         near their own origin, so a scene far from the world origin keeps float32's accuracy.
         """
         t0 = time.perf_counter()
-        verts = np.concatenate([r.vertices for r in inputs.reflectors])
-        lo, hi = verts.min(axis=0), verts.max(axis=0)
+        self._memo = {}  # what this frame's steps share (_depth_scale, _mirror_tables)
+        boxes = np.stack([self._reflector_box(r) for r in inputs.reflectors])  # kept by key
+        lo, hi = boxes[:, 0].min(axis=0), boxes[:, 1].max(axis=0)
         origin = 0.5 * (lo + hi)
         shift = np.eye(4)
         shift[:3, 3] = -origin
@@ -653,6 +658,12 @@ class ReflectionRenderer:
         any, or where no second hit is traced (self-reflection off)."""
         if not inputs.self_reflection or not SECOND_HITS:
             return None
+        memo = ("mirror_tables", origin.tobytes())
+        if memo not in self._memo:  # asked twice a frame (the G-buffer, pass 1c)
+            self._memo[memo] = self._make_mirror_tables(inputs, origin)
+        return self._memo[memo]
+
+    def _make_mirror_tables(self, inputs: FrameInputs, origin: np.ndarray) -> tuple | None:
         mirrors = seeing_themselves(inputs.reflectors, build=inputs.mirror_sources is None)
         if not mirrors:
             return None
