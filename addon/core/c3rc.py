@@ -70,25 +70,12 @@ class C3RCSet:
     def _cubic(self) -> tuple[np.ndarray, ...]:
         return _coefficients(self.v, self.d, self.L)
 
-    @property
-    def coef_a(self) -> np.ndarray:
-        return self._cubic[0]
-
-    @property
-    def coef_b(self) -> np.ndarray:
-        return self._cubic[1]
-
-    @property
-    def n0(self) -> np.ndarray:
-        return self._cubic[2]
-
-    @property
-    def n1(self) -> np.ndarray:
-        return self._cubic[3]
-
-    @property
-    def n2(self) -> np.ndarray:
-        return self._cubic[4]
+    # The cubic's arrays, in _coefficients' order (the class docstring says what each is).
+    coef_a = property(lambda self: self._cubic[0])
+    coef_b = property(lambda self: self._cubic[1])
+    n0 = property(lambda self: self._cubic[2])
+    n1 = property(lambda self: self._cubic[3])
+    n2 = property(lambda self: self._cubic[4])
 
     def subset(self, idx: ArrayLike) -> C3RCSet:
         """Cameras ``idx`` (int array or bool mask of length N) as a new set; ``skipped`` is kept, and so
