@@ -22,9 +22,8 @@ def _accumulate(rows: dict[str, np.ndarray], size: tuple[int, int], cols: int, p
     ``cols`` columns (accum_layout)."""
     import gpu
 
-    from c3rc_reflections import gpu_shaders
-    from c3rc_reflections.addon.gpu.compute_forward import RECORD_SHIFT, supported
-    from c3rc_reflections.addon.gpu.targets import bind, texture_rgba32f, work_groups
+    from c3rc_reflections.addon.gpu.compute_forward import RECORD_SHIFT, accumulate, supported
+    from c3rc_reflections.addon.gpu.targets import texture_rgba32f
 
     if not supported():
         pytest.skip("the compute path needs Blender 5.0 or newer")
@@ -39,19 +38,7 @@ def _accumulate(rows: dict[str, np.ndarray], size: tuple[int, int], cols: int, p
     counter.clear(format="UINT", value=(n,))
     accum = gpu.types.GPUTexture((cols * w, 8 // cols * h), format="R32UI")
     accum.clear(format="UINT", value=(0,))
-    shader = bind(
-        gpu_shaders.get("forward_accumulate"),
-        ints={
-            "total": width,
-            "record_shift": RECORD_SHIFT,
-            "acc_cols": cols,
-            "positions": int(positions),
-            "width": w,
-            "height": h,
-        },
-        images={**rec, "depth_img": depth_img, "accum_img": accum, "counter_img": counter},
-    )
-    gpu.compute.dispatch(shader, *work_groups(n * gpu_shaders.ACCUMULATE_LANES, "forward_accumulate"), 1)
+    accumulate(rec, depth_img, accum, counter, (width, n), cols, positions, (w, h))
     return accum
 
 

@@ -406,21 +406,7 @@ class ComputeForward:
             return color, position, {"splat_records": records, "invocations": int(sum(totals))}
 
         size = {"width": w, "height": h}
-        accumulate = bind(
-            gpu_shaders.get("forward_accumulate"),
-            ints={
-                "total": capacity,
-                "record_shift": RECORD_SHIFT,
-                "acc_cols": cols,
-                "positions": int(frame.positions),
-                **size,
-            },
-            images={**rec, "depth_img": depth, "accum_img": accum, "counter_img": counter},
-        )
-        if records:
-            with GPU_CLOCK:
-                lanes = records * gpu_shaders.ACCUMULATE_LANES
-                gpu.compute.dispatch(accumulate, *work_groups(lanes, "forward_accumulate"), 1)
+        accumulate(rec, depth, accum, counter, (capacity, records), cols, frame.positions, (w, h))
         if PROFILE:
             sync(color)
             t_acc = time.perf_counter()
@@ -550,6 +536,39 @@ class ComputeForward:
     def _count(counter: gpu.types.GPUTexture, k: int) -> int:
         """Entry ``k`` of the pass counter (waits for the dispatches before)."""
         return int(np.asarray(read_texture_data(counter), np.uint32).ravel()[k])
+
+
+def accumulate(
+    rec: dict[str, gpu.types.GPUTexture],
+    depth: gpu.types.GPUTexture,
+    accum: gpu.types.GPUTexture,
+    counter: gpu.types.GPUTexture,
+    records: tuple[int, int],
+    cols: int,
+    positions: bool,
+    size: tuple[int, int],
+) -> None:
+    """Pass 2 (forward_accumulate): the splat records' weighted sums into ``accum`` (``cols`` columns,
+    accum_layout), against the push-back depths in ``depth``. ``records``: (the record images'
+    capacity, the records in them; the shader reads their count from ``counter``); ``positions``
+    False sums the colour only."""
+    capacity, n = records
+    if n == 0:
+        return
+    shader = bind(
+        gpu_shaders.get("forward_accumulate"),
+        ints={
+            "total": capacity,
+            "record_shift": RECORD_SHIFT,
+            "acc_cols": cols,
+            "positions": int(positions),
+            "width": size[0],
+            "height": size[1],
+        },
+        images={**rec, "depth_img": depth, "accum_img": accum, "counter_img": counter},
+    )
+    with GPU_CLOCK:
+        gpu.compute.dispatch(shader, *work_groups(n * gpu_shaders.ACCUMULATE_LANES, "forward_accumulate"), 1)
 
 
 def sync(tex: gpu.types.GPUTexture) -> None:
