@@ -15,7 +15,8 @@ ROW_KEYS = {"scene", "points", "reflector_triangles", "kdtree_ms", "culling_ms",
 
 def test_quick_bench_writes_table_rows(tmp_path, gpu_info):
     out, md = tmp_path / "bench.json", tmp_path / "BENCH.md"
-    # An empty data folder: the generated stand-in meshes, the same on every clone (../shared may be absent).
+    # An empty data folder: the generated stand-in meshes, the same on every clone (the benchmark
+    # data may be absent).
     no_meshes = tmp_path / "no-meshes"
     no_meshes.mkdir()
     done = subprocess.run(
@@ -26,7 +27,7 @@ def test_quick_bench_writes_table_rows(tmp_path, gpu_info):
     assert done.returncode == 0, done.stderr[-3000:]
     result = json.loads(out.read_text())
     assert result["machine"]["cores"] >= 1 and result["machine"]["gpu"]  # the machine is described
-    assert "procedural" in result["scene_labels"]  # the stand-ins, not ../shared/data
+    assert "procedural" in result["scene_labels"]  # the stand-ins, not the benchmark meshes
     rows = result["rows"]
     # Every size on both forward paths with level of detail (the compute path where Blender has it: 5.0
     # and newer) and on the vertex path without it; the compute path without it at 37k too.

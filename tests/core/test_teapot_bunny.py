@@ -1,6 +1,6 @@
 """Culling on generated stand-ins for the teapot + bunny scene (a teapot-like reflector with handle,
-spout and knob, and a bumpy sphere), so every clone runs it. The real meshes (../shared/data, not in
-the repository) are checked by `make bench`, whose culling table reports the same `lost` count."""
+spout and knob, and a bumpy sphere), so every clone runs it. The real meshes (the benchmark data folder, not
+in the repository) are checked by `make bench`, whose culling table reports the same `lost` count."""
 
 import pytest
 
