@@ -559,8 +559,10 @@ SPECS: dict[str, ShaderSpec] = {
         push=(
             ("INT", "total"),
             ("INT", "record_shift"),
-            ("INT", "width"),
-            ("INT", "height"),
+            ("INT", "acc_x"),
+            ("INT", "acc_y"),
+            ("INT", "acc_w"),
+            ("INT", "acc_h"),
             ("INT", "acc_cols"),
             ("INT", "positions"),
         ),
@@ -576,12 +578,17 @@ SPECS: dict[str, ShaderSpec] = {
     ),
     "forward_resolve": ShaderSpec(
         "forward_resolve.comp.glsl",
-        # rect: the reflectors' screen rectangle (x, y), the only pixels the composite reads
+        # rect: the reflectors' screen rectangle, the only pixels the composite reads; acc: the
+        # window the sums hold (compute_forward.sums_window)
         push=(
             ("INT", "width"),
             ("INT", "height"),
             ("INT", "rect_x"),
             ("INT", "rect_y"),
+            ("INT", "rect_w"),
+            ("INT", "rect_h"),
+            ("INT", "acc_x"),
+            ("INT", "acc_y"),
             ("INT", "acc_cols"),
             ("INT", "positions"),
         ),

@@ -5,9 +5,14 @@
 #define COLOR_FIXED 4096.0  // colours up to 64: 16k splats a pixel before a channel overflows
 
 // The sums of pixel (x, y): 8 channels in an acc_cols x (8 / acc_cols) block, the layout that fits
-// the viewport in the GPU's largest image (compute_forward.accum_layout).
+// the viewport in the GPU's largest image (compute_forward.accum_layout). The image holds the
+// window (acc_x, acc_y, acc_w, acc_h) of pixels that pass 3 reads (compute_forward.sums_window):
+// the reflectors' rectangle and its ring of neighbours. A splat's pixels outside it are never read, so
+// they are not summed, and clearing the sums costs the window, not the viewport.
 ivec2 acc_at(int x, int y, int c)
 {
+  x -= acc_x;
+  y -= acc_y;
   return ivec2(x * acc_cols + c % acc_cols, y * (8 / acc_cols) + c / acc_cols);
 }
 
@@ -33,7 +38,8 @@ void main()
   vec3 Si = ell.xyz;
   float det = Si.x * Si.z - Si.y * Si.y;
   vec2 ext = sqrt(max(vec2(Si.z, Si.x) / det, vec2(0.0)));  // half extents: sqrt of S's diagonal
-  ivec2 lo = max(ivec2(floor(xy - ext)), ivec2(0)), hi = min(ivec2(ceil(xy + ext)), ivec2(width, height) - 1);
+  ivec2 lo = max(ivec2(floor(xy - ext)), ivec2(acc_x, acc_y));
+  ivec2 hi = min(ivec2(ceil(xy + ext)), ivec2(acc_x + acc_w, acc_y + acc_h) - 1);
   int y = lo.y;
   ivec2 span = row_span(y, xy, Si, det, ext.x, lo.x, hi.x);
   int offset = lane;  // this lane's next pixel, counted from the start of row y's span

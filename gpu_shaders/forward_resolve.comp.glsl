@@ -2,13 +2,17 @@
 // (alpha 1 where the splats cover its centre, 0 elsewhere) and its world position (relative, as pass 1 wrote
 // it; w says whether the mirror's own points won there). A pixel the splats leave empty shows the
 // mirror's traced second hit where it has one. One invocation per pixel of the reflectors' screen
-// rectangle (from rect_x, rect_y): the composite reads no other, and the rest stays cleared.
+// rectangle (rect_x, rect_y, rect_w, rect_h): the composite reads no other, and nothing writes the
+// rest. The sums cover the window (acc_x, acc_y) of the rectangle and its ring of neighbours
+// (forward_accumulate.comp.glsl).
 #define FIXED 65536.0
 #define COLOR_FIXED 4096.0
 #define FILL_NEIGHBOURS 7  // a one-pixel hole has 8, the end of a one-pixel crack 7, a pixel in it 6
 
 ivec2 acc_at(int x, int y, int c)  // as forward_accumulate.comp.glsl lays the sums out
 {
+  x -= acc_x;
+  y -= acc_y;
   return ivec2(x * acc_cols + c % acc_cols, y * (8 / acc_cols) + c / acc_cols);
 }
 
@@ -19,10 +23,11 @@ float acc(ivec2 px, int c)
 
 void main()
 {
-  ivec2 px = ivec2(rect_x, rect_y) + ivec2(gl_GlobalInvocationID.xy);
-  if (px.x >= width || px.y >= height) {
-    return;
+  ivec2 local = ivec2(gl_GlobalInvocationID.xy);
+  if (local.x >= rect_w || local.y >= rect_h) {
+    return;  // the rectangle lies within the viewport
   }
+  ivec2 px = ivec2(rect_x, rect_y) + local;
   float w = acc(px, 0);
   // Splat weights sum to about 1 on a sampled surface: below half, the pixel centre is outside it
   // (its silhouette), so the pixel stays empty and silhouettes do not grow. Except in a crack: a

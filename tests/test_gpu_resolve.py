@@ -16,13 +16,20 @@ DEPTH = 0.5
 FIXED = 65536.0  # forward_accumulate.comp.glsl's fixed point of the weights
 
 
-def _accumulate(rows: dict[str, np.ndarray], size: tuple[int, int], cols: int, positions: bool) -> object:
+def _accumulate(
+    rows: dict[str, np.ndarray],
+    size: tuple[int, int],
+    cols: int,
+    positions: bool,
+    window: tuple[int, int, int, int] | None = None,
+) -> object:
     """The accumulation pass (forward_accumulate) over hand-made splat records (``rows``: the four
-    record images' rows) on a front surface at DEPTH everywhere: the sums' R32UI image, laid out in
-    ``cols`` columns (accum_layout)."""
+    record images' rows) on a front surface at DEPTH everywhere: the sums' R32UI image of ``window``
+    (x, y, width, height; default the whole image, as sums_window gives it), laid out in ``cols``
+    columns (accum_layout)."""
     import gpu
 
-    from c3rc_reflections.addon.gpu.compute_forward import RECORD_SHIFT, accumulate, supported
+    from c3rc_reflections.addon.gpu.compute_forward import RECORD_SHIFT, accumulate, sums_size, supported
     from c3rc_reflections.addon.gpu.targets import texture_rgba32f
 
     if not supported():
@@ -36,9 +43,10 @@ def _accumulate(rows: dict[str, np.ndarray], size: tuple[int, int], cols: int, p
     depth_img.clear(format="UINT", value=(int(np.float32(DEPTH).view(np.uint32)),))
     counter = gpu.types.GPUTexture((1, 1), format="R32UI")
     counter.clear(format="UINT", value=(n,))
-    accum = gpu.types.GPUTexture((cols * w, 8 // cols * h), format="R32UI")
+    window = window or (0, 0, w, h)
+    accum = gpu.types.GPUTexture(sums_size(window, size, cols), format="R32UI")
     accum.clear(format="UINT", value=(0,))
-    accumulate(rec, depth_img, accum, counter, (width, n), cols, positions, (w, h))
+    accumulate(rec, depth_img, accum, counter, (width, n), cols, positions, window)
     return accum
 
 
@@ -58,11 +66,12 @@ def _resolve(
     ``positions`` False: the frame reads no positions, so the passes sum and write none."""
     import gpu
 
-    from c3rc_reflections import gpu_shaders
-    from c3rc_reflections.addon.gpu.compute_forward import read_texture
-    from c3rc_reflections.addon.gpu.targets import bind, texture_rgba32f
+    from c3rc_reflections.addon.gpu.compute_forward import read_texture, resolve, sums_window
+    from c3rc_reflections.addon.gpu.targets import texture_rgba32f
 
     h, w = weights.shape
+    rx, ry, rw, rh = rect if rect is not None else (0, 0, w, h)
+    window = sums_window((rx, ry, rw, rh), (w, h))  # the rectangle and its ring of neighbours
     ys, xs = np.nonzero(weights > 0)
     n = len(xs)
     ones = np.ones(n)
@@ -76,35 +85,22 @@ def _resolve(
         (w, h),
         cols,
         positions,
+        window,
     )
-    size = {"width": w, "height": h}
     color = gpu.types.GPUTexture((w, h), format="RGBA32F")
     position = gpu.types.GPUTexture((w, h), format="RGBA32F")
     color.clear(format="FLOAT", value=(0.125,) * 4)
     position.clear(format="FLOAT", value=(0.375,) * 4)
-    rx, ry, rw, rh = rect if rect is not None else (0, 0, w, h)
     hit = np.zeros((h, w), bool) if traced is None else traced
     self_color = texture_rgba32f(np.where(hit[..., None], [0.25, 0.25, 0.25, 1.0], 0.0).reshape(-1, 4), w)[0]
     self_pos = texture_rgba32f(np.where(hit[..., None], [0.75, 0.75, 0.75, 1.0], 0.0).reshape(-1, 4), w)[0]
-    shader = bind(
-        gpu_shaders.get("forward_resolve"),
-        ints={**size, "rect_x": rx, "rect_y": ry, "acc_cols": cols, "positions": int(positions)},
-        images={
-            "accum_img": accum,
-            "color_out": color,
-            "position_out": position,
-            "self_color": self_color,
-            "self_pos": self_pos,
-        },
-    )
-    gpu.compute.dispatch(shader, -(-rw // 8), -(-rh // 8), 1)
+    images = {"color_out": color, "position_out": position, "self_color": self_color, "self_pos": self_pos}
+    resolve(accum, cols, window, (rx, ry, rw, rh), (w, h), positions, images)
     out = read_texture(color)
     pos = read_texture(position)
     inside = np.zeros((h, w), bool)
     inside[ry : ry + rh, rx : rx + rw] = True
-    # Whole work groups run: up to 7 pixels past the rectangle's far edges are resolved too.
-    reached = np.zeros((h, w), bool)
-    reached[ry : ry + -(-rh // 8) * 8, rx : rx + -(-rw // 8) * 8] = True
+    reached = inside  # the resolve writes the rectangle's pixels, no other
     assert np.array_equal(out[~reached], np.full((np.count_nonzero(~reached), 4), 0.125, np.float32))
     assert np.array_equal(pos[~reached], np.full((np.count_nonzero(~reached), 4), 0.375, np.float32))
     out, pos = out * reached[..., None], pos * reached[..., None]
@@ -156,7 +152,8 @@ def test_a_pixel_the_splats_leave_empty_shows_the_traced_second_hit(gpu_info):
 def test_only_the_reflectors_rectangle_is_resolved(gpu_info):
     """Pass 3 runs over the reflectors' screen rectangle (the composite reads no other pixel): inside
     it, the same pixels show as when the whole viewport is resolved; outside, the images keep what
-    they held (the frame clears them)."""
+    they held. Its sums are those of the rectangle and its ring of neighbours (sums_window): the
+    ring decides whether a pixel on its edge lies in a crack."""
     rng = np.random.default_rng(3)
     w = np.where(rng.random((40, 48)) < 0.6, rng.choice([0.3, 1.0], (40, 48)), 0.0)
     traced = rng.random((40, 48)) < 0.3
@@ -166,6 +163,18 @@ def test_only_the_reflectors_rectangle_is_resolved(gpu_info):
     x, y, rw, rh = rect
     assert part[y : y + rh, x : x + rw].any()
     assert np.array_equal(part[y : y + rh, x : x + rw], whole[y : y + rh, x : x + rw])
+
+
+def test_a_crack_on_the_rectangles_edge_fills_from_neighbours_outside_it(gpu_info):
+    """A one-pixel hole on the rectangle's edge has 8 covered neighbours, 3 of them outside the
+    rectangle: their sums are kept (sums_window's ring), so it fills as when the whole is resolved."""
+    w = np.zeros((24, 24))
+    w[4:20, 4:20] = 1.0
+    w[10, 9] = 0.3  # the hole: row 10, column 9
+    # the hole on the rectangle's left, bottom, right and top edges
+    for rect in ((9, 5, 8, 10), (3, 10, 12, 6), (2, 5, 8, 10), (5, 3, 10, 8)):
+        assert _resolve(w, None, rect)[10, 9]
+    assert _resolve(w)[10, 9]
 
 
 @pytest.mark.parametrize("cols", [2, 8, 1])

@@ -150,6 +150,30 @@ def accum_layout(width: int, height: int, limit: int) -> int:
     return fits[0]
 
 
+SUMS_STEP = 32  # the sums' window is allocated in steps of this many pixels, so a moving view keeps it
+
+
+def sums_window(
+    rect: tuple[int, int, int, int] | None, viewport: tuple[int, int]
+) -> tuple[int, int, int, int]:
+    """(x, y, width, height): the pixels whose sums pass 3 (forward_resolve) reads, the reflectors'
+    screen rectangle ``rect`` (None: the viewport) and its ring of neighbours, within the viewport.
+    Pass 2 sums only those: a frame clears the window, not the viewport (the bench's frame: 0.5
+    against 2.3 ms a clear on llvmpipe)."""
+    w, h = viewport
+    rx, ry, rw, rh = rect if rect is not None else (0, 0, w, h)
+    x0, y0 = max(rx - 1, 0), max(ry - 1, 0)
+    x1, y1 = min(rx + rw + 1, w), min(ry + rh + 1, h)
+    return x0, y0, max(x1 - x0, 1), max(y1 - y0, 1)
+
+
+def sums_size(window: tuple[int, int, int, int], viewport: tuple[int, int], cols: int) -> tuple[int, int]:
+    """The sums' image for ``window``: its pixels rounded up to SUMS_STEP (at most the viewport's),
+    ACC_CHANNELS texels each in the accum_layout of ``cols`` columns."""
+    w, h = (min(-(-n // SUMS_STEP) * SUMS_STEP, full) for n, full in zip(window[2:], viewport, strict=True))
+    return cols * max(w, window[2]), ACC_CHANNELS // cols * max(h, window[3])
+
+
 class ComputeForward:
     """Runs the three passes; keeps its images between frames while they are large enough."""
 
@@ -312,7 +336,8 @@ class ComputeForward:
         capacity = min(capacity, *(t.width * t.height for t in (*rec.values(), *proj.values())))
         depth = self._image("depth", (w, h), "R32UI")
         cols = accum_layout(w, h, int(gpu.capabilities.max_texture_size_get()))
-        accum = self._image("accum", (cols * w, ACC_CHANNELS // cols * h), "R32UI")
+        window = sums_window(frame.rect, (w, h))
+        accum = self._image("accum", sums_size(window, (w, h), cols), "R32UI")
         # records; (1, 0): the second hits among them; (2, 0): the second-hit rays not traced;
         # (3, 0): the pixels whose rays are traced (forward_self's list)
         counter = self._image("counter", (4, 1), "R32UI")
@@ -405,25 +430,26 @@ class ComputeForward:
         if records > capacity:
             return color, position, {"splat_records": records, "invocations": int(sum(totals))}
 
-        size = {"width": w, "height": h}
-        accumulate(rec, depth, accum, counter, (capacity, records), cols, frame.positions, (w, h))
+        accumulate(rec, depth, accum, counter, (capacity, records), cols, frame.positions, window)
         if PROFILE:
             sync(color)
             t_acc = time.perf_counter()
 
-        rx, ry, rw, rh = frame.rect if frame.rect is not None else (0, 0, w, h)
-        if (rw, rh) != (w, h):  # outside the rectangle the images stay empty
-            # (the positions, where read: without them the position image is neither written nor cleared)
-            for tex in (color, position) if frame.positions else (color,):
-                tex.clear(format="FLOAT", value=(0.0, 0.0, 0.0, 0.0))
-        resolve = bind(
-            gpu_shaders.get("forward_resolve"),
-            ints={**size, "rect_x": rx, "rect_y": ry, "acc_cols": cols, "positions": int(frame.positions)},
-            images={"accum_img": accum, "color_out": color, "position_out": position, **traced},
+        rect = frame.rect if frame.rect is not None else (0, 0, w, h)
+        if frame.positions and rect[2:] != (w, h):
+            # Outside the rectangle the positions, read back whole, stay empty. The colour is read
+            # at the reflectors' pixels only (the composite), all within it: not cleared (1.9 ms a
+            # 512 x 512 frame on llvmpipe).
+            position.clear(format="FLOAT", value=(0.0, 0.0, 0.0, 0.0))
+        resolve(
+            accum,
+            cols,
+            window,
+            rect,
+            (w, h),
+            frame.positions,
+            {"color_out": color, "position_out": position, **traced},
         )
-        if rw > 0 and rh > 0:
-            with GPU_CLOCK:
-                gpu.compute.dispatch(resolve, -(-rw // 8), -(-rh // 8), 1)
         info = {"splat_records": records, "invocations": int(sum(totals))}
         if hits is not None:
             counts = np.asarray(read_texture_data(counter), np.uint32).ravel()
@@ -546,12 +572,12 @@ def accumulate(
     records: tuple[int, int],
     cols: int,
     positions: bool,
-    size: tuple[int, int],
+    window: tuple[int, int, int, int],
 ) -> None:
     """Pass 2 (forward_accumulate): the splat records' weighted sums into ``accum`` (``cols`` columns,
-    accum_layout), against the push-back depths in ``depth``. ``records``: (the record images'
-    capacity, the records in them; the shader reads their count from ``counter``); ``positions``
-    False sums the colour only."""
+    accum_layout), against the push-back depths in ``depth``, for the pixels of ``window`` (x, y,
+    width, height; sums_window). ``records``: (the record images' capacity, the records in them; the
+    shader reads their count from ``counter``); ``positions`` False sums the colour only."""
     capacity, n = records
     if n == 0:
         return
@@ -562,13 +588,43 @@ def accumulate(
             "record_shift": RECORD_SHIFT,
             "acc_cols": cols,
             "positions": int(positions),
-            "width": size[0],
-            "height": size[1],
+            **dict(zip(("acc_x", "acc_y", "acc_w", "acc_h"), window, strict=True)),
         },
         images={**rec, "depth_img": depth, "accum_img": accum, "counter_img": counter},
     )
     with GPU_CLOCK:
         gpu.compute.dispatch(shader, *work_groups(n * gpu_shaders.ACCUMULATE_LANES, "forward_accumulate"), 1)
+
+
+def resolve(
+    accum: gpu.types.GPUTexture,
+    cols: int,
+    window: tuple[int, int, int, int],
+    rect: tuple[int, int, int, int],
+    viewport: tuple[int, int],
+    positions: bool,
+    images: dict[str, gpu.types.GPUTexture],
+) -> None:
+    """Pass 3 (forward_resolve): the sums of ``window`` (accumulate's) into the reflection and
+    position images (``images``: color_out, position_out, self_color, self_pos) over ``rect``
+    (x, y, width, height) of the ``viewport``; nothing else is written."""
+    if rect[2] <= 0 or rect[3] <= 0:
+        return
+    shader = bind(
+        gpu_shaders.get("forward_resolve"),
+        ints={
+            "width": viewport[0],
+            "height": viewport[1],
+            **dict(zip(("rect_x", "rect_y", "rect_w", "rect_h"), rect, strict=True)),
+            "acc_x": window[0],
+            "acc_y": window[1],
+            "acc_cols": cols,
+            "positions": int(positions),
+        },
+        images={"accum_img": accum, **images},
+    )
+    with GPU_CLOCK:
+        gpu.compute.dispatch(shader, -(-rect[2] // 8), -(-rect[3] // 8), 1)
 
 
 def sync(tex: gpu.types.GPUTexture) -> None:
