@@ -55,6 +55,14 @@ def test_quick_bench_writes_table_rows(tmp_path, gpu_info):
         assert r["total_ms"] > 0 and r["cycles_1spp_ms"] > 0 and 0 < r["valid_ratio"] <= 1
         assert r["total_ms"] >= r["culling_ms"] and r["total_ms"] >= r["projection_ms"]
         assert r["cpu_ms"] > 0 and r["gpu_ms"] > 0 and r["cpu_ms"] + r["gpu_ms"] <= 1.5 * r["total_ms"]
+    # The 37k frame and Cycles in turns: each pair's ratio is its own C3RC total over its Cycles frame.
+    h2h = result["head_to_head"]
+    assert len(h2h["pairs"]) == 3 and h2h["points"] == 37_000
+    for p in h2h["pairs"]:
+        assert p["total_ms"] > 0 and p["cycles_1spp_ms"] > 0 and p["cpu_ms"] > 0
+        assert p["ratio"] == pytest.approx(p["total_ms"] / p["cycles_1spp_ms"], rel=0.01)
+    assert h2h["min_ratio"] <= h2h["median_ratio"] <= h2h["max_ratio"]
+    assert "## C3RC against Cycles 1 spp in turns" in md.read_text()
     scaling = result["reflector_scaling"]  # each size on each forward path
     assert [r["forward_path"] for r in scaling] == (["compute", "vertex"] if compute else ["vertex"]) * 2
     assert all(r["cpu_ms"] > 0 and r["gpu_ms"] > 0 for r in scaling)

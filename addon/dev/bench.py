@@ -158,6 +158,21 @@ def _valid_ratio(renderer: object, inputs: object) -> float:
 
 def cycles_frame_ms(scene: dict, points_mesh: tuple, repeats: int = 3, samples: int = 1) -> float:
     """Wall time of a Cycles frame (scene sync included) of the same view, teapot mirror + bunny."""
+    _cycles_scene(scene, points_mesh, samples)
+    return round(_median([_cycles_render_ms() for _ in range(repeats)]), 1)
+
+
+def _cycles_render_ms() -> float:
+    """One Cycles frame of the open file's scene (scene sync included), ms."""
+    import bpy
+
+    t0 = time.perf_counter()
+    bpy.ops.render.render()
+    return 1000 * (time.perf_counter() - t0)
+
+
+def _cycles_scene(scene: dict, points_mesh: tuple, samples: int = 1) -> None:
+    """A new file with the bench's view in Cycles (teapot mirror + bunny, a sun), its kernels loaded."""
     import bpy
     from mathutils import Matrix
 
@@ -192,12 +207,58 @@ def cycles_frame_ms(scene: dict, points_mesh: tuple, repeats: int = 3, samples: 
     sc.render.resolution_x, sc.render.resolution_y = RESOLUTION
     sc.render.resolution_percentage = 100
     bpy.ops.render.render()  # warm-up: kernel load
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        bpy.ops.render.render()
-        times.append(time.perf_counter() - t0)
-    return round(1000 * _median(times), 1)
+
+
+# C3RC frames a turn, back to back as a camera move draws them in the viewport: the first after a
+# Cycles frame meets caches Cycles emptied (measured: 10-20 % slower than the next ones).
+C3RC_FRAMES_A_TURN = 3
+
+
+def bench_head_to_head(data_dir: str | None, pairs: int) -> dict:
+    """The 37k-point teapot + bunny frame (default paths, after a camera move) against Cycles 1 spp of
+    the same view, in turns: ``pairs`` times a Cycles frame and then C3RC_FRAMES_A_TURN C3RC ones, the
+    median of those taken. Both meet the same load, which on this shared machine swings by 2-3x between
+    minutes, so the ratio of each pair is the reading; its median and range are reported."""
+    from ..gpu.renderer import ReflectionRenderer
+
+    scene = bench_core.bench_scene(data_dir, points=COMPARE_PATHS_AT)
+    inputs, _ = _frame_inputs(scene, scene["points"])
+    inputs.lod_px = DEFAULT_LOD_PX
+    _cycles_scene(scene, scene["diffuse"])
+    r = ReflectionRenderer(budget_mb=2048)
+    try:
+        r.render(inputs)  # warm-up: shader JIT and uploads
+        rows = []
+        for _ in range(pairs):
+            cycles_ms = _cycles_render_ms()
+            frames = []
+            for _ in range(C3RC_FRAMES_A_TURN):
+                r.forget_plan()  # a moved camera: no candidate reuse
+                frames.append(r.render(inputs)["stats"])
+            s = sorted(frames, key=lambda f: f.times_ms["total"])[len(frames) // 2]  # the median frame
+            total = s.times_ms["total"]
+            rows.append(
+                {
+                    "cycles_1spp_ms": round(cycles_ms, 1),
+                    "total_ms": round(total, 1),
+                    "cpu_ms": round(s.cpu_ms, 1),
+                    "gpu_ms": round(s.gpu_ms, 1),
+                    "ratio": round(total / cycles_ms, 3),
+                }
+            )
+    finally:
+        r.free()
+    ratios = [x["ratio"] for x in rows]
+    return {
+        "points": COMPARE_PATHS_AT,
+        "forward_path": s.forward_path,
+        "cull_path": s.cull_path,
+        "pairs": rows,
+        "median_ratio": round(_median(ratios), 3),
+        "min_ratio": min(ratios),
+        "max_ratio": max(ratios),
+        "median_cpu_ms": round(_median([x["cpu_ms"] for x in rows]), 1),
+    }
 
 
 COMPARE_PATHS_AT = 37_000  # points: the Table 2 row measured with both forward paths
@@ -541,6 +602,7 @@ def markdown(result: dict) -> str:
             "numpy, and time inside draws, dispatches and read-backs (llvmpipe runs them on the same cores).",
             "",
             *_lod_summary(result["rows"]),
+            *_head_to_head_section(result.get("head_to_head")),
             "## Scaling with reflector triangles (UV-sphere mirror, 37k points)",
             "",
             _table(
@@ -651,6 +713,34 @@ def _lod_summary(rows: list[dict]) -> list[str]:
     return out + ([""] if out else [])
 
 
+def _head_to_head_section(h: dict | None) -> list[str]:
+    """The interleaved C3RC / Cycles pairs (bench_head_to_head) as a table and their ratio."""
+    if not h:
+        return []
+    return [
+        f"## C3RC against Cycles 1 spp in turns ({h['points']:,} points, {RESOLUTION[0]}x{RESOLUTION[1]})",
+        "",
+        "The table above measures each row apart; here a Cycles frame and a C3RC frame",
+        f"({h['forward_path']} path, culling on {h['cull_path']}, after a camera move) alternate",
+        f"{len(h['pairs'])} times, so both meet the same load. The issue's bar: C3RC's total no slower",
+        "than Cycles' (ratio <= 1; the goal 0.5).",
+        "",
+        _table(
+            h["pairs"],
+            [
+                ("Cycles 1 spp ms", "cycles_1spp_ms"),
+                ("C3RC total ms", "total_ms"),
+                ("CPU ms", "cpu_ms"),
+                ("GPU ms", "gpu_ms"),
+                ("C3RC / Cycles", "ratio"),
+            ],
+        ),  # fmt: skip
+        f"- C3RC / Cycles 1 spp: median {h['median_ratio']:.2f} (pairs {h['min_ratio']:.2f} to "
+        f"{h['max_ratio']:.2f}); C3RC's CPU ms: median {h['median_cpu_ms']:.1f} (the bar: 5)",
+        "",
+    ]
+
+
 def main(args: argparse.Namespace) -> int:
     data = args.data or bench_core.DEFAULT_DATA_DIR
     sizes = (10_000, 37_000) if args.quick else PAPER_SIZES
@@ -674,6 +764,10 @@ def main(args: argparse.Namespace) -> int:
         print("rendering ...", flush=True)
         # Table 2 rows: the keys the issue names (scene, points, reflector_triangles, kdtree_ms, ...).
         result["rows"] = bench_render(data, sizes, args.repeats, cycles=True)
+        print("head to head ...", flush=True)
+        result["head_to_head"] = bench_head_to_head(
+            data, max(args.repeats, 3) if args.quick else 2 * args.repeats + 1
+        )
         print("reflector scaling ...", flush=True)
         segs = (16, 32) if args.quick else (16, 32, 64, 128, 256, 448)  # 448: 200k triangles
         result["reflector_scaling"] = bench_reflector_scaling(data, segs, args.repeats)
