@@ -38,6 +38,7 @@ MAX_LEVELS = 2  # at most 16 cameras per triangle
 EXTRA_PER_CAMERA = 3  # the frame's new cameras at most this many times its cameras ...
 EXTRA_FLOOR = 8192  # ... or this many, whichever is more (a coarse mesh has few cameras to start with)
 _EDGES = ((0, 1), (1, 2), (2, 0))
+_EDGE_ENDS = (np.array([0, 1, 2]), np.array([1, 2, 0]))  # _EDGES' first and second ends
 _PIECES = np.array([[0, 3, 5], [3, 1, 4], [5, 4, 2], [3, 4, 5]])  # corners 0-2, edge midpoints 3-5
 
 
@@ -95,11 +96,11 @@ def _error_px(
     v: np.ndarray, d: np.ndarray, d_mid: np.ndarray, px: np.ndarray, front: np.ndarray, reach: np.ndarray
 ) -> np.ndarray:
     """ray_error_px with the corners' pixel positions ``px`` (N, 3, 2) and ``front`` (N, 3) given."""
-    err = np.zeros(len(v))
-    for k, (a, b) in enumerate(_EDGES):  # three edges
-        edge_px = np.hypot(px[:, a, 0] - px[:, b, 0], px[:, a, 1] - px[:, b, 1])
-        err = np.maximum(err, _edge_bound(v[:, a], v[:, b], d[:, a], d[:, b], d_mid[:, k], edge_px, reach))
-    return np.where(np.all(front, axis=1), err, 0.0)
+    # The three edges (01, 12, 20) at once: (N, 3) per quantity, a third of the numpy calls.
+    a, b = _EDGE_ENDS
+    edge_px = np.hypot(px[:, a, 0] - px[:, b, 0], px[:, a, 1] - px[:, b, 1])
+    err = _edge_bound(v[:, a], v[:, b], d[:, a], d[:, b], d_mid, edge_px, reach[:, None])
+    return np.where(np.all(front, axis=1), np.maximum(err.max(axis=1), 0.0), 0.0)
 
 
 def _edge_bound(
@@ -112,7 +113,8 @@ def _edge_bound(
     reach: np.ndarray,
 ) -> np.ndarray:
     """(N,) the bound of one edge (ends va, vb with rays da, db; the exact ray d_mid at its midpoint;
-    its length on screen edge_px): delta edge_px reach / (l + alpha reach), 0 where undefined."""
+    its length on screen edge_px): delta edge_px reach / (l + alpha reach), 0 where undefined. Any
+    leading shape (N, 3 edges) works alike."""
     lin, _ = _normalize(da + db)
     delta, alpha = norm(d_mid - lin), norm(da - db)
     with np.errstate(divide="ignore", invalid="ignore"):
