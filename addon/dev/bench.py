@@ -726,7 +726,7 @@ def _head_to_head_section(h: dict | None) -> list[str]:
         "than Cycles' (ratio <= 1; the goal 0.5).",
         "",
         _table(
-            h["pairs"],
+            [{**p, "ratio": f"{p['ratio']:.2f}"} for p in h["pairs"]],  # two decimals: 1.04 is not 1.0
             [
                 ("Cycles 1 spp ms", "cycles_1spp_ms"),
                 ("C3RC total ms", "total_ms"),
