@@ -434,7 +434,6 @@ SPECS: dict[str, ShaderSpec] = {
         defines=(("MIN_KEPT", f"{MIN_KEPT}.0"),),  # c3rc_footprint.glsl's
         local_size=(64, 1, 1),
     ),
-    # A reflector's screen area and its share in too-small triangles (gpu/construct.py).
     # The construction's fold and level-of-detail bounds for cameras it did not make (refined pieces).
     "c3rc_camera_bounds": ShaderSpec(
         "c3rc_camera_bounds.comp.glsl",
@@ -445,6 +444,7 @@ SPECS: dict[str, ShaderSpec] = {
         defines=(("TRI_SHIFT", str(CONSTRUCT_TRI_SHIFT)),),
         local_size=(64, 1, 1),
     ),
+    # A reflector's screen area and its share in too-small triangles (gpu/construct.py).
     "c3rc_screen_share": ShaderSpec(
         "c3rc_screen_share.comp.glsl",
         push=(("MAT4", "view_proj"), ("VEC4", "screen"), ("INT", "n_tris")),

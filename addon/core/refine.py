@@ -38,7 +38,8 @@ MAX_LEVELS = 2  # at most 16 cameras per triangle
 EXTRA_PER_CAMERA = 3  # the frame's new cameras at most this many times its cameras ...
 EXTRA_FLOOR = 8192  # ... or this many, whichever is more (a coarse mesh has few cameras to start with)
 _EDGES = ((0, 1), (1, 2), (2, 0))
-_EDGE_ENDS = (np.array([0, 1, 2]), np.array([1, 2, 0]))  # _EDGES' first and second ends
+# _EDGES' first ends, then their second ends
+_EDGE_ENDS = tuple(np.array(ends) for ends in zip(*_EDGES, strict=True))
 _PIECES = np.array([[0, 3, 5], [3, 1, 4], [5, 4, 2], [3, 4, 5]])  # corners 0-2, edge midpoints 3-5
 
 

@@ -720,10 +720,11 @@ def _head_to_head_section(h: dict | None) -> list[str]:
     return [
         f"## C3RC against Cycles 1 spp in turns ({h['points']:,} points, {RESOLUTION[0]}x{RESOLUTION[1]})",
         "",
-        "The table above measures each row apart; here a Cycles frame and a C3RC frame",
-        f"({h['forward_path']} path, culling on {h['cull_path']}, after a camera move) alternate",
-        f"{len(h['pairs'])} times, so both meet the same load. The issue's bar: C3RC's total no slower",
-        "than Cycles' (ratio <= 1; the goal 0.5).",
+        "The table above measures each row apart; here a Cycles frame and then",
+        f"{C3RC_FRAMES_A_TURN} C3RC frames back to back ({h['forward_path']} path, culling on",
+        f"{h['cull_path']}, each after a camera move; their median is the row's) take turns",
+        f"{len(h['pairs'])} times, so both meet the same load. The issue's bar: C3RC's total no",
+        "slower than Cycles' (ratio <= 1; the goal 0.5).",
         "",
         _table(
             [{**p, "ratio": f"{p['ratio']:.2f}"} for p in h["pairs"]],  # two decimals: 1.04 is not 1.0

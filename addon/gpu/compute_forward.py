@@ -171,7 +171,7 @@ def sums_size(window: tuple[int, int, int, int], viewport: tuple[int, int], cols
     """The sums' image for ``window``: its pixels rounded up to SUMS_STEP (at most the viewport's),
     ACC_CHANNELS texels each in the accum_layout of ``cols`` columns."""
     w, h = (min(-(-n // SUMS_STEP) * SUMS_STEP, full) for n, full in zip(window[2:], viewport, strict=True))
-    return cols * max(w, window[2]), ACC_CHANNELS // cols * max(h, window[3])
+    return cols * w, ACC_CHANNELS // cols * h
 
 
 class ComputeForward:
