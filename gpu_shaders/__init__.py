@@ -20,7 +20,14 @@ from .blocks import C3RC_FRAME, C3RC_SURFACE, UniformBlock
 HERE = Path(__file__).resolve().parent
 SOLVER = ("c3rc_lib.glsl", "c3rc_tables.glsl")  # the C3RC projection and its tables, before a main()
 # The forward phase's (both paths): the solver, shading, and the base's visibility.
-FORWARD_LIB = (*SOLVER, "c3rc_lamps.glsl", "c3rc_shading.glsl", "c3rc_environment.glsl", "c3rc_visible.glsl")
+FORWARD_LIB = (
+    *SOLVER,
+    "c3rc_lamps.glsl",
+    "c3rc_shadow.glsl",
+    "c3rc_shading.glsl",
+    "c3rc_environment.glsl",
+    "c3rc_visible.glsl",
+)
 
 _cache: dict[str, object] = {}
 
@@ -271,9 +278,10 @@ SPECS: dict[str, ShaderSpec] = {
         # view table (view_lut_tex) are its variants' switches (composite_name).
         push=(("MAT4", "viewproj"), ("MAT4", "model")),
         block=(C3RC_SURFACE, "surface"),
-        samplers=("reflection_tex", "env_tex", "lights_tex", "view_lut_tex"),
+        # shadow_tex, shadow_tab: the frame's shadow atlas, for a non-metallic layer
+        samplers=("reflection_tex", "env_tex", "lights_tex", "view_lut_tex", "shadow_tex", "shadow_tab"),
         smooth=(("VEC3", "v_world"), ("VEC3", "v_normal")),
-        fragment_lib=("c3rc_lamps.glsl", "c3rc_environment.glsl", "c3rc_valid.glsl"),
+        fragment_lib=("c3rc_lamps.glsl", "c3rc_shadow.glsl", "c3rc_environment.glsl", "c3rc_valid.glsl"),
         view_lut=True,
         # its C3RC_* switches' defines: below, _composite_variants
     ),

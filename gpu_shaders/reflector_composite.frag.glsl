@@ -2,7 +2,7 @@
 // from their neighbours, the environment and the lamps' highlights elsewhere, weighted by the
 // reflector's Fresnel as Cycles' Principled BSDF at roughness 0: a metal's Schlick curve from its base
 // colour (Cycles' F82 model with a white tint), a dielectric's exact Fresnel of its IOR over a diffuse
-// layer of its base colour lit by the world and the lamps, mixed by metallic.
+// layer of its base colour lit by the world and the lamps (with their shadows), mixed by metallic.
 //
 // Compiled per frame's needs (gpu_shaders.composite_name): C3RC_OUTPUT 0 linear, 1 sRGB, 2 the view
 // table; C3RC_ENV_IMAGE the world's image, else its colour; C3RC_DIELECTRIC a non-metallic layer;
@@ -103,11 +103,20 @@ void main()
   if (m < 1.0) {
     float f = fresnel_dielectric(c, max(surface.eye.w, 1.0 + 1.0e-4));
     vec3 nd = dot(view, n) > 0.0 ? -n : n;  // the lit side faces the eye
-    vec3 irradiance = surface.env_color.rgb * 3.14159265;  // a uniform world of radiance L gives pi L
-    for (int i = 0; i < int(surface.params.z); i++) {
-      irradiance += c3rc_lamp(i, v_world, nd);
+    // Lit as the reflected points are: the world's irradiance, each lamp through the shadow atlas
+    // (frame-relative coordinates, as the forward phase drew it).
+    vec3 P = v_world - surface.origin.xyz;
+    int n_lights = int(surface.params.z), tiles = int(surface.origin.w + 0.5);
+    vec3 lamps = vec3(0.0);
+    for (int i = 0; i < n_lights; i++) {
+      vec3 e = c3rc_lamp(i, v_world, nd);
+      if (tiles > 0 && any(greaterThan(e, vec3(0.0)))) {
+        e *= c3rc_lamp_visibility(i, P, nd, n_lights, tiles);
+      }
+      lamps += e;
     }
-    result += (1.0 - m) * (f * color + (1.0 - f) * surface.tint.rgb * irradiance / 3.14159265);
+    vec3 light = C3RC_SH_LIGHT(surface, nd) + lamps / 3.14159265;  // E / pi
+    result += (1.0 - m) * (f * color + (1.0 - f) * surface.tint.rgb * light);
   }
 #endif
   color = result;

@@ -171,6 +171,8 @@ class _FrameSetup:
     env_tex: object = None  # the world image for the reflectors' own points (self-reflection)
     shadow_tex: object = None  # the lamps' shadow atlas (core/shadows.py)
     shadow_tab: object = None  # its table: each lamp's tiles, each tile's view
+    shadow_tiles: int = 0  # tiles in shadow_tex; 0: no shadows
+    sh: np.ndarray | None = None  # (9, 3) the world's light on the points (_world_light)
     brdf_tex: object = None  # the specular layer's directional albedo (core/specular.albedo_table)
     spacing: list[float] = field(default_factory=list)  # per work item: sample spacing, world units
     rect: tuple[int, int, int, int] | None = None  # the reflectors' screen rectangle (core/mirror_bvh.py)
@@ -217,6 +219,7 @@ class ReflectionRenderer:
         self._env: tuple[object, gpu.types.GPUTexture] | None = None
         self._world_sh: tuple[object, np.ndarray] | None = None  # the world image's SH, by its key
         self._shadow: tuple[object, _Shadow] | None = None  # the sun's shadow map, by what it shows
+        self._frame_setup: _FrameSetup | None = None  # the last frame's (its atlas, world light, origin)
         self._view_lut: tuple[np.ndarray, gpu.types.GPUTexture] | None = None  # the scene's view table
         self._brdf: gpu.types.GPUTexture | None = None  # the specular layer's albedo table
         # [key, MirrorMesh, its two tables, the reflectors' elevation bounds or None, the frame it
@@ -281,6 +284,7 @@ class ReflectionRenderer:
         self._gbuffer_batches.clear()
         self._env = None
         self._shadow = None
+        self._frame_setup = None
         self._view_lut = None
         self._brdf = None
         self._mirror_mesh = None
@@ -488,11 +492,13 @@ class ReflectionRenderer:
         setup.env_tex = env_tex if env_tex is not None else lights_tex  # bound, never read, without one
         setup.shadow_tex = shadow.texture if shadow.texture is not None else lights_tex
         setup.shadow_tab = shadow.table if shadow.table is not None else lights_tex
+        setup.shadow_tiles, setup.sh = shadow.tiles, sh
         setup.brdf_tex = self._brdf_texture()
         setup.spacing = [w.source.world_spacing for w in work]
         setup.rect = screen_rect(lo, hi, inputs.view_proj, inputs.viewport)
         setup.hidden_test = hidden
         setup.upload_ms = 1000 * (time.perf_counter() - t0)
+        self._frame_setup = setup  # the composite lights a non-metallic layer as the points
         return setup
 
     def draw_points(self, inputs: FrameInputs, plan: FramePlan, what: str = "color") -> dict:
@@ -928,6 +934,7 @@ class ReflectionRenderer:
         hole_radius = inputs.hole_radius if path == "vertex" else 0
         env_tex = self._environment_texture(inputs)
         lights_tex = self._lights_texture(inputs.lights)
+        lit = self._composite_light(inputs, lights_tex)
         with saved_state():
             gpu.state.depth_test_set("LESS_EQUAL")
             gpu.state.depth_mask_set(False)
@@ -945,6 +952,7 @@ class ReflectionRenderer:
                     env_color=(*inputs.background, 0.0),
                     eye=(*inputs.eye, r.ior),
                     params=(float(hole_radius), 0.0, float(len(inputs.lights)), DEPTH_BIAS),
+                    **lit["block"],
                 )
                 shader.uniform_block("surface", self._surface_ubo(k, surface))
                 # Every declared sampler is bound, used or not (Vulkan draws need them all).
@@ -952,8 +960,24 @@ class ReflectionRenderer:
                 shader.uniform_sampler("reflection_tex", reflection_tex)
                 shader.uniform_sampler("lights_tex", lights_tex)
                 shader.uniform_sampler("env_tex", env_tex if env_tex is not None else reflection_tex)
+                shader.uniform_sampler("shadow_tex", lit["shadow_tex"])
+                shader.uniform_sampler("shadow_tab", lit["shadow_tab"])
                 with GPU_CLOCK:
                     batch.draw(shader)
+
+    def _composite_light(self, inputs: FrameInputs, lights_tex: gpu.types.GPUTexture) -> dict:
+        """What lights a non-metallic reflector's diffuse layer: this frame's shadow atlas, its origin
+        and the world's SH light, as the forward phase lit the points (its _setup); without one, the
+        world alone, unshadowed."""
+        setup = self._frame_setup
+        if setup is None or setup.sh is None:
+            sh, origin, tiles, tex, tab = self._world_light(inputs), np.zeros(3), 0, lights_tex, lights_tex
+        else:
+            sh, origin, tiles = setup.sh, setup.origin, setup.shadow_tiles
+            tex, tab = setup.shadow_tex, setup.shadow_tab
+        block = {f"sh{k}": (*sh[k], 0.0) for k in range(9)}
+        block["origin"] = (*np.asarray(origin, np.float64), float(tiles))
+        return {"block": block, "shadow_tex": tex, "shadow_tab": tab}
 
     def _view_lut_texture(self, lut: np.ndarray | None) -> gpu.types.GPUTexture | None:
         """The scene's view table (core/view_lut.py) as a texture, uploaded when it changes."""

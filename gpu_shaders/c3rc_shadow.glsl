@@ -1,0 +1,58 @@
+// Light terms shared by the forward phase's points (c3rc_shading.glsl, the frame's block) and the
+// composite's non-metallic layer (reflector_composite, the surface block): the world's SH irradiance
+// and the lamps' shadow atlas. Both blocks carry sh0..sh8; both draw with the same atlas.
+
+// E(n) / pi at unit normal n from the nine SH terms sh0..sh8 of uniform block B (core/irradiance.py).
+#define C3RC_SH_LIGHT(B, n) \
+  max(B.sh0.rgb * 0.282095 + 0.488603 * (B.sh1.rgb * (n).y + B.sh2.rgb * (n).z + B.sh3.rgb * (n).x) + \
+      1.092548 * (B.sh4.rgb * (n).x * (n).y + B.sh5.rgb * (n).y * (n).z + B.sh7.rgb * (n).x * (n).z) + \
+      B.sh6.rgb * 0.315392 * (3.0 * (n).z * (n).z - 1.0) + B.sh8.rgb * 0.546274 * ((n).x * (n).x - (n).y * (n).y), \
+      vec3(0.0))
+
+// How much of lamp i reaches P (normal n), both in the atlas' frame-relative coordinates: a 3 x 3
+// percentage-closer lookup in the tile of the shadow atlas (core/shadows.py: table shadow_tab, whose
+// first n_lights rows are the lamps', atlas shadow_tex of ``tiles`` tiles) whose view holds P, after a
+// step of 1.5 texels along the normal against self-shadowing. 1 for a lamp without tiles.
+float c3rc_lamp_visibility(int i, vec3 P, vec3 n, int n_lights, int tiles)
+{
+  vec4 lamp = texelFetch(shadow_tab, ivec2(0, i), 0);
+  int first = int(lamp.x + 0.5), count = int(lamp.y + 0.5);
+  // The tile whose view holds P, then one lookup there: on a software driver a lookup inside the loop
+  // would run for every tile the lanes of a vector try.
+  int tile = -1;
+  float depth = 0.0;
+  vec2 uv = vec2(0.0);
+  for (int k = first; k < first + count && tile < 0; k++) {
+    int row = n_lights + k;
+    mat4 m = mat4(texelFetch(shadow_tab, ivec2(0, row), 0), texelFetch(shadow_tab, ivec2(1, row), 0),
+                  texelFetch(shadow_tab, ivec2(2, row), 0), texelFetch(shadow_tab, ivec2(3, row), 0));
+    vec4 where = texelFetch(shadow_tab, ivec2(4, row), 0);  // lamp position or light direction, kind
+    vec4 size = texelFetch(shadow_tab, ivec2(5, row), 0);  // texel, orthographic depth range
+    bool persp = where.w > 0.5;
+    float step_world = 1.5 * size.x * (persp ? distance(P, where.xyz) : 1.0);
+    vec3 Q = P + n * step_world;
+    vec4 c = m * vec4(Q, 1.0);
+    if (!(c.w > 0.0)) {
+      continue;
+    }
+    vec3 ndc = c.xyz / c.w;
+    if (any(greaterThan(abs(ndc.xy), vec2(1.0)))) {
+      continue;  // another tile (a cube's other face) holds it
+    }
+    depth = persp ? distance(Q, where.xyz) - step_world : ndc.z * 0.5 + 0.5 - step_world / size.y;
+    uv = clamp(ndc.xy * 0.5 + 0.5, vec2(0.0), vec2(1.0));
+    tile = k;
+  }
+  if (tile < 0) {
+    return 1.0;  // outside every tile: no caster there
+  }
+  float tile_px = float(textureSize(shadow_tex, 0).y);  // the atlas is one tile high
+  float lit = 0.0;
+  for (int dy = -1; dy <= 1; dy++) {
+    for (int dx = -1; dx <= 1; dx++) {
+      vec2 at = clamp(uv + vec2(dx, dy) / tile_px, vec2(0.0), vec2(1.0));
+      lit += depth <= textureLod(shadow_tex, vec2((float(tile) + at.x) / float(tiles), at.y), 0.0).r ? 1.0 : 0.0;
+    }
+  }
+  return lit / 9.0;
+}
