@@ -23,7 +23,7 @@ SOLVER = ("c3rc_lib.glsl", "c3rc_tables.glsl")  # the C3RC projection and its ta
 FORWARD_LIB = (
     *SOLVER,
     "c3rc_lamps.glsl",
-    "c3rc_shadow.glsl",
+    "c3rc_light_terms.glsl",
     "c3rc_shading.glsl",
     "c3rc_environment.glsl",
     "c3rc_visible.glsl",
@@ -281,7 +281,7 @@ SPECS: dict[str, ShaderSpec] = {
         # shadow_tex, shadow_tab: the frame's shadow atlas, for a non-metallic layer
         samplers=("reflection_tex", "env_tex", "lights_tex", "view_lut_tex", "shadow_tex", "shadow_tab"),
         smooth=(("VEC3", "v_world"), ("VEC3", "v_normal")),
-        fragment_lib=("c3rc_lamps.glsl", "c3rc_shadow.glsl", "c3rc_environment.glsl", "c3rc_valid.glsl"),
+        fragment_lib=("c3rc_lamps.glsl", "c3rc_light_terms.glsl", "c3rc_environment.glsl", "c3rc_valid.glsl"),
         view_lut=True,
         # its C3RC_* switches' defines: below, _composite_variants
     ),
@@ -625,13 +625,23 @@ COMPOSITE_OUTPUTS = ("linear", "srgb", "view")  # C3RC_OUTPUT 0, 1, 2 (the scene
 
 
 def composite_name(
-    output: str = "srgb", env_image: bool = False, dielectric: bool = False, hole_fill: bool = False
+    output: str = "srgb",
+    env_image: bool = False,
+    dielectric: bool = False,
+    hole_fill: bool = False,
+    rough: bool = False,
 ) -> str:
     """The SPECS name of the composite compiled for ``output`` (one of COMPOSITE_OUTPUTS), a world
-    image (else a uniform colour), a non-metallic layer, and the vertex path's gap filling."""
+    image (else a uniform colour), a non-metallic layer, the vertex path's gap filling, and a rough
+    mirror's lamp lobes."""
     if output not in COMPOSITE_OUTPUTS:
         raise ValueError(f"composite output {output!r} is not one of {COMPOSITE_OUTPUTS}")
-    switches = (("env_image", env_image), ("dielectric", dielectric), ("hole_fill", hole_fill))
+    switches = (
+        ("env_image", env_image),
+        ("dielectric", dielectric),
+        ("hole_fill", hole_fill),
+        ("rough", rough),
+    )
     flags = [name for name, on in switches if on]
     if output == "srgb" and not flags:
         return "reflector_composite"
@@ -640,14 +650,13 @@ def composite_name(
 
 def _composite_variants(base: ShaderSpec) -> dict[str, ShaderSpec]:
     variants = {}
-    for output, env, diel, fill in product(COMPOSITE_OUTPUTS, (False, True), (False, True), (False, True)):
-        switches = {
-            "C3RC_OUTPUT": str(COMPOSITE_OUTPUTS.index(output)),
-            "C3RC_ENV_IMAGE": str(int(env)),
-            "C3RC_DIELECTRIC": str(int(diel)),
-            "C3RC_HOLE_FILL": str(int(fill)),
-        }
-        variants[composite_name(output, env, diel, fill)] = replace(base, defines=tuple(switches.items()))
+    for output, *on in product(COMPOSITE_OUTPUTS, *[(False, True)] * 4):
+        switches = {"C3RC_OUTPUT": str(COMPOSITE_OUTPUTS.index(output))}
+        for macro, flag in zip(
+            ("C3RC_ENV_IMAGE", "C3RC_DIELECTRIC", "C3RC_HOLE_FILL", "C3RC_ROUGH"), on, strict=True
+        ):
+            switches[macro] = str(int(flag))
+        variants[composite_name(output, *on)] = replace(base, defines=tuple(switches.items()))
     return variants
 
 

@@ -1,7 +1,7 @@
 // Shading of a reflected point, shared by both forward paths: Cycles' diffuse under the frame's sun
 // (light_dir, light_color = strength / pi x colour), the lamps of lights_tex, each shadowed through the
-// shadow atlas, and the world (a uniform colour, or an image's irradiance in spherical harmonics), the
-// last two by c3rc_shadow.glsl. The lamp formulas are addon/core/lights.py's, checked against Cycles
+// shadow atlas, and the world (a uniform colour, or an image's irradiance in spherical harmonics), under
+// a GGX layer; the shadows, the world's SH and the GGX lobe from c3rc_light_terms.glsl. The lamp formulas are addon/core/lights.py's, checked against Cycles
 // (tests/test_lights.py).
 // frame.shade == 0 keeps the points' own colours.
 
@@ -25,29 +25,6 @@ vec2 c3rc_env_brdf(float roughness, float nv)
   vec2 e00 = texelFetch(brdf_tex, i0, 0).xy, e10 = texelFetch(brdf_tex, i0 + ivec2(1, 0), 0).xy;
   vec2 e01 = texelFetch(brdf_tex, i0 + ivec2(0, 1), 0).xy, e11 = texelFetch(brdf_tex, i0 + ivec2(1, 1), 0).xy;
   return mix(mix(e00, e10, f.x), mix(e01, e11, f.x), f.y);
-}
-
-// GGX x height-correlated Smith visibility x Schlick's Fresnel: the layer's BRDF for unit n, v, l.
-vec3 c3rc_ggx(vec3 n, vec3 v, vec3 l, float roughness, vec3 f0)
-{
-  float nl = dot(n, l);
-  if (!(nl > 0.0)) {
-    return vec3(0.0);
-  }
-  float a2 = pow(roughness, 4.0);
-  vec3 h = normalize(v + l);
-  float nh = clamp(dot(n, h), 0.0, 1.0), nv = clamp(dot(n, v), 1.0e-4, 1.0);
-  float d = nh * nh * (a2 - 1.0) + 1.0;
-  float vis = 0.5 / max(nl * sqrt(nv * nv * (1.0 - a2) + a2) + nv * sqrt(nl * nl * (1.0 - a2) + a2), 1.0e-12);
-  float vh = clamp(dot(v, h), 0.0, 1.0);
-  return a2 / (C3RC_PI * d * d) * vis * (f0 + (1.0 - f0) * pow(1.0 - vh, 5.0));
-}
-
-// The unit direction from P towards lamp i (a sun's: against its direction; an area lamp's: its centre).
-vec3 c3rc_lamp_dir(int i, vec3 P)
-{
-  vec4 a = texelFetch(lights_tex, ivec2(0, i), 0), b = texelFetch(lights_tex, ivec2(1, i), 0);
-  return int(a.w + 0.5) == 0 ? -b.xyz : normalize(a.xyz - P);
 }
 
 // A reflected point's colour, seen from V (unit, towards the mirror point that shows it). gloss:

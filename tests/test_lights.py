@@ -264,3 +264,45 @@ def test_a_tiny_lamps_highlight_is_spread_by_cycles_pixel_filter(gpu_info):
     assert want.max() > 0 and got.max() > 0
     assert np.abs(got - want).max() < 0.05 * want.max(), (np.round(got[2:5, 2:5]), np.round(want[2:5, 2:5]))
     assert np.count_nonzero(img > 1e-3) == np.count_nonzero(want > 1e-3)  # nothing outside the filter
+
+
+@pytest.mark.gpu
+def test_a_rough_mirrors_lamp_spreads_by_cycles_ggx_lobe(gpu_info):
+    """A planar metal mirror of roughness 0.3 under a small point lamp: each pixel holds the lamp's
+    irradiance x Cycles' GGX lobe (height-correlated Smith) for the pixel's view and the lamp's
+    direction, alpha widened by the lamp's angular radius; a white metal's Fresnel is 1."""
+    from c3rc_reflections.addon.core.frame import Reflector
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    lamp_at, eye, radius, power = np.array([0.3, 1.0, 2.0]), np.array([0.0, -3.0, 2.0]), 0.02, 50.0
+    lamp = Light("POINT", (power,) * 3, lamp_at, np.array([0.0, 0.0, -1.0]), radius=radius)
+    v, f, n = S.plane_reflector(6.0, 4)
+    inp = S.inputs((v, f, n), [], eye=tuple(eye), target=(0.2, 0.9, -1.0), size=(128, 128), srgb=False,
+                   lights=[lamp], background=(0.0, 0.0, 0.0), self_reflection=False, shadows=False)  # fmt: skip
+    inp.reflectors = [Reflector("R", v, f, n, roughness=0.3)]
+    r = ReflectionRenderer(forward_path="vertex")
+    img = r.render(inp)["image"][..., 0].astype(np.float64)
+    r.free()
+    o, d = raytrace.pixel_rays(inp.view_proj, inp.viewport)
+    on = d[..., 2] < 0
+    x = o - (o[..., 2:] / np.where(on, d[..., 2], -1.0)[..., None]) * d  # on z = 0
+    to = lamp_at - x
+    dist2 = np.sum(to**2, -1)
+    lv, vv = to / np.sqrt(dist2)[..., None], -d
+    alpha = 0.3**2 + 0.5 * np.arcsin(radius / np.sqrt(dist2))
+    a2 = alpha**2
+    h = (lv + vv) / np.linalg.norm(lv + vv, axis=-1, keepdims=True)
+    nh, nl, nv = h[..., 2], lv[..., 2], vv[..., 2]
+    ggx = a2 / (np.pi * (nh**2 * (a2 - 1) + 1) ** 2)
+    vis = 0.5 / (nl * np.sqrt(nv**2 * (1 - a2) + a2) + nv * np.sqrt(nl**2 * (1 - a2) + a2))
+    want = np.where(
+        on & (np.abs(x[..., :2]) < 2.9).all(-1),
+        ggx * vis * power * nl / (4 * np.pi * (dist2 + radius**2)),
+        0.0,
+    )
+    lobe = want > 0.02 * want.max()
+    assert lobe.sum() > 200  # many pixels wide, not a point
+    rel = np.abs(img[lobe] - want[lobe]) / want[lobe]
+    assert np.median(rel) < 0.01 and np.percentile(rel, 95) < 0.03, (np.median(rel), np.percentile(rel, 95))
+    peak = [np.array(np.unravel_index(np.argmax(a), a.shape)) for a in (img, want)]
+    assert np.abs(peak[0] - peak[1]).max() <= 1, peak

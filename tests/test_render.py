@@ -219,16 +219,23 @@ def test_the_composite_is_compiled_for_what_the_frame_shows(renderer):
     from c3rc_reflections.addon.core.color import linear_to_srgb
 
     names = {
-        gpu_shaders.composite_name(o, e, d, f)
+        gpu_shaders.composite_name(o, e, d, f, g)
         for o in gpu_shaders.COMPOSITE_OUTPUTS
         for e in (False, True)
         for d in (False, True)
         for f in (False, True)
+        for g in (False, True)
     }
-    assert len(names) == 24 and names <= set(gpu_shaders.SPECS)
+    assert len(names) == 48 and names <= set(gpu_shaders.SPECS)
     assert all(n.isidentifier() for n in names)  # it names the shader's GLSL interface
-    view = dict(gpu_shaders.SPECS[gpu_shaders.composite_name("view", True, True)].defines)
-    assert view == {"C3RC_OUTPUT": "2", "C3RC_ENV_IMAGE": "1", "C3RC_DIELECTRIC": "1", "C3RC_HOLE_FILL": "0"}
+    view = dict(gpu_shaders.SPECS[gpu_shaders.composite_name("view", True, True, rough=True)].defines)
+    assert view == {
+        "C3RC_OUTPUT": "2",
+        "C3RC_ENV_IMAGE": "1",
+        "C3RC_DIELECTRIC": "1",
+        "C3RC_HOLE_FILL": "0",
+        "C3RC_ROUGH": "1",
+    }
     with pytest.raises(ValueError, match="not one of"):
         gpu_shaders.composite_name("agx")
     # The same frame written linear and as sRGB: each variant applies its own output.

@@ -345,6 +345,7 @@ def reflector_of(mesh: MeshData) -> Reflector:
         mesh.two_sided,
         metallic=float(np.clip(mesh.metallic, 0.0, 1.0)),
         ior=float(mesh.ior),
+        roughness=float(np.clip(mesh.roughness, 0.0, 1.0)),
         shape_key=shape_key(mesh),
         pose=np.asarray(mesh.matrix_world, np.float64),
     )

@@ -80,6 +80,9 @@ class Reflector:
     # dielectric of index ``ior`` over a diffuse layer of the tint; in between, a mix.
     metallic: float = 1.0
     ior: float = 1.5
+    # Its Principled BSDF roughness: a lamp's highlight spreads by Cycles' GGX lobe once that lobe is
+    # wider than the lamp and the pixel (the reflections themselves stay sharp).
+    roughness: float = 0.0
     # Equal shape keys promise the same mesh up to a rigid motion: two reflectors with one shape key
     # have vertices and normals related by ``pose_b @ inv(pose_a)`` (rotation and translation), so
     # what only the shape decides (convexity, the mirrors' hierarchy) is kept through such moves.

@@ -951,7 +951,7 @@ class ReflectionRenderer:
                     tint=(*r.tint[:3], r.metallic),
                     env_color=(*inputs.background, 0.0),
                     eye=(*inputs.eye, r.ior),
-                    params=(float(hole_radius), 0.0, float(len(inputs.lights)), DEPTH_BIAS),
+                    params=(float(hole_radius), float(r.roughness), float(len(inputs.lights)), DEPTH_BIAS),
                     **lit["block"],
                 )
                 shader.uniform_block("surface", self._surface_ubo(k, surface))
@@ -1229,10 +1229,22 @@ def _reflector_occluders(inputs: FrameInputs) -> list[Occluder]:
 def composite_shader(inputs: FrameInputs, r: Reflector, path: str) -> str:
     """The composite's variant (gpu_shaders.composite_name) for reflector r in this frame on forward
     path ``path``: its output (linear, sRGB or the view table), the world image, a non-metallic layer,
-    the vertex path's gap filling."""
+    the vertex path's gap filling, a rough mirror's lamp lobes (rough_lobes)."""
     output = "linear" if not inputs.srgb else ("view" if inputs.view_lut is not None else "srgb")
     fill = path == "vertex" and inputs.hole_radius > 0
-    return gpu_shaders.composite_name(output, inputs.environment is not None, r.metallic < 1.0, fill)
+    rough = rough_lobes(inputs, r)
+    return gpu_shaders.composite_name(output, inputs.environment is not None, r.metallic < 1.0, fill, rough)
+
+
+def rough_lobes(inputs: FrameInputs, r: Reflector) -> bool:
+    """Whether some lamp on reflector r may spread by its GGX lobe this frame: the lobe (about twice
+    alpha = roughness^2 around the reflected ray) wider than half the view's pixel angle, the narrowest
+    cone of reflected rays short of a concave mirror's focus (the composite blends the lobe in from
+    0.75 pixel; lamps' discs, which widen the sharp highlight, are left to it)."""
+    if not inputs.lights or r.roughness <= 0.0:
+        return False
+    pixel = 2.0 / (abs(float(np.asarray(inputs.projection_matrix)[1, 1])) * inputs.viewport[1])
+    return 2.0 * r.roughness**2 > 0.75 * pixel * 0.5
 
 
 def _display(rgb: np.ndarray, srgb: bool, lut: np.ndarray | None = None) -> np.ndarray:

@@ -1,6 +1,7 @@
 // Light terms shared by the forward phase's points (c3rc_shading.glsl, the frame's block) and the
-// composite's non-metallic layer (reflector_composite, the surface block): the world's SH irradiance
-// and the lamps' shadow atlas. Both blocks carry sh0..sh8; both draw with the same atlas.
+// composite (reflector_composite, the surface block: a non-metallic layer, a rough mirror's lamps): the
+// world's SH irradiance, the lamps' shadow atlas, the GGX lobe. Both blocks carry sh0..sh8; both draw
+// with the same atlas. After c3rc_lamps.glsl.
 
 // E(n) / pi at unit normal n from the nine SH terms sh0..sh8 of uniform block B (core/irradiance.py).
 #define C3RC_SH_LIGHT(B, n) \
@@ -55,4 +56,46 @@ float c3rc_lamp_visibility(int i, vec3 P, vec3 n, int n_lights, int tiles)
     }
   }
   return lit / 9.0;
+}
+
+// GGX x height-correlated Smith visibility x Schlick's Fresnel: the layer's BRDF for unit n, v, l.
+vec3 c3rc_ggx(vec3 n, vec3 v, vec3 l, float roughness, vec3 f0)
+{
+  float nl = dot(n, l);
+  if (!(nl > 0.0)) {
+    return vec3(0.0);
+  }
+  float a2 = pow(roughness, 4.0);
+  vec3 h = normalize(v + l);
+  float nh = clamp(dot(n, h), 0.0, 1.0), nv = clamp(dot(n, v), 1.0e-4, 1.0);
+  float d = nh * nh * (a2 - 1.0) + 1.0;
+  float vis = 0.5 / max(nl * sqrt(nv * nv * (1.0 - a2) + a2) + nv * sqrt(nl * nl * (1.0 - a2) + a2), 1.0e-12);
+  float vh = clamp(dot(v, h), 0.0, 1.0);
+  return a2 / (C3RC_PI * d * d) * vis * (f0 + (1.0 - f0) * pow(1.0 - vh, 5.0));
+}
+
+// The unit direction from P towards lamp i (a sun's: against its direction; an area lamp's: its centre).
+vec3 c3rc_lamp_dir(int i, vec3 P)
+{
+  vec4 a = texelFetch(lights_tex, ivec2(0, i), 0), b = texelFetch(lights_tex, ivec2(1, i), 0);
+  return int(a.w + 0.5) == 0 ? -b.xyz : normalize(a.xyz - P);
+}
+
+// The lamp's angular radius seen from X (a sun's half angle; a sphere lamp's; an area lamp's disc of
+// the same solid angle): what widens a rough mirror's lobe (Karis' sphere-light roughness).
+float c3rc_lamp_radius(int i, vec3 X)
+{
+  vec4 a = texelFetch(lights_tex, ivec2(0, i), 0), b = texelFetch(lights_tex, ivec2(1, i), 0);
+  vec4 d = texelFetch(lights_tex, ivec2(3, i), 0);
+  int kind = int(a.w + 0.5);
+  if (kind == 0) {
+    return 0.5 * d.y;
+  }
+  vec3 to = a.xyz - X;
+  float dist2 = max(dot(to, to), 1.0e-30);
+  if (kind == 3) {
+    float omega = 4.0 * length(d.xyz) * d.w * abs(dot(to, b.xyz)) * inversesqrt(dist2) / dist2;
+    return sqrt(omega / C3RC_PI);
+  }
+  return asin(min(d.x * inversesqrt(dist2), 1.0));
 }
