@@ -277,8 +277,9 @@ def test_a_rough_mirrors_lamp_spreads_by_cycles_ggx_lobe(gpu_info):
     lamp_at, eye, radius, power = np.array([0.3, 1.0, 2.0]), np.array([0.0, -3.0, 2.0]), 0.02, 50.0
     lamp = Light("POINT", (power,) * 3, lamp_at, np.array([0.0, 0.0, -1.0]), radius=radius)
     v, f, n = S.plane_reflector(6.0, 4)
-    inp = S.inputs((v, f, n), [], eye=tuple(eye), target=(0.2, 0.9, -1.0), size=(128, 128), srgb=False,
-                   lights=[lamp], background=(0.0, 0.0, 0.0), self_reflection=False, shadows=False)  # fmt: skip
+    inp = S.inputs((v, f, n), [], eye=tuple(eye), target=(0.2, 0.9, -1.0), size=(128, 128),
+                   srgb=False, lights=[lamp], background=(0.0, 0.0, 0.0), self_reflection=False,
+                   shadows=False)  # fmt: skip
     inp.reflectors = [Reflector("R", v, f, n, roughness=0.3)]
     r = ReflectionRenderer(forward_path="vertex")
     img = r.render(inp)["image"][..., 0].astype(np.float64)
