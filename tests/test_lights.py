@@ -307,3 +307,27 @@ def test_a_rough_mirrors_lamp_spreads_by_cycles_ggx_lobe(gpu_info):
     assert np.median(rel) < 0.01 and np.percentile(rel, 95) < 0.03, (np.median(rel), np.percentile(rel, 95))
     peak = [np.array(np.unravel_index(np.argmax(a), a.shape)) for a in (img, want)]
     assert np.abs(peak[0] - peak[1]).max() <= 1, peak
+
+
+def test_the_lobe_variant_is_compiled_only_where_a_lobe_can_show(gpu_info):
+    """rough_lobes: a mirror of roughness 0.02 (the examples') keeps the sharp composite at 256 px; 0.2
+    needs the lobes; no lamps or roughness 0, never; an orthographic view whenever rough."""
+    from c3rc_reflections.addon.core.frame import Reflector
+    from c3rc_reflections.addon.gpu.renderer import rough_lobes
+
+    lamp = Light("POINT", (50.0,) * 3, np.array([0.0, 0.0, 3.0]), np.array([0.0, 0.0, -1.0]), radius=0.1)
+    v, f, n = S.plane_reflector()
+    inp = S.inputs(
+        (v, f, n), [], eye=(0, -4, 2), target=(0, 0, 0), size=(256, 256), fov_deg=40.0, lights=[lamp]
+    )
+
+    def lobes(roughness, **kw):
+        for k, value in kw.items():
+            setattr(inp, k, value)
+        return rough_lobes(inp, Reflector("R", v, f, n, roughness=roughness))
+
+    assert not lobes(0.0) and not lobes(0.02) and lobes(0.2)
+    assert lobes(0.02, viewport=(4096, 4096))  # a pixel of 0.17 mrad: the lobe spans pixels
+    assert not lobes(0.2, lights=[])
+    ortho = np.diag([0.2, 0.2, -0.1, 1.0])
+    assert lobes(0.02, lights=[lamp], viewport=(256, 256), projection_matrix=ortho)

@@ -1243,7 +1243,10 @@ def rough_lobes(inputs: FrameInputs, r: Reflector) -> bool:
     0.75 pixel; lamps' discs, which widen the sharp highlight, are left to it)."""
     if not inputs.lights or r.roughness <= 0.0:
         return False
-    pixel = 2.0 / (abs(float(np.asarray(inputs.projection_matrix)[1, 1])) * inputs.viewport[1])
+    proj = np.asarray(inputs.projection_matrix, np.float64)
+    if proj[3, 3] != 0.0:  # orthographic: parallel view rays, a flat mirror's cone is no wider than 0
+        return True
+    pixel = 2.0 / (abs(float(proj[1, 1])) * inputs.viewport[1])
     return 2.0 * r.roughness**2 > 0.75 * pixel * 0.5
 
 
