@@ -52,7 +52,7 @@ test-vulkan: $(STAMP)
 demo bench: export VK_ICD_FILENAMES := $(NO_VULKAN_ICD)
 
 EXAMPLES := teapot_like concave_bowl planar_mirror intersecting_sphere sphere_over_floor concave_dish \
-  sphere_and_figure chrome_torus
+  sphere_and_figure chrome_torus glossy_sheet brushed_sphere
 
 demo: $(STAMP)
 	$(PY) examples/scenes.py --out out/examples

@@ -17,6 +17,7 @@ import numpy as np
 from mathutils import Vector
 
 from c3rc_reflections.addon.dev import shapes
+from c3rc_reflections.addon.ui import properties
 
 
 def _reset() -> None:
@@ -209,6 +210,51 @@ def chrome_torus() -> None:
     _lamp("Lamp", "POINT", (-2.0, -2.5, 3.0), 300.0, radius=0.2)
 
 
+def glossy_sheet() -> None:
+    """A wavy sheet of glossy plastic (a dielectric reflector, its role set: the AUTO role takes metals
+    only) under a figure and a ball, a sun and a point lamp, the Filmic view transform: the sheet's own
+    colour, lit and shadowed, under a few percent of reflection that grows towards grazing views."""
+    v, f = shapes.plane(4.0, 64)
+    v = v.copy()
+    v[:, 2] = 0.25 * np.sin(2.2 * v[:, 0]) * np.cos(1.7 * v[:, 1])
+    _build_parts(
+        [
+            Part("Sheet", (v, f), (0.05, 0.25, 0.12)),
+            Part("Figure", _figure(), (0.8, 0.75, 0.3), smooth=False, loc=(0.4, 0.7, 0.1)),
+            Part("Ball", shapes.uv_sphere(0.35, 32, 16), (0.2, 0.3, 0.9), loc=(-1.1, -0.3, 0.55)),
+        ],
+        camera=((0.0, -5.0, 2.6), (0.0, 0.2, 0.5)),
+    )
+    glaze = bpy.data.objects["Sheet"].active_material
+    glaze.node_tree.nodes["Principled BSDF"].inputs["Roughness"].default_value = 0.0
+    glaze.node_tree.nodes["Principled BSDF"].inputs["IOR"].default_value = 1.5
+    glaze.roughness = 0.0
+    with properties.registered():  # the role is an ID property: it stays in the saved file
+        bpy.data.objects["Sheet"].c3rc.role = "REFLECTOR"
+    _lamp("Lamp", "POINT", (-1.5, -2.0, 2.5), 250.0, radius=0.1, color=(0.9, 0.9, 1.0))
+    bpy.context.scene.view_settings.view_transform = "Filmic"
+
+
+def brushed_sphere() -> None:
+    """A brushed copper sphere (a metal of roughness 0.2: Cycles spreads each lamp's highlight into a
+    glow) beside a figure on a floor, under a sun, a spot lamp and the AgX view transform."""
+    floor = Part(
+        "Floor", shapes.box((12.0, 12.0, 0.2)), (0.45, 0.5, 0.55), smooth=False, loc=(0.0, 0.0, -0.1)
+    )
+    figure = Part("Figure", _figure(), (0.3, 0.55, 0.75), smooth=False, loc=(-1.4, -0.8, 0.0))
+    sphere = Part("Sphere", shapes.uv_sphere(0.8, 96, 48, center=(0.0, 0.0, 0.8)), MIRROR)
+    _build_parts([sphere, figure, floor], camera=((-0.4, -5.5, 1.8), (-0.3, 0.0, 0.8)))
+    copper = _material("Copper", (0.95, 0.64, 0.54), metallic=1.0, roughness=0.2)
+    bpy.data.objects["Sphere"].data.materials[0] = copper
+    spot = bpy.data.objects.new("Spot", bpy.data.lights.new("Spot", "SPOT"))
+    spot.data.energy, spot.data.shadow_soft_size = 600.0, 0.05
+    spot.data.spot_size, spot.data.spot_blend = math.radians(55.0), 0.25
+    spot.location = (2.2, -3.0, 3.2)
+    spot.rotation_euler = (Vector((0.0, 0.0, 0.6)) - spot.location).to_track_quat("-Z", "Y").to_euler()
+    bpy.context.scene.collection.objects.link(spot)
+    bpy.context.scene.view_settings.view_transform = "AgX"
+
+
 SCENES: dict[str, Callable[[], None]] = {
     "teapot_like": teapot_like,
     "concave_bowl": concave_bowl,
@@ -218,6 +264,8 @@ SCENES: dict[str, Callable[[], None]] = {
     "concave_dish": concave_dish,
     "sphere_and_figure": sphere_and_figure,
     "chrome_torus": chrome_torus,
+    "glossy_sheet": glossy_sheet,
+    "brushed_sphere": brushed_sphere,
 }
 
 
