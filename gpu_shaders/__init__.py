@@ -278,7 +278,7 @@ SPECS: dict[str, ShaderSpec] = {
         # view table (view_lut_tex) are its variants' switches (composite_name).
         push=(("MAT4", "viewproj"), ("MAT4", "model")),
         block=(C3RC_SURFACE, "surface"),
-        # shadow_tex, shadow_tab: the frame's shadow atlas, for a non-metallic layer
+        # shadow_tex, shadow_tab: the frame's shadow atlas, for a non-metallic layer and a rough mirror
         samplers=("reflection_tex", "env_tex", "lights_tex", "view_lut_tex", "shadow_tex", "shadow_tab"),
         smooth=(("VEC3", "v_world"), ("VEC3", "v_normal")),
         fragment_lib=("c3rc_lamps.glsl", "c3rc_light_terms.glsl", "c3rc_environment.glsl", "c3rc_valid.glsl"),

@@ -123,7 +123,8 @@ C3RC_SURFACE = UniformBlock(
         ("vec4", "env_color", "the world colour"),
         ("vec4", "eye", "world eye, w the IOR of a non-metallic layer"),
         ("vec4", "params", "x hole-fill radius, y roughness, z lamps in lights_tex, w depth bias"),
-        # A non-metallic layer's light, as the forward phase's points get it (c3rc_light_terms.glsl).
+        # What lights a non-metallic layer and a rough mirror's lamps, as the forward phase lights its
+        # points (c3rc_light_terms.glsl).
         ("vec4", "origin", "the frame's origin (the shadow atlas is relative to it), w the atlas' tiles"),
         ("vec4", "sh0", "the world light on the layer: E(n) / pi in 9 SH terms (core.irradiance)"),
         *(("vec4", f"sh{k}", "") for k in range(1, 9)),

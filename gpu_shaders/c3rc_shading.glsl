@@ -1,8 +1,8 @@
 // Shading of a reflected point, shared by both forward paths: Cycles' diffuse under the frame's sun
 // (light_dir, light_color = strength / pi x colour), the lamps of lights_tex, each shadowed through the
 // shadow atlas, and the world (a uniform colour, or an image's irradiance in spherical harmonics), under
-// a GGX layer; the shadows, the world's SH and the GGX lobe from c3rc_light_terms.glsl. The lamp formulas are addon/core/lights.py's, checked against Cycles
-// (tests/test_lights.py).
+// a GGX layer; the shadows, the world's SH and the GGX lobe from c3rc_light_terms.glsl. The lamp
+// formulas are addon/core/lights.py's, checked against Cycles (tests/test_lights.py).
 // frame.shade == 0 keeps the points' own colours.
 
 // The world's diffuse light at normal n (unit): E(n) / pi from the frame's nine SH terms.

@@ -966,9 +966,9 @@ class ReflectionRenderer:
                     batch.draw(shader)
 
     def _composite_light(self, inputs: FrameInputs, lights_tex: gpu.types.GPUTexture) -> dict:
-        """What lights a non-metallic reflector's diffuse layer: this frame's shadow atlas, its origin
-        and the world's SH light, as the forward phase lit the points (its _setup); without one, the
-        world alone, unshadowed."""
+        """What lights a non-metallic reflector's diffuse layer and a rough mirror's lamps: this frame's
+        shadow atlas, its origin and the world's SH light, as the forward phase lit the points (its
+        _setup); without one, the world alone, unshadowed."""
         setup = self._frame_setup
         if setup is None or setup.sh is None:
             sh, origin, tiles, tex, tab = self._world_light(inputs), np.zeros(3), 0, lights_tex, lights_tex
