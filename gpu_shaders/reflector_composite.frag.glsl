@@ -7,9 +7,9 @@
 //
 // Compiled per frame's needs (gpu_shaders.composite_name): C3RC_OUTPUT 0 linear, 1 sRGB, 2 the view
 // table; C3RC_ENV_IMAGE the world's image, else its colour; C3RC_DIELECTRIC a non-metallic layer;
-// C3RC_HOLE_FILL the vertex path's gap filling; C3RC_ROUGH a rough mirror's lamp lobes. Why not uniforms: llvmpipe runs both sides of a
-// branch, so each pixel paid for the view table, the image and the dielectric layer whether used or
-// not (the bench's composite about 8 -> 4 ms).
+// C3RC_HOLE_FILL the vertex path's gap filling; C3RC_ROUGH a rough mirror's lamp lobes. Why not
+// uniforms: llvmpipe runs both sides of a branch, so each pixel paid for the view table, the image and
+// the dielectric layer whether used or not (the bench's composite about 8 -> 4 ms).
 
 vec3 linear_to_srgb(vec3 c)
 {
@@ -55,7 +55,7 @@ float fresnel_dielectric(float c, float eta)
 // angular radius (Karis' sphere lights), the lamp shadowed through the atlas. ``share``: how much of
 // the lamp the lobe shows, 0 where the lobe (about 2 alpha wide around R) is narrower than the sharp
 // highlight's disc or the pixel (``pixel``, an angle), 1 from four times that; the sharp highlight
-// shows the rest. A mirror of roughness 0.02 keeps its sharp highlights at any resolution here.
+// shows the rest (a mirror of roughness 0.02 keeps them at the examples' sizes: renderer.rough_lobes).
 #if C3RC_ROUGH
 vec3 rough_lamp(int i, vec3 X, vec3 n, vec3 v, float alpha, float pixel, int tiles, out float share)
 {
