@@ -622,6 +622,13 @@ SPECS: dict[str, ShaderSpec] = {
 # The composite's variants (reflector_composite.frag.glsl's C3RC_* switches), each compiled when a
 # frame first needs it; "reflector_composite" itself: sRGB over a uniform world, a metal, no filling.
 COMPOSITE_OUTPUTS = ("linear", "srgb", "view")  # C3RC_OUTPUT 0, 1, 2 (the scene's view table)
+# composite_name's switches, in its argument order, and the macro each sets
+COMPOSITE_SWITCHES = (
+    ("env_image", "C3RC_ENV_IMAGE"),
+    ("dielectric", "C3RC_DIELECTRIC"),
+    ("hole_fill", "C3RC_HOLE_FILL"),
+    ("rough", "C3RC_ROUGH"),
+)
 
 
 def composite_name(
@@ -636,13 +643,8 @@ def composite_name(
     mirror's lamp lobes."""
     if output not in COMPOSITE_OUTPUTS:
         raise ValueError(f"composite output {output!r} is not one of {COMPOSITE_OUTPUTS}")
-    switches = (
-        ("env_image", env_image),
-        ("dielectric", dielectric),
-        ("hole_fill", hole_fill),
-        ("rough", rough),
-    )
-    flags = [name for name, on in switches if on]
+    on = (env_image, dielectric, hole_fill, rough)
+    flags = [name for (name, _), flag in zip(COMPOSITE_SWITCHES, on, strict=True) if flag]
     if output == "srgb" and not flags:
         return "reflector_composite"
     return "_".join(["reflector_composite", output, *flags])  # a GLSL identifier: it names the interface
@@ -650,12 +652,11 @@ def composite_name(
 
 def _composite_variants(base: ShaderSpec) -> dict[str, ShaderSpec]:
     variants = {}
-    for output, *on in product(COMPOSITE_OUTPUTS, *[(False, True)] * 4):
+    for output, *on in product(COMPOSITE_OUTPUTS, *[(False, True)] * len(COMPOSITE_SWITCHES)):
         switches = {"C3RC_OUTPUT": str(COMPOSITE_OUTPUTS.index(output))}
-        for macro, flag in zip(
-            ("C3RC_ENV_IMAGE", "C3RC_DIELECTRIC", "C3RC_HOLE_FILL", "C3RC_ROUGH"), on, strict=True
-        ):
-            switches[macro] = str(int(flag))
+        switches.update(
+            (macro, str(int(flag))) for (_, macro), flag in zip(COMPOSITE_SWITCHES, on, strict=True)
+        )
         variants[composite_name(output, *on)] = replace(base, defines=tuple(switches.items()))
     return variants
 
