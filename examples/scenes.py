@@ -72,11 +72,16 @@ def _mesh(
     return obj
 
 
+def _facing(location: tuple, target: tuple) -> object:
+    """The rotation that points a camera's or a lamp's -Z from ``location`` at ``target``, Y up."""
+    return (Vector(target) - Vector(location)).to_track_quat("-Z", "Y").to_euler()
+
+
 def _camera(location: tuple, target: tuple, lens: float = 50.0) -> None:
     cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
     cam.data.lens = lens
     cam.location = location
-    cam.rotation_euler = (Vector(target) - Vector(location)).to_track_quat("-Z", "Y").to_euler()
+    cam.rotation_euler = _facing(location, target)
     bpy.context.scene.collection.objects.link(cam)
     bpy.context.scene.camera = cam
 
@@ -164,11 +169,23 @@ def concave_dish() -> None:
 
 
 def _lamp(
-    name: str, kind: str, loc: tuple, energy: float, radius: float = 0.1, color: tuple = (1.0, 1.0, 1.0)
+    name: str,
+    kind: str,
+    loc: tuple,
+    energy: float,
+    radius: float = 0.1,
+    color: tuple = (1.0, 1.0, 1.0),
+    aim: tuple | None = None,
+    **settings: float,
 ) -> None:
+    """A lamp at ``loc`` (pointed at ``aim``), with further light ``settings`` (a spot's size, blend)."""
     lamp = bpy.data.objects.new(name, bpy.data.lights.new(name, kind))
     lamp.data.energy, lamp.data.color, lamp.location = energy, color, loc
     lamp.data.shadow_soft_size = radius
+    for key, value in settings.items():
+        setattr(lamp.data, key, value)
+    if aim is not None:
+        lamp.rotation_euler = _facing(loc, aim)
     bpy.context.scene.collection.objects.link(lamp)
 
 
@@ -225,10 +242,9 @@ def glossy_sheet() -> None:
         ],
         camera=((0.0, -5.0, 2.6), (0.0, 0.2, 0.5)),
     )
-    glaze = bpy.data.objects["Sheet"].active_material
-    glaze.node_tree.nodes["Principled BSDF"].inputs["Roughness"].default_value = 0.0
+    glaze = _material("Glaze", (0.05, 0.25, 0.12), metallic=0.0, roughness=0.0)
     glaze.node_tree.nodes["Principled BSDF"].inputs["IOR"].default_value = 1.5
-    glaze.roughness = 0.0
+    bpy.data.objects["Sheet"].data.materials[0] = glaze
     with properties.registered():  # the role is an ID property: it stays in the saved file
         bpy.data.objects["Sheet"].c3rc.role = "REFLECTOR"
     _lamp("Lamp", "POINT", (-1.5, -2.0, 2.5), 250.0, radius=0.1, color=(0.9, 0.9, 1.0))
@@ -246,12 +262,8 @@ def brushed_sphere() -> None:
     _build_parts([sphere, figure, floor], camera=((-0.4, -5.5, 1.8), (-0.3, 0.0, 0.8)))
     copper = _material("Copper", (0.95, 0.64, 0.54), metallic=1.0, roughness=0.2)
     bpy.data.objects["Sphere"].data.materials[0] = copper
-    spot = bpy.data.objects.new("Spot", bpy.data.lights.new("Spot", "SPOT"))
-    spot.data.energy, spot.data.shadow_soft_size = 600.0, 0.05
-    spot.data.spot_size, spot.data.spot_blend = math.radians(55.0), 0.25
-    spot.location = (2.2, -3.0, 3.2)
-    spot.rotation_euler = (Vector((0.0, 0.0, 0.6)) - spot.location).to_track_quat("-Z", "Y").to_euler()
-    bpy.context.scene.collection.objects.link(spot)
+    _lamp("Spot", "SPOT", (2.2, -3.0, 3.2), 600.0, radius=0.05, aim=(0.0, 0.0, 0.6),
+          spot_size=math.radians(55.0), spot_blend=0.25)  # fmt: skip
     bpy.context.scene.view_settings.view_transform = "AgX"
 
 
