@@ -18,35 +18,35 @@ float c3rc_lamp_visibility(int i, vec3 P, vec3 n, int n_lights, int tiles)
 {
   vec4 lamp = texelFetch(shadow_tab, ivec2(0, i), 0);
   int first = int(lamp.x + 0.5), count = int(lamp.y + 0.5);
-  // The tile whose view holds P, then one lookup there: on a software driver a lookup inside the loop
-  // would run for every tile the lanes of a vector try.
-  int tile = -1;
-  float depth = 0.0;
-  vec2 uv = vec2(0.0);
-  for (int k = first; k < first + count && tile < 0; k++) {
-    int row = n_lights + k;
-    mat4 m = mat4(texelFetch(shadow_tab, ivec2(0, row), 0), texelFetch(shadow_tab, ivec2(1, row), 0),
-                  texelFetch(shadow_tab, ivec2(2, row), 0), texelFetch(shadow_tab, ivec2(3, row), 0));
-    vec4 where = texelFetch(shadow_tab, ivec2(4, row), 0);  // lamp position or light direction, kind
-    vec4 size = texelFetch(shadow_tab, ivec2(5, row), 0);  // texel, orthographic depth range
-    bool persp = where.w > 0.5;
-    float step_world = 1.5 * size.x * (persp ? distance(P, where.xyz) : 1.0);
-    vec3 Q = P + n * step_world;
-    vec4 c = m * vec4(Q, 1.0);
-    if (!(c.w > 0.0)) {
-      continue;
-    }
-    vec3 ndc = c.xyz / c.w;
-    if (any(greaterThan(abs(ndc.xy), vec2(1.0)))) {
-      continue;  // another tile (a cube's other face) holds it
-    }
-    depth = persp ? distance(Q, where.xyz) - step_world : ndc.z * 0.5 + 0.5 - step_world / size.y;
-    uv = clamp(ndc.xy * 0.5 + 0.5, vec2(0.0), vec2(1.0));
-    tile = k;
+  if (count == 0) {
+    return 1.0;
   }
-  if (tile < 0) {
-    return 1.0;  // outside every tile: no caster there
+  // A lamp's tiles share its position (or light direction) and texel size, so the step too.
+  vec4 where = texelFetch(shadow_tab, ivec2(4, n_lights + first), 0);  // position or direction, kind
+  vec4 size = texelFetch(shadow_tab, ivec2(5, n_lights + first), 0);  // texel, orthographic depth range
+  bool persp = where.w > 0.5;
+  float step_world = 1.5 * size.x * (persp ? distance(P, where.xyz) : 1.0);
+  vec3 Q = P + n * step_world;
+  // The tile that holds Q, picked, not searched: a search ran, on a software driver, as many tiles as
+  // the slowest lane of a vector tried (a point lamp's cube cost a 256 px dielectric sheet 25 ms).
+  int tile = first;
+  if (count == 6) {
+    // A cube, faces in core/shadows.py's CUBE order (+x, -x, +y, -y, +z, -z): the face Q's dominant
+    // axis from the lamp points through holds it (the faces span a little over 90 degrees).
+    vec3 q = Q - where.xyz, a = abs(q);
+    int axis = a.x >= a.y && a.x >= a.z ? 0 : (a.y >= a.z ? 1 : 2);
+    tile += 2 * axis + (q[axis] < 0.0 ? 1 : 0);
   }
+  int row = n_lights + tile;
+  mat4 m = mat4(texelFetch(shadow_tab, ivec2(0, row), 0), texelFetch(shadow_tab, ivec2(1, row), 0),
+                texelFetch(shadow_tab, ivec2(2, row), 0), texelFetch(shadow_tab, ivec2(3, row), 0));
+  vec4 c = m * vec4(Q, 1.0);
+  vec3 ndc = c.xyz / c.w;
+  if (!(c.w > 0.0) || any(greaterThan(abs(ndc.xy), vec2(1.0)))) {
+    return 1.0;  // outside its tile: no caster there
+  }
+  float depth = persp ? distance(Q, where.xyz) - step_world : ndc.z * 0.5 + 0.5 - step_world / size.y;
+  vec2 uv = clamp(ndc.xy * 0.5 + 0.5, vec2(0.0), vec2(1.0));
   float tile_px = float(textureSize(shadow_tex, 0).y);  // the atlas is one tile high
   float lit = 0.0;
   for (int dy = -1; dy <= 1; dy++) {

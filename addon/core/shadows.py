@@ -83,6 +83,7 @@ def perspective_view(
     return proj @ view
 
 
+# The cube's faces in this order: c3rc_light_terms.glsl picks a point's face by its dominant axis.
 CUBE = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], np.float64)
 
 
