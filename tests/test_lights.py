@@ -266,11 +266,29 @@ def test_a_tiny_lamps_highlight_is_spread_by_cycles_pixel_filter(gpu_info):
     assert np.count_nonzero(img > 1e-3) == np.count_nonzero(want > 1e-3)  # nothing outside the filter
 
 
+def _ggx_lobe_on_floor(inp, lamp_at, radius, power, roughness):
+    """Per pixel of ``inp``'s view, the point x on the floor z = 0 that its ray meets (where ``on``)
+    and the lamp's light there through Cycles' GGX lobe (height-correlated Smith) towards the pixel,
+    alpha widened by the lamp's angular radius; a white metal's Fresnel is 1."""
+    o, d = raytrace.pixel_rays(inp.view_proj, inp.viewport)
+    on = d[..., 2] < 0
+    x = o - (o[..., 2:] / np.where(on, d[..., 2], -1.0)[..., None]) * d  # on z = 0
+    to = lamp_at - x
+    dist2 = np.sum(to**2, -1)
+    lv, vv = to / np.sqrt(dist2)[..., None], -d
+    alpha = roughness**2 + 0.5 * np.arcsin(radius / np.sqrt(dist2))
+    a2 = alpha**2
+    h = (lv + vv) / np.linalg.norm(lv + vv, axis=-1, keepdims=True)
+    nh, nl, nv = h[..., 2], lv[..., 2], vv[..., 2]
+    ggx = a2 / (np.pi * (nh**2 * (a2 - 1) + 1) ** 2)
+    vis = 0.5 / (nl * np.sqrt(nv**2 * (1 - a2) + a2) + nv * np.sqrt(nl**2 * (1 - a2) + a2))
+    return x, on, ggx * vis * power * nl / (4 * np.pi * (dist2 + radius**2))
+
+
 @pytest.mark.gpu
 def test_a_rough_mirrors_lamp_spreads_by_cycles_ggx_lobe(gpu_info):
     """A planar metal mirror of roughness 0.3 under a small point lamp: each pixel holds the lamp's
-    irradiance x Cycles' GGX lobe (height-correlated Smith) for the pixel's view and the lamp's
-    direction, alpha widened by the lamp's angular radius; a white metal's Fresnel is 1."""
+    irradiance x Cycles' GGX lobe for the pixel's view and the lamp's direction."""
     from c3rc_reflections.addon.core.frame import Reflector
     from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
 
@@ -284,29 +302,56 @@ def test_a_rough_mirrors_lamp_spreads_by_cycles_ggx_lobe(gpu_info):
     r = ReflectionRenderer(forward_path="vertex")
     img = r.render(inp)["image"][..., 0].astype(np.float64)
     r.free()
-    o, d = raytrace.pixel_rays(inp.view_proj, inp.viewport)
-    on = d[..., 2] < 0
-    x = o - (o[..., 2:] / np.where(on, d[..., 2], -1.0)[..., None]) * d  # on z = 0
-    to = lamp_at - x
-    dist2 = np.sum(to**2, -1)
-    lv, vv = to / np.sqrt(dist2)[..., None], -d
-    alpha = 0.3**2 + 0.5 * np.arcsin(radius / np.sqrt(dist2))
-    a2 = alpha**2
-    h = (lv + vv) / np.linalg.norm(lv + vv, axis=-1, keepdims=True)
-    nh, nl, nv = h[..., 2], lv[..., 2], vv[..., 2]
-    ggx = a2 / (np.pi * (nh**2 * (a2 - 1) + 1) ** 2)
-    vis = 0.5 / (nl * np.sqrt(nv**2 * (1 - a2) + a2) + nv * np.sqrt(nl**2 * (1 - a2) + a2))
-    want = np.where(
-        on & (np.abs(x[..., :2]) < 2.9).all(-1),
-        ggx * vis * power * nl / (4 * np.pi * (dist2 + radius**2)),
-        0.0,
-    )
+    x, on, lobe_light = _ggx_lobe_on_floor(inp, lamp_at, radius, power, 0.3)
+    want = np.where(on & (np.abs(x[..., :2]) < 2.9).all(-1), lobe_light, 0.0)
     lobe = want > 0.02 * want.max()
     assert lobe.sum() > 200  # many pixels wide, not a point
     rel = np.abs(img[lobe] - want[lobe]) / want[lobe]
     assert np.median(rel) < 0.01 and np.percentile(rel, 95) < 0.03, (np.median(rel), np.percentile(rel, 95))
     peak = [np.array(np.unravel_index(np.argmax(a), a.shape)) for a in (img, want)]
     assert np.abs(peak[0] - peak[1]).max() <= 1, peak
+
+
+@pytest.mark.gpu
+def test_a_rough_mirrors_lamp_lobe_is_shadowed_where_rays_to_the_lamp_meet_a_box(path_renderer):
+    """The same lobe with a box between the lamp and part of it: through the frame's shadow atlas,
+    the lobe is dark where the ray from the mirror to the lamp meets the box (exact rays decide) and
+    as before elsewhere."""
+    from c3rc_reflections.addon.core.frame import Reflector
+
+    lamp_at, eye, radius, power = np.array([0.3, 1.0, 2.0]), np.array([0.0, -3.0, 2.0]), 0.02, 50.0
+    lamp = Light("POINT", (power,) * 3, lamp_at, np.array([0.0, 0.0, -1.0]), radius=radius)
+    lo, hi = np.array([0.25, -1.0, 0.45]), np.array([0.9, -0.2, 0.55])  # shades the lobe's +x side
+    box = shapes.box(tuple(hi - lo), tuple(0.5 * (lo + hi)))
+    v, f, n = S.plane_reflector(6.0, 4)
+    inp = S.inputs((v, f, n), [(S.source("box", *box, (0.8, 0.2, 0.2), 20000), box)], eye=tuple(eye),
+                   target=(0.2, 0.9, -1.0), size=(128, 128), srgb=False, lights=[lamp],
+                   background=(0.0, 0.0, 0.0), self_reflection=False)  # fmt: skip
+    inp.reflectors = [Reflector("R", v, f, n, roughness=0.3)]
+    out = path_renderer.render(inp, aov=True)
+    img = out["image"][..., 0].astype(np.float64)
+    x, on, lobe_light = _ggx_lobe_on_floor(inp, lamp_at, radius, power, 0.3)
+    o, d = raytrace.pixel_rays(inp.view_proj, inp.viewport)
+    t = np.linalg.norm(x - o, axis=-1)
+    mirror = on & (np.abs(x[..., :2]) < 2.9).all(-1) & (raytrace.hit_box(o, d, lo, hi) > t)
+    # The lobe where the mirror shows no reflected point of the box (those add their own colour).
+    use = mirror & ~np.isfinite(out["position"][..., 0]) & (lobe_light > 0.02 * lobe_light[mirror].max())
+
+    def shadowed(p):
+        to = lamp_at - p
+        dist = np.linalg.norm(to, axis=-1)
+        return raytrace.hit_box(p, to / dist[..., None], lo, hi) < dist
+
+    dark = shadowed(x)
+    edge = np.zeros(dark.shape, bool)
+    for dx, dy in ((-0.06, -0.06), (-0.06, 0.06), (0.06, -0.06), (0.06, 0.06)):
+        edge |= shadowed(x + [dx, dy, 0.0]) != dark
+    lit, shade = use & ~dark & ~edge, use & dark & ~edge
+    assert lit.sum() > 200 and shade.sum() > 100, (lit.sum(), shade.sum())
+    rel = np.abs(img[lit] - lobe_light[lit]) / lobe_light[lit]
+    assert np.median(rel) < 0.01 and np.percentile(rel, 95) < 0.03, (np.median(rel), np.percentile(rel, 95))
+    # Unshadowed, these pixels would hold the lobe's light: at least 2 % of its peak.
+    assert img[shade].max() < 1e-3 * lobe_light[use].max(), (img[shade].max(), lobe_light[use].max())
 
 
 def test_the_lobe_variant_is_compiled_only_where_a_lobe_can_show(gpu_info):
