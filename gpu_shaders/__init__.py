@@ -281,9 +281,42 @@ SPECS: dict[str, ShaderSpec] = {
         # shadow_tex, shadow_tab: the frame's shadow atlas, for a non-metallic layer and a rough mirror
         samplers=("reflection_tex", "env_tex", "lights_tex", "view_lut_tex", "shadow_tex", "shadow_tab"),
         smooth=(("VEC3", "v_world"), ("VEC3", "v_normal")),
-        fragment_lib=("c3rc_lamps.glsl", "c3rc_light_terms.glsl", "c3rc_environment.glsl", "c3rc_valid.glsl"),
+        fragment_lib=(
+            "c3rc_lamps.glsl",
+            "c3rc_light_terms.glsl",
+            "c3rc_environment.glsl",
+            "c3rc_valid.glsl",
+            "c3rc_display.glsl",
+        ),
         view_lut=True,
         # its C3RC_* switches' defines: below, _composite_variants
+    ),
+    # The headless backdrop: a diffuse mesh's corners (core/backdrop.py) shaded as the points are.
+    "backdrop": ShaderSpec(
+        "backdrop.vert.glsl",
+        "backdrop.frag.glsl",
+        # the corners' colours; a textured variant's read uv instead (backdrop_name)
+        vertex_in=(("VEC3", "pos"), ("VEC3", "nrm"), ("VEC4", "col")),
+        # model: the batch into the frame's relative coordinates; gloss: its material's specular layer
+        # (Source.gloss_uniform). The rest in the forward phase's frame block.
+        push=(("MAT4", "model"), ("VEC4", "gloss")),
+        frame_block=True,
+        samplers=("lights_tex", "shadow_tex", "shadow_tab", "brdf_tex", "view_lut_tex"),
+        smooth=(("VEC3", "v_pos"), ("VEC3", "v_normal"), ("VEC4", "v_color"), ("VEC2", "v_uv")),
+        fragment_lib=("c3rc_lamps.glsl", "c3rc_light_terms.glsl", "c3rc_shading.glsl", "c3rc_display.glsl"),
+        view_lut=True,
+        # C3RC_OUTPUT and C3RC_TEXTURED: below, backdrop_name
+    ),
+    # ... and the world's image behind it (inv_viewproj: clip to world); C3RC_OUTPUT: backdrop_name.
+    "backdrop_world": ShaderSpec(
+        "backdrop_world.vert.glsl",
+        "backdrop_world.frag.glsl",
+        vertex_in=(("VEC2", "pos"),),
+        push=(("MAT4", "inv_viewproj"),),
+        samplers=("env_tex", "view_lut_tex", "lights_tex"),  # lights_tex: the library's highlights'
+        smooth=(("VEC2", "v_ndc"),),
+        fragment_lib=("c3rc_environment.glsl", "c3rc_display.glsl"),
+        view_lut=True,
     ),
     # A tile of the shadow atlas: each occluder's distance to a lamp, or depth along a sun's light
     # (lamp.w 1 or 0; core/shadows.py).
@@ -662,6 +695,44 @@ def _composite_variants(base: ShaderSpec) -> dict[str, ShaderSpec]:
 
 
 SPECS.update(_composite_variants(SPECS["reflector_composite"]))
+
+
+def backdrop_name(output: str = "srgb", textured: bool = False, world: bool = False) -> str:
+    """The SPECS name of the backdrop compiled for ``output`` (one of COMPOSITE_OUTPUTS) and an image
+    texture on the base colour (its sampler, base_tex, is declared only then); with ``world``, of its
+    world image's pass."""
+    if output not in COMPOSITE_OUTPUTS:
+        raise ValueError(f"backdrop output {output!r} is not one of {COMPOSITE_OUTPUTS}")
+    if world:
+        return f"backdrop_world_{output}"
+    return f"backdrop_{output}" + ("_textured" if textured else "")
+
+
+def _backdrop_variants(base: ShaderSpec) -> dict[str, ShaderSpec]:
+    variants = {}
+    for output, textured in product(COMPOSITE_OUTPUTS, (False, True)):
+        defines = (
+            ("C3RC_OUTPUT", str(COMPOSITE_OUTPUTS.index(output))),
+            ("C3RC_TEXTURED", str(int(textured))),
+        )
+        samplers = (*base.samplers, "base_tex") if textured else base.samplers
+        corners = (*base.vertex_in[:2], ("VEC2", "uv")) if textured else base.vertex_in
+        variants[backdrop_name(output, textured)] = replace(
+            base, defines=defines, samplers=samplers, vertex_in=corners
+        )
+    return variants
+
+
+SPECS.update(_backdrop_variants(SPECS.pop("backdrop")))
+SPECS.update(
+    {
+        backdrop_name(output, world=True): replace(
+            SPECS["backdrop_world"], defines=(("C3RC_OUTPUT", str(COMPOSITE_OUTPUTS.index(output))),)
+        )
+        for output in COMPOSITE_OUTPUTS
+    }
+)
+del SPECS["backdrop_world"]
 
 
 def get(name: str) -> object:

@@ -157,8 +157,33 @@ def test_rendering_leaves_the_preferences_as_they_were(example_files, tmp_path, 
     system = bpy.context.preferences.system
     before = system.viewport_aa
     assert cli.run(["render", str(example_files / "planar_mirror.blend"), "--resolution", "48x48",
-                    "--out", str(tmp_path / "x.png")]) == 0  # fmt: skip
+                    "--backdrop", "blender", "--out", str(tmp_path / "x.png")]) == 0  # fmt: skip
     assert system.viewport_aa == before
+
+
+def test_the_backdrop_is_the_renderers_own_unless_blenders_is_asked_for(example_files, tmp_path, blank_file):
+    """By default the renderer draws the diffuse objects itself (lit: the red box shows red), inside its
+    frame, so nothing is drawn outside it; --backdrop blender draws Blender's solid viewport first."""
+    f = str(example_files / "teapot_like.blend")
+    images, stats = {}, {}
+    for label, extra in (
+        ("own", []),
+        ("none", ["--reflections-only"]),
+        ("blender", ["--backdrop", "blender"]),
+    ):
+        out, js = tmp_path / f"{label}.png", tmp_path / f"{label}.json"
+        assert (
+            cli.run(["render", f, "--resolution", "64x64", "--out", str(out), "--stats", str(js), *extra])
+            == 0
+        )
+        images[label], stats[label] = read_png(out)[..., :3].astype(int), json.loads(js.read_text())
+    own, none = images["own"], images["none"]
+    shown = np.abs(own - none).max(axis=-1) > 8  # the box and the ring, where only the background was
+    assert shown.mean() > 0.04
+    red = shown & (own[..., 0] > own[..., 1] + 60) & (own[..., 0] > own[..., 2] + 60)
+    assert red.sum() > 20
+    assert stats["own"]["times_ms"]["backdrop"] < 1.0 < stats["blender"]["times_ms"]["backdrop"]
+    assert (np.abs(images["blender"] - none).max(axis=-1) > 8).mean() > 0.04  # Blender's drew it too
 
 
 def test_stability_command_writes_rows(tmp_path):

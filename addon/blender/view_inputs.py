@@ -8,6 +8,7 @@ from dataclasses import replace
 import bpy
 import numpy as np
 
+from ..core.backdrop import SurfaceLook
 from ..core.budget import GPU_BYTES_PER_POINT, check_budget
 from ..core.frame import FrameInputs, Occluder, Source, reflector_occluder
 from ..core.lod import DEFAULT_LOD_PX
@@ -147,7 +148,10 @@ def build_inputs(
         background, env, env_key = tuple(float(c) for c in settings.background_color), None, None
     lights, _left_out = scene_lights(scene, view_layer)
     # The diffuse meshes in object space with their matrices: nothing per frame until a mesh changes.
-    occluders = [Occluder(m.vertices, m.faces, (m.name, m.geometry_key), m.matrix_world) for m in shown]
+    occluders = [
+        Occluder(m.vertices, m.faces, (m.name, m.geometry_key), m.matrix_world, look=surface_look(m))
+        for m in shown
+    ]
     reflectors = [reflector_of(m) for m in refl]
     view = np.asarray(view_matrix, np.float64)
     offset = None
@@ -203,6 +207,19 @@ def build_inputs(
     )
 
 
+def surface_look(mesh: MeshData) -> SurfaceLook:
+    """What colours the mesh's surface in the headless backdrop: its MeshData's arrays, as sampled."""
+    return SurfaceLook(
+        mesh.face_colors,
+        mesh.corner_colors,
+        mesh.corner_uvs,
+        mesh.texture,
+        mesh.corner_normals,
+        mesh.vertex_normals,
+        mesh_gloss(mesh),
+    )
+
+
 def _view_table(scene: bpy.types.Scene, defer: Callable[[object], None] | None) -> np.ndarray | None:
     """The scene's view-transform table; the viewport (``defer``) bakes it on its timer, drawing
     plain sRGB until it is ready, since a draw callback may not create the image the bake saves."""
@@ -235,12 +252,18 @@ def _lod_px(settings: object) -> float | None:
 FAR_FROM_ORIGIN = 1e4  # scene units; beyond, the eye's own coordinates eat float32 precision
 
 
-def _with_gloss(src: Source, mesh: MeshData) -> Source:
-    """The source with its material's specular layer (core/specular.py); a material edit needs no
-    resampling (the copy shares the points and kd-tree)."""
+def mesh_gloss(mesh: MeshData) -> tuple[float, float, float] | None:
+    """The material's specular layer (core/specular.py): (roughness, dielectric F0, metallic), or None
+    for a diffuse-only one."""
     if mesh.specular_level <= 0.0 and mesh.metallic <= 0.0:
-        return src if src.gloss is None else replace(src, gloss=None)
-    gloss = (float(mesh.roughness), f0_of(mesh.ior, mesh.specular_level), float(mesh.metallic))
+        return None
+    return (float(mesh.roughness), f0_of(mesh.ior, mesh.specular_level), float(mesh.metallic))
+
+
+def _with_gloss(src: Source, mesh: MeshData) -> Source:
+    """The source with its material's specular layer; a material edit needs no resampling (the copy
+    shares the points and kd-tree)."""
+    gloss = mesh_gloss(mesh)
     return src if src.gloss == gloss else replace(src, gloss=gloss)
 
 

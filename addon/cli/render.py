@@ -14,6 +14,9 @@ from .main import CLIError
 from .outputs import OutputSet
 from .png import write_png
 
+# Around the reflectors: the renderer's own drawing of the diffuse meshes, or Blender's solid viewport.
+BACKDROPS = ("c3rc", "blender")
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("render", help="render SCENE.blend's camera view with C3RC reflections, headless")
@@ -26,6 +29,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--aov-out", help="the .npy file for --aov (float32, shape (H, W, 3), row 0 at the top)")
     p.add_argument("--reflections-only", action="store_true", help="reflectors over the background only")
+    p.add_argument(
+        "--backdrop",
+        choices=BACKDROPS,
+        default="c3rc",
+        help="what surrounds the reflectors: 'c3rc' (default) the diffuse objects C3RC reads, lit as "
+        "Cycles' diffuse lights them (the world, every lamp, their shadows); 'blender' every object as "
+        "Blender's solid viewport draws it (slower: Blender draws the whole viewport)",
+    )
     p.set_defaults(func=run_render)
 
 
@@ -110,6 +121,7 @@ def run_render(args: argparse.Namespace) -> int:
             resolution=args.resolution,
             aov=bool(args.aov),
             reflections_only=args.reflections_only,
+            backdrop=args.backdrop,
         )
     s = result["stats"]
     with outs:
@@ -181,8 +193,12 @@ def render_scene(
     renderer: object | None = None,
     cache: object | None = None,
     meshes: object | None = None,
+    backdrop: str = "c3rc",
 ) -> dict:
     """Render the open file's scene camera view; returns the renderer's result dict plus timings.
+
+    ``backdrop`` (BACKDROPS): around the reflectors, the renderer's own drawing of the diffuse meshes
+    ("c3rc") or Blender's solid viewport ("blender"); ``reflections_only``: the background colour.
 
     ``meshes``: a ``MeshCache`` that keeps the meshes read between calls, as the viewport's does
     between frames; only for callers that do not edit the scene between them (its handlers are not
@@ -216,8 +232,10 @@ def render_scene(
     except (SceneDataError, BudgetError) as exc:
         raise CLIError(str(exc)) from None
     t_prep = time.perf_counter()
-    backdrop = None
-    view = None if reflections_only else _view3d()
+    if backdrop not in BACKDROPS:
+        raise CLIError(f"backdrop must be one of {', '.join(BACKDROPS)}, not {backdrop!r}")
+    scene_image = None
+    view = None if reflections_only or backdrop != "blender" else _view3d()
     if view is not None:
         space, region = view
         off = _offscreen(size)
@@ -236,12 +254,13 @@ def render_scene(
             with off.bind():
                 from ..gpu.targets import read_pixels
 
-                backdrop = read_pixels(gpu.state.active_framebuffer_get(), *size)[::-1]
+                scene_image = read_pixels(gpu.state.active_framebuffer_get(), *size)[::-1]
         finally:
             off.free()
     t_backdrop = time.perf_counter()  # Blender's own drawing of the scene (the viewport draws it anyway)
+    own = backdrop == "c3rc" and not reflections_only  # drawn by the renderer, within its frame
     try:
-        result = r.render(inputs, scene_image=backdrop, aov=aov)
+        result = r.render(inputs, scene_image=scene_image, aov=aov, backdrop=own)
     except BudgetError as exc:
         raise CLIError(str(exc)) from None
     except (SystemError, RuntimeError) as exc:  # a render target the GPU cannot make

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import slabs
+from .backdrop import SurfaceLook
 from .c3rc import C3RCSet, make_c3rcs
 from .construction import (
     NORMAL_FIXES,
@@ -47,6 +48,7 @@ from .projection import project
 from .refine import MAX_ERROR_PX, corner_normals, refine_cameras
 from .reflector_lod import coarse_cameras_mesh
 from .slabs import filter_leaf_pairs
+from .specular import gloss_uniform
 from .stats import FrameStats
 from .sweeping import first_fold
 
@@ -112,6 +114,8 @@ class Occluder:
     # As Reflector's (a reflector's own depth): equal shape keys, vertices related by a rigid motion.
     shape_key: object = None
     pose: np.ndarray | None = None
+    # A diffuse mesh's surface (core/backdrop.py), which the headless backdrop draws; None: depth only.
+    look: SurfaceLook | None = field(default=None, compare=False, repr=False)
 
     def to_world(self) -> np.ndarray:
         """(4, 4) float64: its coordinates to world."""
@@ -156,8 +160,8 @@ class Source:
             self.key = self.name
 
     def gloss_uniform(self) -> tuple[float, float, float, float]:
-        """The shaders' ``gloss``: (roughness, F0, metallic, 1 with a specular layer, else 0)."""
-        return (0.5, 0.0, 0.0, 0.0) if self.gloss is None else (*(float(g) for g in self.gloss), 1.0)
+        """The shaders' ``gloss`` (specular.gloss_uniform)."""
+        return gloss_uniform(self.gloss)
 
     def node_splats(self) -> NodeSplats:
         """The kd-tree nodes' representatives (level of detail), built on first use and kept."""

@@ -121,3 +121,9 @@ def shade(
         spec += lamp_specular(n, v, l, roughness, f0) * irr
     e_d = f0_d * scale + bias  # the dielectric layer's albedo: what the base does not get
     return albedo * (1.0 - metallic) * (1.0 - e_d)[:, None] * diffuse + spec
+
+
+def gloss_uniform(gloss: tuple[float, float, float] | None) -> tuple[float, float, float, float]:
+    """The shaders' ``gloss`` of a specular layer (roughness, dielectric F0, metallic) or None:
+    (roughness, F0, metallic, 1 with a layer, else 0)."""
+    return (0.5, 0.0, 0.0, 0.0) if gloss is None else (*(float(g) for g in gloss), 1.0)

@@ -44,6 +44,7 @@ from ..core.mirror_points import mirror_sources, seeing_themselves
 from ..core.shadows import PERSPECTIVE, TILE_PX, shadow_table, shadow_tiles
 from ..core.specular import albedo_table
 from ..core.stats import FrameStats
+from .backdrop import Backdrop
 from .compute_forward import (
     PIXEL_BYTES,
     ComputeForward,
@@ -209,6 +210,7 @@ class ReflectionRenderer:
         self.last_stats: FrameStats | None = None
         self._ubo: gpu.types.GPUUniformBuf | None = None
         self._surface_ubos: list[gpu.types.GPUUniformBuf] = []  # the composite's, a reflector each
+        self._backdrop = Backdrop()  # the headless backdrop's batches (render(backdrop=True))
         # Reflector and occluder meshes by shader and shape (frame.shape_of), with the pose each was built at
         self._batches: dict[tuple, tuple[gpu.types.GPUBatch, np.ndarray]] = {}
         self._batches_used: set[tuple] = set()
@@ -280,6 +282,7 @@ class ReflectionRenderer:
         self._targets.clear()
         self._ubo = None
         self._surface_ubos = []
+        self._backdrop.free()
         self._batches.clear()
         self._gbuffer_batches.clear()
         self._env = None
@@ -843,6 +846,7 @@ class ReflectionRenderer:
         for k in [k for k in self._batches if k not in self._batches_used]:
             del self._batches[k]
         self._batches_used = set()
+        self._backdrop.end_frame()
         for k in [k for k in self._gbuffer_batches if k not in self._gbuffer_batches_used]:
             del self._gbuffer_batches[k]
         self._gbuffer_batches_used = set()
@@ -1022,6 +1026,29 @@ class ReflectionRenderer:
                 with GPU_CLOCK:
                     batch.draw(shader)
 
+    def draw_backdrop(self, inputs: FrameInputs, occluders: list[Occluder]) -> int:
+        """The diffuse meshes (occluders with a look) into the bound framebuffer, shaded as this
+        frame's points are (after the forward phase: its frame block, lamps and shadow atlas), over
+        the world's image where it has one; returns how many meshes."""
+        setup = self._frame_setup
+        if setup is None:
+            return 0
+        lut_tex = self._view_lut_texture(inputs.view_lut) or setup.lights_tex  # bound, read or not
+        env_tex = self._environment_texture(inputs)
+        if env_tex is not None:  # the world's image where no surface is, as Cycles' camera rays see it
+            inv = np.linalg.inv(np.asarray(inputs.view_proj, np.float64))
+            world = {"env_tex": env_tex, "view_lut_tex": lut_tex, "lights_tex": setup.lights_tex}
+            self._backdrop.draw_world(inv, display_output(inputs), world, _mat)
+        samplers = {
+            "lights_tex": setup.lights_tex,
+            "shadow_tex": setup.shadow_tex,
+            "shadow_tab": setup.shadow_tab,
+            "brdf_tex": setup.brdf_tex,
+            "view_lut_tex": lut_tex,
+        }
+        to_frame = _translation(-np.asarray(setup.origin, np.float64))
+        return self._backdrop.draw(occluders, to_frame, display_output(inputs), setup.ubo, samplers, _mat)
+
     # -- whole frames -------------------------------------------------------------------------------
     def draw(self, inputs: FrameInputs) -> dict:
         """Viewport path: composite reflections into the bound framebuffer, which holds the scene depth."""
@@ -1049,25 +1076,38 @@ class ReflectionRenderer:
             target = self._targets[name] = RenderTarget(*size, format=fmt)
         return target
 
-    def warm_up(self, inputs: FrameInputs | None = None) -> float:
+    def warm_up(self, inputs: FrameInputs | None = None, backdrop: bool = False) -> float:
         """Compile every shader now (ms spent), so frame timings do not include shader compilation;
-        with ``inputs``, the composite's variants that frame draws with too."""
+        with ``inputs``, the composite's variants that frame draws with too, and with ``backdrop``
+        the backdrop's."""
         t0 = time.perf_counter()
         compute = COMPUTE_SHADERS if self.forward_path == "compute" else ()
         names = FRAME_SHADERS + compute + (("cull_level",) if self.cull_path == "gpu" else ())
         if inputs is not None:
             names += tuple({composite_shader(inputs, r, self.forward_path) for r in inputs.reflectors})
+        if inputs is not None and backdrop:
+            looks = {o.look.textured for o in inputs.occluders if o.look is not None}
+            names += tuple(gpu_shaders.backdrop_name(display_output(inputs), t) for t in looks)
+            if inputs.environment is not None:
+                names += (gpu_shaders.backdrop_name(display_output(inputs), world=True),)
         for name in names:
             gpu_shaders.get(name)
         return 1000 * (time.perf_counter() - t0)
 
-    def render(self, inputs: FrameInputs, scene_image: np.ndarray | None = None, aov: bool = False) -> dict:
+    def render(
+        self,
+        inputs: FrameInputs,
+        scene_image: np.ndarray | None = None,
+        aov: bool = False,
+        backdrop: bool = False,
+    ) -> dict:
         """Headless path: returns {"image": (H, W, 4) display RGBA, "position": (H, W, 3) or None
         (NaN where no diffuse point shows), "self_reflection": (H, W) bool or None (the mirror shows
         its own points there), "stats": FrameStats}, rows with row 0 at the TOP; the last two with
-        ``aov``. ``scene_image`` (H, W, 4, display values, row 0 at
-        the top) is the backdrop, else the background colour."""
-        compile_ms = self.warm_up(inputs)
+        ``aov``. ``scene_image`` (H, W, 4, display values, row 0 at the top) is the backdrop; else,
+        with ``backdrop``, the renderer draws the diffuse meshes (draw_backdrop) over the background
+        colour; else the background colour alone."""
+        compile_ms = self.warm_up(inputs, backdrop=backdrop and scene_image is None)
         t0 = time.perf_counter()
         waited0 = GPU_CLOCK.seconds
         plan, reused = self.plan(inputs)
@@ -1091,6 +1131,8 @@ class ReflectionRenderer:
             final.clear((*bg, 1.0))
             if scene_image is not None:
                 _draw_image(scene_image)
+            elif backdrop:
+                self.draw_backdrop(inputs, occluders)
             self.draw_depth(inputs, occluders, color=False)
             self.composite(inputs, reflection, gpu_stats["forward_path"])
             image = final.read()
@@ -1230,10 +1272,16 @@ def composite_shader(inputs: FrameInputs, r: Reflector, path: str) -> str:
     """The composite's variant (gpu_shaders.composite_name) for reflector r in this frame on forward
     path ``path``: its output (linear, sRGB or the view table), the world image, a non-metallic layer,
     the vertex path's gap filling, a rough mirror's lamp lobes (rough_lobes)."""
-    output = "linear" if not inputs.srgb else ("view" if inputs.view_lut is not None else "srgb")
+    output = display_output(inputs)
     fill = path == "vertex" and inputs.hole_radius > 0
     rough = rough_lobes(inputs, r)
     return gpu_shaders.composite_name(output, inputs.environment is not None, r.metallic < 1.0, fill, rough)
+
+
+def display_output(inputs: FrameInputs) -> str:
+    """What the composite and the backdrop write (gpu_shaders.COMPOSITE_OUTPUTS): linear values, sRGB,
+    or the scene's view table."""
+    return "linear" if not inputs.srgb else ("view" if inputs.view_lut is not None else "srgb")
 
 
 def rough_lobes(inputs: FrameInputs, r: Reflector) -> bool:

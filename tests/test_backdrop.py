@@ -1,0 +1,282 @@
+"""The headless backdrop (core/backdrop.py, gpu/backdrop.py): the diffuse meshes as the GPU draws them,
+coloured as their sampled points are and lit as Cycles' diffuse lights them, against exact rays."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import raytrace
+import scenes_numpy as S
+
+from c3rc_reflections.addon.core.backdrop import SurfaceLook, corner_arrays
+from c3rc_reflections.addon.core.color import linear_to_srgb
+from c3rc_reflections.addon.core.frame import Occluder
+from c3rc_reflections.addon.core.lights import Light, diffuse_irradiance
+from c3rc_reflections.addon.core.sampling import _sample_texture
+from c3rc_reflections.addon.dev import shapes
+
+SKY = np.array([0.25, 0.35, 0.5])
+FLOOR = (0.7, 0.55, 0.4, 1.0)
+
+QUAD_V = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]])
+QUAD_F = np.array([[0, 1, 2], [0, 2, 3]])
+
+
+@pytest.fixture(scope="module")
+def renderer(gpu_info):
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    r = ReflectionRenderer()
+    yield r
+    r.free()
+
+
+def test_corners_take_the_texture_then_the_colour_attribute_then_the_material():
+    faces = np.array([[1.0, 0.0, 0.0, 1.0], [0.0, 1.0, 0.0, 1.0]])
+    corners = np.arange(24, dtype=np.float64).reshape(2, 3, 4) / 24
+    uvs = np.arange(12, dtype=np.float64).reshape(2, 3, 2) / 12
+    tex = np.ones((2, 2, 4))
+    plain = corner_arrays(QUAD_V, QUAD_F, SurfaceLook(faces))
+    assert plain.positions.shape == (6, 3) and plain.positions.dtype == np.float32
+    np.testing.assert_array_equal(plain.positions, QUAD_V[QUAD_F].reshape(6, 3))
+    np.testing.assert_array_equal(plain.colors, np.repeat(faces, 3, axis=0))
+    np.testing.assert_allclose(plain.normals, np.tile([0.0, 0.0, 1.0], (6, 1)))  # the faces' own
+    assert not plain.uvs.any()
+    attr = corner_arrays(QUAD_V, QUAD_F, SurfaceLook(faces, corner_colors=corners))
+    np.testing.assert_allclose(attr.colors, corners.reshape(6, 4))
+    textured = corner_arrays(QUAD_V, QUAD_F, SurfaceLook(faces, corners, uvs, tex))
+    np.testing.assert_array_equal(textured.colors, np.ones((6, 4)))  # the texture colours it
+    np.testing.assert_allclose(textured.uvs, uvs.reshape(6, 2))
+    # Normals: Blender's corner normals first, then the vertex normals, unit; a zero one takes its face's.
+    vn = np.tile([0.0, 3.0, 4.0], (4, 1))
+    vn[2] = 0.0
+    smooth = corner_arrays(QUAD_V, QUAD_F, SurfaceLook(faces, vertex_normals=vn))
+    np.testing.assert_allclose(smooth.normals[[0, 1, 3, 5]], np.tile([0.0, 0.6, 0.8], (4, 1)), atol=1e-7)
+    np.testing.assert_allclose(smooth.normals[[2, 4]], np.tile([0.0, 0.0, 1.0], (2, 1)))
+    cn = np.tile([[1.0, 0.0, 0.0]], (2, 3, 1))
+    sharp = corner_arrays(QUAD_V, QUAD_F, SurfaceLook(faces, corner_normals=cn, vertex_normals=vn))
+    np.testing.assert_allclose(sharp.normals, np.tile([1.0, 0.0, 0.0], (6, 1)))
+
+
+def test_a_mesh_past_the_corner_limit_is_drawn_on_its_shared_vertices():
+    faces = np.array([[1.0, 0.0, 0.0, 1.0], [0.0, 1.0, 0.0, 1.0]])
+    vn = np.tile([0.0, 0.0, 2.0], (4, 1))
+    shared = corner_arrays(QUAD_V, QUAD_F, SurfaceLook(faces, vertex_normals=vn), max_triangles=1)
+    np.testing.assert_array_equal(shared.indices, QUAD_F)
+    assert shared.positions.shape == (4, 3) and shared.colors.shape == (4, 4)
+    np.testing.assert_allclose(shared.normals, np.tile([0.0, 0.0, 1.0], (4, 1)))
+    # Vertex 1 is only in the first triangle, 3 only in the second; 0 and 2 take one of the two.
+    np.testing.assert_array_equal(shared.colors[[1, 3]], faces)
+    assert all((shared.colors[k] == faces).all(axis=1).any() for k in (0, 2))
+    uvs = np.arange(12, dtype=np.float64).reshape(2, 3, 2) / 12
+    textured = corner_arrays(
+        QUAD_V, QUAD_F, SurfaceLook(faces, None, uvs, np.ones((2, 2, 4))), max_triangles=1
+    )
+    np.testing.assert_allclose(textured.uvs[[1, 3]], [uvs[0, 1], uvs[1, 2]])
+    assert corner_arrays(QUAD_V, QUAD_F, SurfaceLook(faces)).indices is None  # within the limit: corners
+
+
+def _floor_scene(lights, floor_look, box_lo=None, box_hi=None, size=(128, 128)):
+    """A 6 x 6 floor at z = 0 seen from above at an angle, a small mirror off to one side, and
+    optionally a box on the floor; every diffuse mesh an occluder with its look."""
+    fv, ff = shapes.plane(6.0, 8)
+    diffuse = [("floor", fv, ff, floor_look)]
+    if box_lo is not None:
+        bv, bf = shapes.box(tuple(box_hi - box_lo), tuple(0.5 * (box_lo + box_hi)))
+        diffuse.append(("box", bv, bf, SurfaceLook(np.tile([0.2, 0.6, 0.3, 1.0], (len(bf), 1)))))
+    mv, mf, mn = S.sphere_reflector(0.3, 32, 16)
+    mv = mv + MIRROR_AT
+    sources = [(S.source(name, v, f, look.face_colors[0, :3], 3000), (v, f)) for name, v, f, look in diffuse]
+    inp = S.inputs(
+        (mv, mf, mn), sources, eye=(0.3, -4.5, 3.5), target=(0.0, 0.2, 0.0), size=size,
+        background=tuple(SKY), ambient=tuple(SKY), lights=lights, self_reflection=False,
+    )  # fmt: skip
+    inp.occluders = [inp.occluders[0]] + [
+        Occluder(v, f, key=("test backdrop", name), look=look) for name, v, f, look in diffuse
+    ]
+    return inp
+
+
+MIRROR_AT, MIRROR_R = np.array([2.2, 2.2, 0.3]), 0.3
+
+
+def _near_the_mirrors_shadow(x, toward_sun):
+    """Where the mirror sphere shadows floor points x from the sun, or nearly (PCF softens its edge)."""
+    wide = MIRROR_R + 0.1
+    inside = np.linalg.norm(x - MIRROR_AT, axis=-1) < wide  # hit_sphere counts hits ahead only
+    return inside | np.isfinite(raytrace.hit_sphere(x, np.broadcast_to(toward_sun, x.shape), MIRROR_AT, wide))
+
+
+def _on_floor(inp):
+    """Per pixel: where its ray meets z = 0 (x), within the floor, and the ray's direction."""
+    o, d = raytrace.pixel_rays(inp.view_proj, inp.viewport)
+    down = d[..., 2] < 0
+    t = np.where(down, -o[..., 2] / np.where(down, d[..., 2], -1.0), np.inf)
+    x = o + np.where(np.isfinite(t), t, 0.0)[..., None] * d
+    return x, down & (np.abs(x[..., :2]) < 2.9).all(-1), o, d, t
+
+
+@pytest.mark.gpu
+def test_the_backdrop_lights_the_floor_as_cycles_diffuse_with_the_boxs_shadow(renderer):
+    toward_sun = np.array([0.5, 0.3, 1.0]) / np.linalg.norm([0.5, 0.3, 1.0])
+    sun = Light("SUN", (2.5, 2.5, 2.5), np.zeros(3), -toward_sun)
+    lo, hi = np.array([-0.6, -0.4, 0.0]), np.array([0.2, 0.4, 0.8])
+    inp = _floor_scene([sun], SurfaceLook(np.tile(FLOOR, (128, 1))), lo, hi)
+    image = renderer.render(inp, backdrop=True)["image"][..., :3]
+    x, floor, o, d, t = _on_floor(inp)
+    mirror = raytrace.hit_sphere(o, d, MIRROR_AT, MIRROR_R)
+    use = (
+        floor
+        & (raytrace.hit_box(o, d, lo, hi) > t)
+        & ~(mirror < t)
+        & ~_near_the_mirrors_shadow(x, toward_sun)
+    )
+    x = x[use]
+
+    def shadowed(p):
+        return np.isfinite(
+            raytrace.hit_box(p + 1e-6 * toward_sun, np.broadcast_to(toward_sun, p.shape), lo, hi)
+        )
+
+    dark = shadowed(x)
+    edge = np.zeros(len(x), bool)
+    for dx, dy in ((-0.06, -0.06), (-0.06, 0.06), (0.06, -0.06), (0.06, 0.06)):
+        edge |= shadowed(x + [dx, dy, 0.0]) != dark
+    e_sun = diffuse_irradiance([sun], x, np.tile([0.0, 0.0, 1.0], (len(x), 1)))
+    want = linear_to_srgb(np.asarray(FLOOR[:3]) * (SKY + np.where(dark[:, None], 0.0, e_sun) / np.pi))
+    got = image[use]
+    assert (dark & ~edge).sum() > 100 and (~dark & ~edge).sum() > 1000
+    for part in (dark & ~edge, ~dark & ~edge):
+        err = np.abs(got[part] - want[part]).max(axis=1)
+        assert np.percentile(err, 95) < 3 / 255, np.percentile(err, 95)
+    # The box's top face, lit from straight above its normal (+z) and never shadowed.
+    top = ~(mirror < np.inf) & np.isfinite(raytrace.hit_box(o, d, lo, hi))
+    p = o + np.nan_to_num(raytrace.hit_box(o, d, lo, hi), posinf=0.0)[..., None] * d
+    top &= np.abs(p[..., 2] - hi[2]) < 1e-6
+    top &= (
+        (p[..., 0] > lo[0] + 0.05)
+        & (p[..., 0] < hi[0] - 0.05)
+        & (p[..., 1] > lo[1] + 0.05)
+        & (p[..., 1] < hi[1] - 0.05)
+    )
+    assert top.sum() > 30
+    e_top = diffuse_irradiance([sun], p[top], np.tile([0.0, 0.0, 1.0], (int(top.sum()), 1)))
+    want_top = linear_to_srgb(np.array([0.2, 0.6, 0.3]) * (SKY + e_top / np.pi))
+    assert np.percentile(np.abs(image[top] - want_top).max(axis=1), 95) < 3 / 255
+
+
+@pytest.mark.gpu
+def test_a_glossy_floor_shows_its_specular_layer_as_its_points_would(renderer):
+    """A floor of glossy plastic (roughness 0.3, F0 0.04) under a sun and the sky: each pixel
+    core.specular.shade's colour for the view from the eye, the sun's highlight included."""
+    from c3rc_reflections.addon.core.specular import shade
+
+    toward_sun = np.array([0.0, 0.6, 1.0]) / np.linalg.norm([0.0, 0.6, 1.0])
+    sun = Light("SUN", (3.0, 3.0, 3.0), np.zeros(3), -toward_sun)
+    gloss = (0.3, 0.04, 0.0)
+    inp = _floor_scene([sun], SurfaceLook(np.tile(FLOOR, (128, 1)), gloss=gloss))
+    image = renderer.render(inp, backdrop=True)["image"][..., :3]
+    x, floor, o, d, t = _on_floor(inp)
+    use = floor & ~(raytrace.hit_sphere(o, d, MIRROR_AT, MIRROR_R) < t)
+    use &= ~_near_the_mirrors_shadow(x, toward_sun)
+    k = int(use.sum())
+    n = np.tile([0.0, 0.0, 1.0], (k, 1))
+    e_sun = diffuse_irradiance([sun], x[use], n)
+    albedo = np.tile(FLOOR[:3], (k, 1))
+    linear = shade(albedo, n, -d[use], gloss, SKY, [np.tile(toward_sun, (k, 1))], [e_sun])
+    # Display values past 1 (the highlight's core) are clipped when written, as linear_to_srgb clips.
+    err = np.abs(np.clip(image[use], 0.0, 1.0) - linear_to_srgb(linear)).max(axis=1)
+    assert np.percentile(err, 95) < 3 / 255, np.percentile(err, 95)
+    matte = linear_to_srgb(albedo * (SKY + e_sun / np.pi))
+    assert (image[use] - matte).max() > 0.1  # the highlight: what a diffuse-only floor lacks
+
+
+@pytest.mark.gpu
+def test_a_mesh_on_shared_vertices_draws_as_its_corners(renderer, monkeypatch):
+    """The floor again under a sun, once on its corners and once past the corner limit: one colour,
+    flat normals, so the two draw the same image."""
+    from c3rc_reflections.addon.gpu import backdrop
+
+    sun = Light("SUN", (2.5, 2.5, 2.5), np.zeros(3), -np.array([0.0, 0.0, 1.0]))
+    inp = _floor_scene(
+        [sun], SurfaceLook(np.tile(FLOOR, (128, 1)), vertex_normals=np.tile([0, 0, 1.0], (81, 1)))
+    )
+    corners = renderer.render(inp, backdrop=True)["image"]
+    built = []
+
+    def shared_vertices(v, f, look):
+        built.append(corner_arrays(v, f, look, max_triangles=10))
+        return built[-1]
+
+    monkeypatch.setattr(backdrop, "corner_arrays", shared_vertices)
+    inp.occluders = [inp.occluders[0]] + [replace(o, key=(o.key, "shared")) for o in inp.occluders[1:]]
+    shared = renderer.render(inp, backdrop=True)["image"]
+    np.testing.assert_allclose(shared, corners, atol=1 / 255)
+    assert built and all(c.indices is not None for c in built)
+
+
+@pytest.mark.gpu
+def test_the_backdrop_reads_an_image_texture_as_the_points_sample_it(renderer):
+    """A floor with a 4 x 4 texture (UVs spanning it twice, so it wraps) under the sky alone: each
+    pixel the bilinear, wrapping lookup that sampling uses, times the world's light."""
+    rng = np.random.default_rng(3)
+    tex = np.concatenate([rng.uniform(0.1, 0.9, (4, 4, 3)), np.ones((4, 4, 1))], axis=-1)
+    fv, ff = shapes.plane(6.0, 8)
+    uv = (fv[ff][..., :2] + 3.0) / 3.0  # 0..2 across the floor
+    look = SurfaceLook(np.tile(FLOOR, (len(ff), 1)), corner_uvs=uv, texture=tex)
+    inp = _floor_scene([], look)
+    image = renderer.render(inp, backdrop=True)["image"][..., :3]
+    x, floor, o, d, t = _on_floor(inp)
+    mirror = raytrace.hit_sphere(o, d, MIRROR_AT, MIRROR_R)
+    use = floor & ~(mirror < t)
+    want = linear_to_srgb(_sample_texture(tex, (x[use][:, :2] + 3.0) / 3.0)[:, :3] * SKY)
+    err = np.abs(image[use] - want).max(axis=1)
+    assert use.sum() > 3000
+    assert np.percentile(err, 95) < 3 / 255, np.percentile(err, 95)
+    # Not the material's flat colour: the texture is what shows.
+    assert np.abs(image[use] - linear_to_srgb(np.asarray(FLOOR[:3]) * SKY)).mean() > 0.05
+
+
+@pytest.mark.gpu
+def test_without_the_backdrop_the_frame_shows_the_background_around_the_mirror(renderer):
+    inp = _floor_scene([], SurfaceLook(np.tile(FLOOR, (128, 1))))
+    plain = renderer.render(inp)["image"][..., :3]
+    drawn = renderer.render(inp, backdrop=True)["image"][..., :3]
+    x, floor, o, d, t = _on_floor(inp)
+    mirror = raytrace.hit_sphere(o, d, MIRROR_AT, MIRROR_R)
+    use = floor & ~(mirror < np.inf)
+    np.testing.assert_allclose(
+        plain[use], np.broadcast_to(linear_to_srgb(SKY), plain[use].shape), atol=1 / 255
+    )
+    assert np.abs(drawn[use] - plain[use]).max(axis=1).min() > 0.02
+
+
+@pytest.mark.gpu
+def test_the_backdrop_shows_the_world_image_where_no_surface_is(renderer):
+    """Behind the diffuse objects, each pixel the world image along its view ray, as Cycles' camera
+    rays see it (a smooth sky: the image's texels barely matter)."""
+    from c3rc_reflections.addon.core.irradiance import equirect_directions
+
+    def sky(d):
+        return 0.2 + 0.3 * (d[..., :1] + 1.0) * [1.0, 0.6, 0.3] + 0.25 * (d[..., 2:] + 1.0) * [0.2, 0.4, 0.9]
+
+    dirs, _ = equirect_directions(256, 512)
+    env = np.concatenate([sky(dirs), np.ones((256, 512, 1))], axis=-1).astype(np.float32)
+    lo, hi = np.array([0.5, -0.3, -0.3]), np.array([1.1, 0.3, 0.3])
+    bv, bf = shapes.box(tuple(hi - lo), tuple(0.5 * (lo + hi)))
+    mv, mf, mn = S.sphere_reflector(0.4, 32, 16)
+    inp = S.inputs((mv, mf, mn), [(S.source("box", bv, bf, (0.5, 0.5, 0.5), 3000), (bv, bf))],
+                   eye=(0.0, -4.0, 0.5), target=(0.2, 0.0, 0.2), size=(96, 96), environment=env,
+                   self_reflection=False)  # fmt: skip
+    inp.occluders[1] = Occluder(bv, bf, key=("test backdrop", "box"), look=SurfaceLook(np.ones((len(bf), 4))))
+    image = renderer.render(inp, backdrop=True)["image"][..., :3]
+    o, d = raytrace.pixel_rays(inp.view_proj, inp.viewport)
+    world = ~np.isfinite(raytrace.hit_sphere(o, d, np.zeros(3), 0.42)) & ~np.isfinite(
+        raytrace.hit_box(o, d, lo - 0.02, hi + 0.02)
+    )
+    assert world.sum() > 5000
+    err = np.abs(image[world] - linear_to_srgb(sky(d[world]))).max(axis=1)
+    assert np.percentile(err, 99) < 2 / 255, np.percentile(err, 99)
+    # The box is drawn over it.
+    box = np.isfinite(raytrace.hit_box(o, d, lo + 0.02, hi - 0.02))
+    assert np.abs(image[box] - linear_to_srgb(sky(d[box]))).max(axis=1).min() > 0.01
