@@ -38,7 +38,9 @@ METHOD_NOTES = [
     "points coloured by what they reflect one bounce further. Not modelled: light bounced between "
     "diffuse objects, light the mirror throws onto them (a cube's underside lit by the sun's reflection "
     "in a planar mirror), a diffuse object seen after the second mirror hit (the world shows there). "
-    "FLIP measures those differences too, not only geometry.",
+    "FLIP measures those differences too, not only geometry. Around the reflectors (not scored: FLIP is "
+    "taken inside the reflector mask) the C3RC image shows the diffuse objects as the renderer draws them "
+    "itself, lit as the points are, without their specular layer.",
     "- Every Cycles render here (reference and N spp) has Filter Glossy 0 unless --no-exact-glossy: "
     "Blender's default of 1 blurs a mirror for the rays after a diffuse bounce to cut noise, so the "
     "mirror throws light where an exact one cannot (the concave dish example: its cube's underside, "

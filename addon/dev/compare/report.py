@@ -238,7 +238,8 @@ def markdown(summary: dict, rows: list[dict], pngs: list[str]) -> str:
         lines += [
             "",
             "C3RC phases of the timed frame (ms; preprocess: reading the scene; backdrop: Blender's own "
-            "drawing of the scene behind the reflections, which the viewport draws anyway; "
+            "drawing of the scene behind the reflections, only with `c3rc render --backdrop blender` (the "
+            "renderer draws the diffuse objects itself, within its composite phase); "
             f"outside_renderer: the rest of the command's time): {phases}.",
         ]
     lines += [
