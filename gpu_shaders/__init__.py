@@ -297,9 +297,16 @@ SPECS: dict[str, ShaderSpec] = {
         "backdrop.frag.glsl",
         # the corners' colours; a textured variant's read uv instead (backdrop_name)
         vertex_in=(("VEC3", "pos"), ("VEC3", "nrm"), ("VEC4", "col")),
-        # model: the batch into the frame's relative coordinates; gloss: its material's specular layer
-        # (Source.gloss_uniform). The rest in the forward phase's frame block.
-        push=(("MAT4", "model"), ("VEC4", "gloss")),
+        # viewproj: the batch to clip, as depth_only's; model_*: its rows into the frame's relative
+        # coordinates; gloss: its material's specular layer (Source.gloss_uniform); 128 bytes. The
+        # rest in the forward phase's frame block.
+        push=(
+            ("MAT4", "viewproj"),
+            ("VEC4", "model_x"),
+            ("VEC4", "model_y"),
+            ("VEC4", "model_z"),
+            ("VEC4", "gloss"),
+        ),
         frame_block=True,
         samplers=("lights_tex", "shadow_tex", "shadow_tab", "brdf_tex", "view_lut_tex"),
         smooth=(("VEC3", "v_pos"), ("VEC3", "v_normal"), ("VEC4", "v_color"), ("VEC2", "v_uv")),
@@ -697,6 +704,11 @@ def _composite_variants(base: ShaderSpec) -> dict[str, ShaderSpec]:
 SPECS.update(_composite_variants(SPECS["reflector_composite"]))
 
 
+# Clip-space depth bias that lets a surface pass the depth test against its own depth, drawn first:
+# the composite's reflectors (through its block), the backdrop's meshes (each pixel shaded once).
+DEPTH_BIAS = 2e-5
+
+
 def backdrop_name(output: str = "srgb", textured: bool = False, world: bool = False) -> str:
     """The SPECS name of the backdrop compiled for ``output`` (one of COMPOSITE_OUTPUTS) and an image
     texture on the base colour (its sampler, base_tex, is declared only then); with ``world``, of its
@@ -714,6 +726,7 @@ def _backdrop_variants(base: ShaderSpec) -> dict[str, ShaderSpec]:
         defines = (
             ("C3RC_OUTPUT", str(COMPOSITE_OUTPUTS.index(output))),
             ("C3RC_TEXTURED", str(int(textured))),
+            ("C3RC_DEPTH_BIAS", repr(DEPTH_BIAS)),
         )
         samplers = (*base.samplers, "base_tex") if textured else base.samplers
         corners = (*base.vertex_in[:2], ("VEC2", "uv")) if textured else base.vertex_in

@@ -1,10 +1,15 @@
-// The headless backdrop (core/backdrop.py): a diffuse mesh's corners, placed by model (its object's
-// matrix and the batch's rigid motion since it was built, into the frame's relative coordinates, in
-// which the points are shaded) and drawn by the frame's viewproj.
+// The headless backdrop (core/backdrop.py): a diffuse mesh's corners. viewproj is depth_only's product
+// for the same batch (the depths meet; C3RC_DEPTH_BIAS lets the backdrop pass against them); the
+// model rows place it in the frame's relative coordinates, in which the points are shaded (its
+// object's matrix and the batch's rigid motion since it was built).
 void main()
 {
-  v_pos = (model * vec4(pos, 1.0)).xyz;
-  v_normal = transpose(inverse(mat3(model))) * nrm;  // normals under a non-uniform scale too
+  vec4 p = vec4(pos, 1.0);
+  v_pos = vec3(dot(model_x, p), dot(model_y, p), dot(model_z, p));
+  // The inverse transpose of the linear part (rows a, b, c) times its determinant: rows b x c, c x a,
+  // a x b (the fragment turns the normal to the viewer, so the determinant's sign does not matter).
+  vec3 a = model_x.xyz, b = model_y.xyz, c = model_z.xyz;
+  v_normal = vec3(dot(cross(b, c), nrm), dot(cross(c, a), nrm), dot(cross(a, b), nrm));
 #if C3RC_TEXTURED
   v_color = vec4(1.0);
   v_uv = uv;
@@ -12,5 +17,6 @@ void main()
   v_color = col;
   v_uv = vec2(0.0);
 #endif
-  gl_Position = frame.viewproj * vec4(v_pos, 1.0);
+  gl_Position = viewproj * p;
+  gl_Position.z -= C3RC_DEPTH_BIAS * gl_Position.w;
 }

@@ -280,3 +280,36 @@ def test_the_backdrop_shows_the_world_image_where_no_surface_is(renderer):
     # The box is drawn over it.
     box = np.isfinite(raytrace.hit_box(o, d, lo + 0.02, hi - 0.02))
     assert np.abs(image[box] - linear_to_srgb(sky(d[box]))).max(axis=1).min() > 0.01
+
+
+@pytest.mark.gpu
+def test_a_scaled_objects_normals_turn_as_the_surface_does(renderer):
+    """A tilted square (object normal (1, 0, 1) / sqrt 2) stretched 2x along x by its matrix: its world
+    normal is the inverse transpose's, (1, 0, 2) / sqrt 5 (the plane x + 2 z = 0), so under a sun
+    straight above it is lit by that normal's z, not the stretched normal's ((2, 0, 1) / sqrt 5)."""
+    sun = Light("SUN", (3.0, 3.0, 3.0), np.zeros(3), np.array([0.0, 0.0, -1.0]))
+    c, s = np.cos(np.pi / 4), np.sin(np.pi / 4)
+    tilt = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # turns +z to (1, 0, 1) / sqrt 2
+    qv, qf = shapes.plane(1.2, 4)
+    obj = qv @ tilt.T
+    stretch = np.diag([2.0, 1.0, 1.0, 1.0])
+    look = SurfaceLook(np.tile(FLOOR, (len(qf), 1)), vertex_normals=np.tile(tilt[:, 2], (len(qv), 1)))
+    mv, mf, mn = S.sphere_reflector(0.3, 32, 16)
+    world = obj @ stretch[:3, :3].T
+    inp = S.inputs(
+        (mv + MIRROR_AT, mf, mn), [(S.source("quad", world, qf, FLOOR[:3], 2000), (world, qf))],
+        eye=(0.0, -4.0, 2.0), target=(0.0, 0.0, 0.0), size=(96, 96), background=tuple(SKY),
+        ambient=tuple(SKY), lights=[sun], self_reflection=False,
+    )  # fmt: skip
+    inp.occluders[1] = Occluder(obj, qf, key=("test backdrop", "quad"), matrix=stretch, look=look)
+    image = renderer.render(inp, backdrop=True)["image"][..., :3]
+    n = np.array([1.0, 0.0, 2.0]) / np.sqrt(5.0)
+    o, d = raytrace.pixel_rays(inp.view_proj, inp.viewport)
+    t = -(o @ n) / (d @ n)  # the stretched square's plane passes through the origin
+    x = o + t[..., None] * d
+    local = (x / [2.0, 1.0, 1.0]) @ tilt  # back to the square's own coordinates
+    on = (t > 0) & (np.abs(local[..., :2]) < 0.5).all(-1)
+    assert on.sum() > 200
+    want = linear_to_srgb(np.asarray(FLOOR[:3]) * (SKY + 3.0 * n[2] / np.pi))
+    err = np.abs(image[on] - want).max(axis=1)
+    assert np.percentile(err, 95) < 3 / 255, np.percentile(err, 95)

@@ -61,20 +61,23 @@ class Backdrop:
     def draw(
         self,
         occluders: list[Occluder],
+        view_proj: np.ndarray,
         to_frame: np.ndarray,
         output: str,
         frame_ubo: gpu.types.GPUUniformBuf,
         samplers: dict[str, gpu.types.GPUTexture],
         mat: Callable[[np.ndarray], object],
     ) -> int:
-        """Draw the occluders that have a look into the bound framebuffer, depth-tested and written,
-        shaded as the forward phase shades its points: ``frame_ubo`` its frame block, ``to_frame``
-        world to its relative coordinates, ``samplers`` lights_tex (frame-relative), shadow_tex,
-        shadow_tab, brdf_tex and view_lut_tex. Returns how many were drawn."""
+        """Draw the occluders that have a look into the bound framebuffer, which holds their depth
+        already (renderer.draw_depth: each pixel is shaded once, not once per layer), shaded as the
+        forward phase shades its points: ``frame_ubo`` its frame block, ``to_frame`` world to its
+        relative coordinates, ``samplers`` lights_tex (frame-relative), shadow_tex, shadow_tab,
+        brdf_tex and view_lut_tex. Returns how many were drawn."""
         drawn = 0
+        vp = np.asarray(view_proj, np.float64)
         with saved_state():
             gpu.state.depth_test_set("LESS_EQUAL")
-            gpu.state.depth_mask_set(True)
+            gpu.state.depth_mask_set(False)
             gpu.state.blend_set("NONE")
             for o in occluders:
                 if o.look is None:
@@ -87,7 +90,11 @@ class Backdrop:
                     shader.uniform_sampler(name, sampler)
                 if tex is not None:
                     shader.uniform_sampler("base_tex", tex)
-                shader.uniform_float("model", mat(to_frame @ o.to_world() @ motion))
+                placed = o.to_world() @ motion
+                shader.uniform_float("viewproj", mat(vp @ placed))  # depth_only's product
+                rows = (to_frame @ placed)[:3]
+                for axis, row in zip("xyz", rows, strict=True):
+                    shader.uniform_float(f"model_{axis}", tuple(float(x) for x in row))
                 shader.uniform_float("gloss", o.look.gloss_uniform())
                 with GPU_CLOCK:
                     batch.draw(shader)

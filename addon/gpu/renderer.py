@@ -70,7 +70,7 @@ from .targets import (
     texture_rgba32f,
 )
 
-DEPTH_BIAS = 2e-5  # clip-space bias letting a reflector pass the depth test against its own depth
+DEPTH_BIAS = gpu_shaders.DEPTH_BIAS  # lets a reflector pass the depth test against its own depth
 SLOT_STEP = 8  # leaf sizes are rounded up to this many point slots per instance (see draw_groups)
 
 
@@ -1027,9 +1027,9 @@ class ReflectionRenderer:
                     batch.draw(shader)
 
     def draw_backdrop(self, inputs: FrameInputs, occluders: list[Occluder]) -> int:
-        """The diffuse meshes (occluders with a look) into the bound framebuffer, shaded as this
-        frame's points are (after the forward phase: its frame block, lamps and shadow atlas), over
-        the world's image where it has one; returns how many meshes."""
+        """The diffuse meshes (occluders with a look) into the bound framebuffer, which holds their
+        depth (draw_depth), shaded as this frame's points are (after the forward phase: its frame
+        block, lamps and shadow atlas), over the world's image where it has one; returns how many."""
         setup = self._frame_setup
         if setup is None:
             return 0
@@ -1047,7 +1047,8 @@ class ReflectionRenderer:
             "view_lut_tex": lut_tex,
         }
         to_frame = _translation(-np.asarray(setup.origin, np.float64))
-        return self._backdrop.draw(occluders, to_frame, display_output(inputs), setup.ubo, samplers, _mat)
+        view_proj, output = inputs.view_proj, display_output(inputs)
+        return self._backdrop.draw(occluders, view_proj, to_frame, output, setup.ubo, samplers, _mat)
 
     # -- whole frames -------------------------------------------------------------------------------
     def draw(self, inputs: FrameInputs) -> dict:
@@ -1131,9 +1132,9 @@ class ReflectionRenderer:
             final.clear((*bg, 1.0))
             if scene_image is not None:
                 _draw_image(scene_image)
-            elif backdrop:
-                self.draw_backdrop(inputs, occluders)
             self.draw_depth(inputs, occluders, color=False)
+            if scene_image is None and backdrop:  # over the depth: each pixel shaded once
+                self.draw_backdrop(inputs, occluders)
             self.composite(inputs, reflection, gpu_stats["forward_path"])
             image = final.read()
         t_comp = time.perf_counter()
