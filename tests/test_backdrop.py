@@ -238,6 +238,26 @@ def test_the_backdrop_reads_an_image_texture_as_the_points_sample_it(renderer):
 
 
 @pytest.mark.gpu
+def test_a_texture_past_the_upload_limit_is_read_every_few_texels(renderer, monkeypatch):
+    """An image larger than MAX_TEXTURE_PX on a side goes up every n-th texel (a context's detail,
+    not a gigabyte upload): the floor then shows the image those texels make."""
+    from c3rc_reflections.addon.gpu import backdrop
+
+    monkeypatch.setattr(backdrop, "MAX_TEXTURE_PX", 4)
+    rng = np.random.default_rng(5)
+    tex = np.concatenate([rng.uniform(0.1, 0.9, (8, 8, 3)), np.ones((8, 8, 1))], axis=-1)
+    fv, ff = shapes.plane(6.0, 8)
+    uv = (fv[ff][..., :2] + 3.0) / 6.0  # once across the floor
+    inp = _floor_scene([], SurfaceLook(np.tile(FLOOR, (len(ff), 1)), corner_uvs=uv, texture=tex))
+    inp.occluders[1] = replace(inp.occluders[1], key=("test backdrop", "big texture"))
+    image = renderer.render(inp, backdrop=True)["image"][..., :3]
+    x, floor, o, d, t = _on_floor(inp)
+    use = floor & ~(raytrace.hit_sphere(o, d, MIRROR_AT, MIRROR_R) < t)
+    want = linear_to_srgb(_sample_texture(tex[::2, ::2], (x[use][:, :2] + 3.0) / 6.0)[:, :3] * SKY)
+    assert np.percentile(np.abs(image[use] - want).max(axis=1), 95) < 3 / 255
+
+
+@pytest.mark.gpu
 def test_without_the_backdrop_the_frame_shows_the_background_around_the_mirror(renderer):
     inp = _floor_scene([], SurfaceLook(np.tile(FLOOR, (128, 1))))
     plain = renderer.render(inp)["image"][..., :3]

@@ -17,6 +17,10 @@ from ..core.backdrop import corner_arrays
 from ..core.frame import Occluder, shape_of
 from .targets import GPU_CLOCK, saved_state
 
+# The longest side of an image texture as the backdrop uploads it (RGBA32F: 64 MiB at this size);
+# larger images are read every few texels.
+MAX_TEXTURE_PX = 2048
+
 
 class Backdrop:
     """The backdrop's batches and textures, kept while frames name the same mesh (by its key, or its
@@ -45,7 +49,9 @@ class Backdrop:
         batch = batch_for_shader(shader, "TRIS", attrs, indices=c.indices)
         tex = None
         if o.look.textured:
-            img = np.ascontiguousarray(o.look.texture, np.float32)
+            img = np.asarray(o.look.texture)
+            step = -(-max(img.shape[:2]) // MAX_TEXTURE_PX)  # a context's detail, not a 1 GiB upload
+            img = np.ascontiguousarray(img[::step, ::step], np.float32)
             if img.shape[2] == 3:
                 img = np.concatenate([img, np.ones((*img.shape[:2], 1), np.float32)], axis=2)
             h, w = img.shape[:2]
