@@ -2,7 +2,6 @@
 // its image texture, read bilinearly and wrapping as core/sampling.py reads it for the points) shaded
 // as a reflected point is (c3rc_shade: Cycles' diffuse under the world, every lamp through the shadow
 // atlas, the material's specular layer), seen from the eye, on the side of the surface it sees.
-// C3RC_OUTPUT as the composite's: 0 linear, 1 sRGB, 2 the scene's view table.
 
 #if C3RC_TEXTURED
 vec4 texture_color(vec2 uv)
@@ -27,10 +26,5 @@ void main()
   vec3 base = v_color.rgb;
 #endif
   vec3 color = c3rc_shade(base, n, v_pos, V, gloss);
-#if C3RC_OUTPUT == 2
-  color = view_transform(color);
-#elif C3RC_OUTPUT == 1
-  color = linear_to_srgb(color);
-#endif
-  fragColor = vec4(color, 1.0);
+  fragColor = vec4(c3rc_display(color), 1.0);
 }

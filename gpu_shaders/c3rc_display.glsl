@@ -27,3 +27,15 @@ vec3 view_transform(vec3 c)
   }
   return mix(result * clamp(x / lo, 0.0, 1.0), result, step(vec3(lo), x));
 }
+
+// Scene-linear c as the variant writes it (C3RC_OUTPUT: 0 linear, 1 sRGB, 2 the scene's view table).
+vec3 c3rc_display(vec3 c)
+{
+#if C3RC_OUTPUT == 2
+  return view_transform(c);
+#elif C3RC_OUTPUT == 1
+  return linear_to_srgb(c);
+#else
+  return c;
+#endif
+}

@@ -127,11 +127,5 @@ void main()
     result += (1.0 - m) * (f * color + (1.0 - f) * surface.tint.rgb * light);
   }
 #endif
-  color = result;
-#if C3RC_OUTPUT == 2
-  color = view_transform(color);
-#elif C3RC_OUTPUT == 1
-  color = linear_to_srgb(color);
-#endif
-  fragColor = vec4(color, 1.0);
+  fragColor = vec4(c3rc_display(result), 1.0);
 }
