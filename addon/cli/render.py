@@ -33,9 +33,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--backdrop",
         choices=BACKDROPS,
         default="c3rc",
-        help="what surrounds the reflectors: 'c3rc' (default) the diffuse objects C3RC reads, lit as "
-        "Cycles' diffuse lights them (the world, every lamp, their shadows); 'blender' every object as "
-        "Blender's solid viewport draws it (slower: Blender draws the whole viewport)",
+        help="what surrounds the reflectors: 'c3rc' (default) the diffuse objects C3RC reads (not "
+        "those set to Ignore or left out of --diffuse), shaded as their reflections are (the world, "
+        "every lamp, their shadows); 'blender' every object as Blender's solid viewport draws it "
+        "(slower: Blender draws the whole viewport)",
     )
     p.set_defaults(func=run_render)
 
