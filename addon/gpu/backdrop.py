@@ -30,7 +30,6 @@ class Backdrop:
         self._kept: dict[object, tuple[gpu.types.GPUBatch, gpu.types.GPUTexture | None, np.ndarray]] = {}
         self._used: set = set()
         self._world: gpu.types.GPUBatch | None = None  # the world pass' one triangle
-        self.builds = 0
 
     def _entry(
         self, o: Occluder, shader: gpu.types.GPUShader
@@ -61,7 +60,6 @@ class Backdrop:
         if key is not None:
             self._kept[key] = (batch, tex, pose)
             self._used.add(key)
-            self.builds += 1
         return batch, tex, np.eye(4)
 
     def draw(
@@ -114,8 +112,8 @@ class Backdrop:
         samplers: dict[str, gpu.types.GPUTexture],
         mat: Callable[[np.ndarray], object],
     ) -> None:
-        """The world image over the whole bound framebuffer, untested and unwritten depth (drawn
-        first); ``samplers``: env_tex, view_lut_tex, lights_tex."""
+        """The world image over the whole bound framebuffer, depth neither tested nor written (the
+        meshes are drawn over it); ``samplers``: env_tex, view_lut_tex, lights_tex."""
         shader = gpu_shaders.get(gpu_shaders.backdrop_name(output, world=True))
         if self._world is None:
             self._world = batch_for_shader(shader, "TRIS", {"pos": [(-1.0, -1.0), (3.0, -1.0), (-1.0, 3.0)]})
