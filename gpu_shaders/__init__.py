@@ -185,6 +185,7 @@ def _reflect_points(fragment: str) -> ShaderSpec:
             ("INT", "mirror_of"),
             ("FLOAT", "spacing"),
             ("VEC4", "gloss"),
+            ("VEC4", "emission"),  # the source's emitted radiance (Source.emission), w 0
         ),
         samplers=(
             "points_tex",
@@ -298,14 +299,16 @@ SPECS: dict[str, ShaderSpec] = {
         # the corners' colours; a textured variant's read uv instead (backdrop_name)
         vertex_in=(("VEC3", "pos"), ("VEC3", "nrm"), ("VEC4", "col")),
         # viewproj: the batch to clip, as depth_only's; model_*: its rows into the frame's relative
-        # coordinates; gloss: its material's specular layer (Source.gloss_uniform); 128 bytes. The
-        # rest in the forward phase's frame block.
+        # coordinates; gloss, emission: its material's specular layer and emitted radiance (as the
+        # points'). 144 bytes: past a device's push-constant space Blender's Vulkan backend puts them
+        # in a uniform buffer. The rest in the forward phase's frame block.
         push=(
             ("MAT4", "viewproj"),
             ("VEC4", "model_x"),
             ("VEC4", "model_y"),
             ("VEC4", "model_z"),
             ("VEC4", "gloss"),
+            ("VEC4", "emission"),
         ),
         frame_block=True,
         samplers=("lights_tex", "shadow_tex", "shadow_tab", "brdf_tex", "view_lut_tex"),
@@ -456,6 +459,7 @@ SPECS: dict[str, ShaderSpec] = {
             ("FLOAT", "spacing"),
             ("INT", "mirror"),
             ("VEC4", "gloss"),
+            ("VEC4", "emission"),  # the source's emitted radiance (Source.emission), w 0
         ),  # fmt: skip
         samplers=(
             "points_tex",

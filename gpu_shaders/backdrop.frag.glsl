@@ -1,7 +1,7 @@
 // The backdrop's pixels: a diffuse surface's base colour (its corners' colours, or with C3RC_TEXTURED
 // its image texture, read bilinearly and wrapping as core/sampling.py reads it for the points) shaded
 // as a reflected point is (c3rc_shade: Cycles' diffuse under the world, every lamp through the shadow
-// atlas, the material's specular layer), seen from the eye, on the side of the surface it sees.
+// atlas, the material's specular layer, its emission), seen from the eye, on the side it sees.
 
 #if C3RC_TEXTURED
 vec4 texture_color(vec2 uv)
@@ -25,6 +25,6 @@ void main()
 #else
   vec3 base = v_color.rgb;
 #endif
-  vec3 color = c3rc_shade(base, n, v_pos, V, gloss);
+  vec3 color = c3rc_shade(base, n, v_pos, V, gloss) + emission.rgb;
   fragColor = vec4(c3rc_display(color), 1.0);
 }

@@ -109,7 +109,7 @@ void main()
   float eps = bounded ? min(3.0 * world * frame.depth_scale, 0.1) + 1.0e-6 : 0.1;
   vec2 ext = sqrt(vec2(S.x, S.z));  // the ellipse's half extents in x and y
   // A mirror point shows what it reflects of the ray that reached it (colour alpha 1 marks it).
-  vec3 shown = mirror == 0 ? c3rc_shade(base, n, P, normalize(B - P), gloss)
+  vec3 shown = mirror == 0 ? c3rc_shade(base, n, P, normalize(B - P), gloss) + emission.rgb
                            : c3rc_mirror_point(base, n, normalize(P - B), P, frame.env_color, frame.n_lights);
   // Against a surface of the other kind (the mirror's own points against a diffuse object's) only
   // the splat's own extent counts: the nearer one hides the other instead of blending with it.

@@ -72,7 +72,7 @@ void main()
   vec4 albedo = fetch(colors_tex, point, frame.points_shift);
   // A reflector's own point (self-reflection) shows what it reflects of the ray that reached it; its
   // alpha marks it (2, where a diffuse point has 1).
-  v_color = mirror == 0 ? vec4(c3rc_shade(albedo.rgb, n, P, normalize(B - P), gloss), 1.0)
+  v_color = mirror == 0 ? vec4(c3rc_shade(albedo.rgb, n, P, normalize(B - P), gloss) + emission.rgb, 1.0)
                         : vec4(c3rc_mirror_point(albedo.rgb, n, normalize(P - B), P, frame.env_color, frame.n_lights), 2.0);
   v_world = P;
 }

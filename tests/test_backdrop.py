@@ -225,6 +225,18 @@ def test_without_the_backdrop_the_frame_shows_the_background_around_the_mirror(r
 
 
 @pytest.mark.gpu
+def test_an_emissive_floor_adds_its_emission_to_its_light(renderer):
+    glow = (0.4, 0.2, 0.1)
+    inp = _floor_scene([], SurfaceLook(np.tile(FLOOR, (128, 1)), emission=glow))
+    image = renderer.render(replace(inp, srgb=False), backdrop=True)["image"][..., :3]
+    x, floor, o, d, t = _on_floor(inp)
+    use = floor & ~(raytrace.hit_sphere(o, d, MIRROR_AT, MIRROR_R) < t)
+    np.testing.assert_allclose(
+        image[use], np.broadcast_to(np.asarray(FLOOR[:3]) * SKY + glow, image[use].shape), atol=1e-3
+    )
+
+
+@pytest.mark.gpu
 def test_the_backdrop_shows_the_world_image_where_no_surface_is(renderer):
     """Behind the diffuse objects, each pixel the world image along its view ray, as Cycles' camera
     rays see it (a smooth sky: the image's texels barely matter)."""

@@ -1,5 +1,7 @@
 """The GPU forward phase and compositing, checked against exact references on Mesa llvmpipe."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import raytrace
@@ -301,6 +303,37 @@ def test_points_facing_away_from_the_mirror_are_culled_and_lit_ones_shaded(rende
     # Lambert: albedo 0.5 x (ambient 0.1 + 2 cos) where the sun faces the square, ambient alone otherwise.
     assert abs(lit["towards"] - 0.5 * 2.1) < 0.03
     assert abs(lit["away"] - 0.5 * 0.1) < 0.01
+
+
+@pytest.mark.gpu
+@pytest.mark.parametrize("path", ["vertex", "compute"])
+def test_an_emissive_objects_reflection_shows_its_emission_over_its_lit_colour(gpu_info, path):
+    """Cycles' Principled Emission adds to the light a surface sends: each reflected point shows
+    albedo x the world's light + the emitted radiance (a white metal mirror reflects it whole)."""
+    from c3rc_reflections.addon.gpu.renderer import ReflectionRenderer
+
+    if path == "compute":
+        r = compute_renderer()
+    else:
+        r = ReflectionRenderer(forward_path="vertex")
+    down_v, down_f = shapes.plane(1.0, 2)
+    down = (down_v, down_f[:, ::-1].copy())  # facing the mirror below it
+    kw = dict(eye=(0, -4, 2.5), target=(0, 0.3, 0.0), splat_px=1.0, hole_radius=0, srgb=False,
+              ambient=(0.2, 0.2, 0.2), background=(0.0, 0.0, 0.0))  # fmt: skip
+    glow = (1.5, 0.5, 0.25)
+    shown = {}
+    try:
+        for name, emission in (("plain", (0.0, 0.0, 0.0)), ("glowing", glow)):
+            src = S.source("sq", *down, (0.5, 0.4, 0.3), 20000, S.translation(0, 0.5, 1.0))
+            src = replace(src, emission=emission)
+            out = r.render(S.inputs(S.plane_reflector(), [(src, down)], **kw), aov=True)
+            mask = np.isfinite(out["position"][..., 0])
+            assert mask.sum() > 300
+            shown[name] = np.median(out["image"][..., :3][mask], axis=0)
+    finally:
+        r.free()
+    np.testing.assert_allclose(shown["plain"], np.array([0.5, 0.4, 0.3]) * 0.2, atol=0.01)
+    np.testing.assert_allclose(shown["glowing"], np.array([0.5, 0.4, 0.3]) * 0.2 + glow, atol=0.02)
 
 
 def compute_renderer():

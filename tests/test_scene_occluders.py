@@ -49,8 +49,9 @@ def test_scene_occluders_draw_as_their_world_space_copies(gpu_info, tmp_path):
 
 def test_a_textured_glossy_floors_backdrop_shows_its_image_and_its_layer(gpu_info, blank_file):
     """The glue (view_inputs.surface_look): a floor whose Base Color is a 2 x 2 image (red and blue
-    texels) and whose Specular IOR Level is 0.5 reaches the backdrop with that image and the same
-    specular layer as its points; the drawn floor shows both colours of the image."""
+    texels), whose Specular IOR Level is 0.5 and which emits a little reaches the backdrop with that
+    image and the same specular layer and emission as its points; the drawn floor shows both
+    colours of the image."""
     from blend_helpers import make_mesh
 
     from c3rc_reflections.addon.blender.scene_cache import SceneCache
@@ -72,6 +73,8 @@ def test_a_textured_glossy_floors_backdrop_shows_its_image_and_its_layer(gpu_inf
     tex.image = image
     mat.node_tree.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
     bsdf.inputs["Specular IOR Level"].default_value = 0.5
+    bsdf.inputs["Emission Color"].default_value = (0.5, 0.5, 0.5, 1.0)  # grey and faint: the hues stay
+    bsdf.inputs["Emission Strength"].default_value = 0.1
     v, f = shapes.uv_sphere(0.5, 24, 12)
     make_mesh("Mirror", v + [2.0, 2.0, 0.5], f, color=(0.9,) * 3, metallic=1.0, roughness=0.0)
     cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
@@ -86,6 +89,8 @@ def test_a_textured_glossy_floors_backdrop_shows_its_image_and_its_layer(gpu_inf
     (look,) = [o.look for o in inputs.occluders if o.look is not None]
     src = next(s for s in inputs.sources if s.name == "Floor")
     assert look.textured and look.texture.shape == (2, 2, 4) and look.gloss == src.gloss is not None
+    np.testing.assert_allclose(src.emission, (0.05, 0.05, 0.05))  # Emission Color x Strength
+    assert tuple(look.emission) == tuple(src.emission)
     r = ReflectionRenderer()
     try:
         image_out = r.render(inputs, backdrop=True)["image"][..., :3]

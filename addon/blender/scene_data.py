@@ -40,6 +40,7 @@ class MeshData:
     roughness: float = 0.5
     ior: float = 1.5  # the Principled BSDF's IOR (a non-metallic reflector's Fresnel)
     specular_level: float = 0.0  # its Specular IOR Level (0.5 by default); 0: no specular layer
+    emission: tuple[float, float, float] = (0.0, 0.0, 0.0)  # its emitted radiance (material_emission)
     base_color: tuple[float, float, float, float] = (0.8, 0.8, 0.8, 1.0)
     geometry_key: tuple = field(default=())  # changes when geometry or modifiers change, not on moves
     # (F, 3, 3) float64 normals at each triangle's corners as Blender shades them (flat faces, sharp
@@ -93,6 +94,16 @@ def material_ior(material: bpy.types.Material | None) -> float:
     if node is None or "IOR" not in node.inputs:
         return 1.5
     return float(node.inputs["IOR"].default_value)
+
+
+def material_emission(material: bpy.types.Material | None) -> tuple[float, float, float]:
+    """The Principled BSDF's emitted radiance, Emission Color x Emission Strength as Cycles takes
+    them (their values: a texture linked into either is not read); black without one."""
+    node = _principled(material)
+    if node is None or "Emission Color" not in node.inputs or "Emission Strength" not in node.inputs:
+        return (0.0, 0.0, 0.0)
+    strength = float(node.inputs["Emission Strength"].default_value)
+    return tuple(float(c) * strength for c in node.inputs["Emission Color"].default_value[:3])
 
 
 def material_specular_level(material: bpy.types.Material | None) -> float:
@@ -247,6 +258,7 @@ def read_mesh(
             roughness=roughness,
             ior=material_ior(slots[0]),
             specular_level=material_specular_level(slots[0]),
+            emission=material_emission(slots[0]),
             base_color=tuple(base),
             geometry_key=key,
             two_sided=two_sided,

@@ -126,13 +126,13 @@ def build_inputs(
     by_name: dict[str, Source] = {}
     for m in diff:
         if defer is None:
-            by_name[m.name] = _with_gloss(cache.source(m, densities[m.name], leaf), m)
+            by_name[m.name] = _with_material(cache.source(m, densities[m.name], leaf), m)
             continue
         src = cache.cached(m, densities[m.name], leaf)
         if src is None:
             defer(cache.job(m, densities[m.name], leaf, chunk_points=CHUNK_POINTS))
         else:
-            by_name[m.name] = _with_gloss(src, m)
+            by_name[m.name] = _with_material(src, m)
     cache.forget_missing({m.name for m in diff})
     direct = {o.name for o in diff_objs}
     sources = [by_name[n] for n in by_name if n in direct]
@@ -217,6 +217,7 @@ def surface_look(mesh: MeshData) -> SurfaceLook:
         mesh.corner_normals,
         mesh.vertex_normals,
         mesh_gloss(mesh),
+        tuple(mesh.emission),
     )
 
 
@@ -260,11 +261,13 @@ def mesh_gloss(mesh: MeshData) -> tuple[float, float, float] | None:
     return (float(mesh.roughness), f0_of(mesh.ior, mesh.specular_level), float(mesh.metallic))
 
 
-def _with_gloss(src: Source, mesh: MeshData) -> Source:
-    """The source with its material's specular layer; a material edit needs no resampling (the copy
-    shares the points and kd-tree)."""
-    gloss = mesh_gloss(mesh)
-    return src if src.gloss == gloss else replace(src, gloss=gloss)
+def _with_material(src: Source, mesh: MeshData) -> Source:
+    """The source with its material's specular layer and emission; a material edit needs no
+    resampling (the copy shares the points and kd-tree)."""
+    gloss, emission = mesh_gloss(mesh), tuple(mesh.emission)
+    if src.gloss == gloss and tuple(src.emission) == emission:
+        return src
+    return replace(src, gloss=gloss, emission=emission)
 
 
 AUTO_BUDGET_SHARE = 0.5  # automatic densities use at most this share of the GPU budget

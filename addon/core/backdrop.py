@@ -25,6 +25,7 @@ class SurfaceLook:
     corner_normals: np.ndarray | None = None  # (F, 3, 3) as Blender shades them
     vertex_normals: np.ndarray | None = None  # (V, 3) smooth
     gloss: tuple[float, float, float] | None = None  # its specular layer, as Source.gloss
+    emission: tuple[float, float, float] = (0.0, 0.0, 0.0)  # its emitted radiance, as Source.emission
 
     def gloss_uniform(self) -> tuple[float, float, float, float]:
         """The shaders' ``gloss`` (specular.gloss_uniform)."""

@@ -151,6 +151,8 @@ class Source:
     # The Principled BSDF's specular layer (core/specular.py): (roughness, dielectric F0, metallic);
     # None: diffuse only.
     gloss: tuple[float, float, float] | None = None
+    # The material's emitted radiance, added to every point's light (Cycles' Emission); black: none.
+    emission: tuple[float, float, float] = (0.0, 0.0, 0.0)
     # Built on first use and shared by the copies dataclasses.replace makes (instances, moves, far-origin
     # shifts change the name or the matrix, never the points): one build per geometry, not per frame.
     lod_cache: dict = field(default_factory=dict, repr=False, compare=False)

@@ -100,6 +100,7 @@ class Backdrop:
                 for axis, row in zip("xyz", rows, strict=True):
                     shader.uniform_float(f"model_{axis}", tuple(float(x) for x in row))
                 shader.uniform_float("gloss", o.look.gloss_uniform())
+                shader.uniform_float("emission", (*o.look.emission, 0.0))
                 with GPU_CLOCK:
                     batch.draw(shader)
                 drawn += 1

@@ -405,7 +405,12 @@ class ComputeForward:
                 splats,
                 blocks={"frame": frame.ubo},
                 ints={"total": found, "mirror": item.source.mirror, **records_ints},
-                floats={"model": model, "spacing": float(spacing), "gloss": item.source.gloss_uniform()},
+                floats={
+                    "model": model,
+                    "spacing": float(spacing),
+                    "gloss": item.source.gloss_uniform(),
+                    "emission": (*item.source.emission, 0.0),
+                },
                 samplers={
                     **common,
                     "colors_tex": item.cloud.colors_tex,

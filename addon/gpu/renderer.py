@@ -410,6 +410,17 @@ class ReflectionRenderer:
                 self._boxes[r.key] = hit
         return hit
 
+    def _current_materials(self, inputs: FrameInputs) -> list[Source]:
+        """The plan's sources with this frame's materials: a material edit (a specular layer, an
+        emission) keeps the plan, whose points and pairs it does not change, but shows at once."""
+        now = {(s.key, s.name): s for s in inputs.sources}
+        out = []
+        for s in self._plan_sources:  # a handful of objects
+            new = now.get((s.key, s.name))
+            same = new is None or (new.gloss == s.gloss and tuple(new.emission) == tuple(s.emission))
+            out.append(s if same else replace(s, gloss=new.gloss, emission=new.emission))
+        return out
+
     def _setup(self, inputs: FrameInputs, plan: FramePlan) -> _FrameSetup:
         """What both forward paths draw from: the camera table, the frame block and each source's share.
 
@@ -429,7 +440,7 @@ class ReflectionRenderer:
         owner = plan.cam_reflector if plan.cam_reflector is not None else np.zeros(cams.count, np.int64)
         cams_tex = camera_texture(cams.v - origin, cams.d, plan.planar, owner)
         index = {r.name: i for i, r in enumerate(inputs.reflectors)}
-        sources = self._plan_sources if plan is self._plan else self.frame_sources(inputs)
+        sources = self._current_materials(inputs) if plan is self._plan else self.frame_sources(inputs)
         live = {s.key for s in sources}
         for k in [k for k in self._clouds if k not in live]:
             del self._clouds[k]  # objects gone from the scene release their GPU memory
@@ -553,6 +564,7 @@ class ReflectionRenderer:
                 shader.uniform_float("spacing", spacing)
                 if what == "color":  # the position pass does not shade (its compiler drops the uniform)
                     shader.uniform_float("gloss", item.source.gloss_uniform())
+                    shader.uniform_float("emission", (*item.source.emission, 0.0))
                 # Cameras that may show a point more than once draw three root slots, the others one.
                 for roots, slots, first, n in groups:
                     shader.uniform_int("roots", roots)
