@@ -1046,10 +1046,10 @@ class ReflectionRenderer:
         if setup is None:
             return 0
         lut_tex = self._view_lut_texture(inputs.view_lut) or setup.lights_tex  # bound, read or not
-        env_tex = self._environment_texture(inputs)
-        if env_tex is not None:  # the world's image where no surface is, as Cycles' camera rays see it
+        if inputs.environment is not None:  # the world's image where no surface is, as Cycles' camera
+            # rays see it: the frame's own upload of it (setup.env_tex)
             inv = np.linalg.inv(np.asarray(inputs.view_proj, np.float64))
-            world = {"env_tex": env_tex, "view_lut_tex": lut_tex, "lights_tex": setup.lights_tex}
+            world = {"env_tex": setup.env_tex, "view_lut_tex": lut_tex, "lights_tex": setup.lights_tex}
             self._backdrop.draw_world(inv, display_output(inputs), world, _mat)
         samplers = {
             "lights_tex": setup.lights_tex,
